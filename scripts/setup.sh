@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Set up rospomdp on a fresh Debian 12 machine: Debian's ROS 1 packages (rospy is not on PyPI),
+# a virtual environment in .venv with the project and its dev tools, and a .pth that makes the
+# ROS modules (only those) importable from the venv. Safe to run again; it skips what is done.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROS_PKGS="python3-rospy python3-rosmaster python3-std-srvs python3-genpy"
+
+if ! dpkg -s $ROS_PKGS >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ]; then
+    echo "setup: installing Debian ROS packages: $ROS_PKGS"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $ROS_PKGS >/dev/null
+  else
+    echo "setup: warning: not root, cannot install $ROS_PKGS; ROS tests will be skipped" >&2
+  fi
+fi
+
+PY=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+  echo "setup: creating .venv with $($PY --version)"
+  "$PY" -m venv .venv
+fi
+.venv/bin/python -m pip install -q -e ".[dev]"
+
+# Debian's ROS modules live in /usr/lib/python3/dist-packages (built for CPython 3.11, like the
+# venv). Expose exactly the ones rospy needs through a symlink folder, so Debian's other
+# packages do not shadow the venv's (shared/notes/ros.md §3).
+DIST=/usr/lib/python3/dist-packages
+if [ -d "$DIST/rospy" ]; then
+  LINKS=.venv/ros-modules
+  mkdir -p "$LINKS"
+  for m in catkin catkin_pkg genmsg genpy roscpp rosgraph rosgraph_msgs roslib rospkg rospy \
+           std_msgs std_srvs rosmaster; do
+    [ -e "$DIST/$m" ] && ln -sfn "$DIST/$m" "$LINKS/$m"
+  done
+  SITE=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+  echo "$(pwd)/$LINKS" > "$SITE/rospomdp-ros.pth"
+fi
+echo "setup: done ($(.venv/bin/python --version), rospomdp $(.venv/bin/python -c 'import rospomdp; print(rospomdp.__version__)'))"
