@@ -1,0 +1,30 @@
+"""The contract between the compiler and everything that runs a compiled model.
+
+A compiled model is three numba functions with fixed signatures, handed to solvers and belief
+updaters as first-class function values (``types.FunctionType``), so one cached search kernel
+serves every model (shared/notes/numba.md §2, pattern B):
+
+* ``step(s, a, out, rng) -> (obs, reward, done)``: writes the next state of ``s`` under ground
+  action ``a`` into ``out`` (never aliasing ``s``); ``obs`` is the observation id (``-1`` =
+  invalid action: then ``out == s`` and ``reward`` is the model's invalid penalty).
+* ``legal(s, a) -> bool``: whether ``a``'s precondition holds in ``s``.
+* ``init(out, rng)``: samples an initial state from the initial belief into ``out``.
+
+States are ``int64[::1]`` of length ``state_size`` in ``Grounding.state`` order; ``rng`` is a
+``uint64[::1]`` stream from ``rng.seed_stream``.
+"""
+
+from __future__ import annotations
+
+from numba import types
+
+STATE = types.Array(types.int64, 1, "C")
+RNG = types.Array(types.uint64, 1, "C")
+STEP_SIG = types.Tuple((types.int64, types.float64, types.boolean))(STATE, types.int64, STATE, RNG)
+LEGAL_SIG = types.boolean(STATE, types.int64)
+INIT_SIG = types.void(STATE, RNG)
+STEP_FT = types.FunctionType(STEP_SIG)
+LEGAL_FT = types.FunctionType(LEGAL_SIG)
+INIT_FT = types.FunctionType(INIT_SIG)
+
+INVALID_OBS = -1
