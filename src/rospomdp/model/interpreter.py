@@ -1,0 +1,255 @@
+"""The reference interpreter: the model's semantics as plain, slow, obvious Python.
+
+It is the oracle every faster piece (the compiled simulator, pyRDDLGym round trips) is tested
+against, so clarity beats speed. A state is a dict ``{(fluent, arg indices): value}`` over the
+ground state fluents; ``state_to_array``/``array_to_state`` convert to the solvers' int64
+vectors in ``model.grounding.state`` order.
+
+Within one step every fluent instance is sampled at most once (memoised), so a CPF that reads
+``success_pick`` twice sees one coin flip, as in RDDL.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from rospomdp.errors import ModelError
+from rospomdp.model.expr import (
+    Action,
+    Agg,
+    Bernoulli,
+    Const,
+    Discrete,
+    Expr,
+    Fluent,
+    If,
+    Normal,
+    Obj,
+    Op,
+    Uniform,
+    Var,
+    to_text,
+)
+from rospomdp.model.pomdp import INVALID, GroundAction, GroundKey, Model, Value
+from rospomdp.model.simplify import apply_op
+
+State = dict[GroundKey, Value]
+
+
+def _as_value(f_range: str, v: Any) -> Value:
+    if f_range == "bool":
+        return bool(v)
+    if f_range == "real":
+        return float(v)
+    return int(v)
+
+
+class _Step:
+    """Evaluation context of one transition: current state, action, lazily sampled s'."""
+
+    def __init__(self, model: Model, state: Mapping[GroundKey, Value],
+                 action: GroundAction | None, rng: np.random.Generator):
+        self.m = model
+        self.s = state
+        self.action = action
+        self.rng = rng
+        self.memo: dict[tuple[bool, GroundKey], Value] = {}  # (primed, key) -> value
+
+    # -- fluent values ---------------------------------------------------------------------
+    def fluent(self, name: str, args: tuple[int, ...], primed: bool) -> Value:
+        f = self.m.fluents.get(name)
+        if f is None:
+            raise ModelError(f"undefined fluent '{name}'")
+        key = (name, args)
+        if f.kind == "nonfluent":
+            return self.m.nonfluent_values.get(key, f.default)
+        if f.kind == "state" and not primed:
+            return self.s[key]
+        memo_key = (f.kind == "state", key)
+        if memo_key in self.memo:
+            return self.memo[memo_key]
+        if f.cpf is None:
+            if f.kind != "state":
+                raise ModelError(f"{f.kind} fluent '{name}' has no CPF", f.src)
+            value: Value = self.s[key]  # no action changes it
+        else:
+            env = dict(zip(f.cpf.vars, args, strict=True))
+            value = _as_value(f.range, self.eval(f.cpf.expr, env))
+        self.memo[memo_key] = value
+        return value
+
+    # -- expressions -------------------------------------------------------------------------
+    def eval(self, e: Expr, env: dict[str, int]) -> Any:
+        if isinstance(e, Const):
+            return e.value
+        if isinstance(e, Var):
+            return env[e.name]
+        if isinstance(e, Obj):
+            return self.m.types[e.type].index(e.name)
+        if isinstance(e, Fluent):
+            args = tuple(int(self.eval(a, env)) for a in e.args)
+            return self.fluent(e.name, args, e.primed)
+        if isinstance(e, Action):
+            if self.action is None or self.action.schema != e.name:
+                return False
+            return tuple(int(self.eval(a, env)) for a in e.args) == self.action.args
+        if isinstance(e, Op):
+            if e.op == "and":  # short-circuit, like the semantics of a guard
+                return all(self.eval(a, env) for a in e.args)
+            if e.op == "or":
+                return any(self.eval(a, env) for a in e.args)
+            if e.op == "=>":
+                return (not self.eval(e.args[0], env)) or bool(self.eval(e.args[1], env))
+            return apply_op(e.op, [self.eval(a, env) for a in e.args])
+        if isinstance(e, If):
+            return self.eval(e.then if self.eval(e.cond, env) else e.else_, env)
+        if isinstance(e, Agg):
+            values = []
+            types = [t for _, t in e.vars]
+            for combo in itertools.product(*(range(len(self.m.types[t].objects)) for t in types)):
+                inner = dict(env)
+                inner.update({v: i for (v, _), i in zip(e.vars, combo, strict=True)})
+                values.append(self.eval(e.body, inner))
+            if e.op == "exists":
+                return any(values)
+            if e.op == "forall":
+                return all(values)
+            if e.op == "sum":
+                return sum(values)
+            if e.op == "prod":
+                out = 1
+                for v in values:
+                    out *= v
+                return out
+            if e.op == "min":
+                return min(values)
+            if e.op == "max":
+                return max(values)
+        if isinstance(e, Bernoulli):
+            p = float(self.eval(e.p, env))
+            if not 0.0 <= p <= 1.0:
+                raise ModelError(f"Bernoulli probability {p} outside [0, 1] in {to_text(e)}", e.src)
+            return bool(self.rng.random() < p)
+        if isinstance(e, Discrete):
+            values = [self.eval(v, env) for v, _ in e.outcomes]
+            probs = [float(self.eval(p, env)) for _, p in e.outcomes]
+            u = self.rng.random()
+            acc = 0.0
+            for v, p in zip(values, probs, strict=True):
+                acc += p
+                if u < acc:
+                    return v
+            return values[-1]
+        if isinstance(e, Normal):
+            return float(self.rng.normal(self.eval(e.mean, env),
+                                         np.sqrt(self.eval(e.var, env))))
+        if isinstance(e, Uniform):
+            return float(self.rng.uniform(self.eval(e.low, env), self.eval(e.high, env)))
+        raise ModelError(f"cannot evaluate {to_text(e)}", getattr(e, "src", None))
+
+
+def holds(model: Model, e: Expr, state: Mapping[GroundKey, Value],
+          env: Mapping[str, int] | None = None) -> bool:
+    """Whether a deterministic condition holds in ``state`` (unprimed fluents read it)."""
+    ctx = _Step(model, state, None, np.random.default_rng(0))
+    return bool(ctx.eval(e, dict(env or {})))
+
+
+def is_legal(model: Model, state: Mapping[GroundKey, Value], action: GroundAction) -> bool:
+    """Whether ``action``'s precondition holds in ``state``."""
+    a = model.actions[action.schema]
+    env = {v: i for (v, _), i in zip(a.params, action.args, strict=True)}
+    ctx = _Step(model, state, action, np.random.default_rng(0))
+    return bool(ctx.eval(a.precondition, env))
+
+
+def step(model: Model, state: Mapping[GroundKey, Value], action: GroundAction,
+         rng: np.random.Generator) -> tuple[State, tuple | str, float, bool]:
+    """One transition: ``(next_state, observation, reward, done)``.
+
+    ``observation`` is the tuple of observation-fluent values in ``grounding.observ`` order,
+    or ``INVALID`` when the precondition is false (then the state stays and the reward is the
+    model's invalid penalty).
+    """
+    if not is_legal(model, state, action):
+        return dict(state), INVALID, float(model.invalid_penalty), False
+    ctx = _Step(model, state, action, rng)
+    g = model.grounding
+    # interm fluents are sampled on demand by the CPFs that read them; state fluents in order
+    nxt: State = {key: ctx.fluent(key[0], key[1], True) for key in g.state.keys}
+    obs = tuple(ctx.fluent(key[0], key[1], True) for key in g.observ.keys)
+    reward = float(ctx.eval(model.reward, {}))
+    done = False
+    after = _Step(model, nxt, action, rng)
+    if model.goal is not None and after.eval(model.goal.condition, {}):
+        reward += model.goal.reward
+        done = True
+    if model.terminal is not None and after.eval(model.terminal, {}):
+        done = True
+    return nxt, obs, reward, done
+
+
+def default_state(model: Model) -> State:
+    """Every ground state fluent at its default value."""
+    return {k: _as_value(model.fluents[k[0]].range, model.fluents[k[0]].default)
+            for k in model.grounding.state.keys}
+
+
+def _key(model: Model, fluent: str, args: tuple[str, ...]) -> GroundKey:
+    f = model.fluents[fluent]
+    return (fluent, tuple(model.types[t].index(o) for t, o in zip(f.params, args, strict=True)))
+
+
+def sample_initial_state(model: Model, rng: np.random.Generator) -> State:
+    """Defaults, then the facts, then one option of each choice, then each Bernoulli fact."""
+    s = default_state(model)
+    init = model.initial
+    for a in init.facts:
+        s[_key(model, a.fluent, a.args)] = a.value
+    for choice in init.choices:
+        u = rng.random()
+        acc = 0.0
+        chosen = choice.options[-1]
+        for opt in choice.options:
+            acc += opt.weight
+            if u < acc:
+                chosen = opt
+                break
+        for a in chosen.assignments:
+            s[_key(model, a.fluent, a.args)] = a.value
+    for b in init.bernoulli:
+        s[_key(model, b.fluent, b.args)] = bool(rng.random() < b.p)
+    return s
+
+
+def initial_worlds(model: Model) -> list[tuple[float, State]]:
+    """The initial belief's support: every (probability, state) with probability > 0."""
+    base = default_state(model)
+    for a in model.initial.facts:
+        base[_key(model, a.fluent, a.args)] = a.value
+    worlds: list[tuple[float, State]] = [(1.0, base)]
+    for choice in model.initial.choices:
+        worlds = [
+            (p * opt.weight, {**s, **{_key(model, a.fluent, a.args): a.value
+                                      for a in opt.assignments}})
+            for p, s in worlds for opt in choice.options if opt.weight > 0
+        ]
+    for b in model.initial.bernoulli:
+        k = _key(model, b.fluent, b.args)
+        worlds = [(p * q, {**s, k: v}) for p, s in worlds
+                  for v, q in ((True, b.p), (False, 1 - b.p)) if q > 0]
+    return worlds
+
+
+def state_to_array(model: Model, state: Mapping[GroundKey, Value]) -> np.ndarray:
+    keys = model.grounding.state.keys
+    return np.array([int(state[k]) for k in keys], dtype=np.int64)
+
+
+def array_to_state(model: Model, arr: np.ndarray) -> State:
+    return {k: _as_value(model.fluents[k[0]].range, arr[i])
+            for i, k in enumerate(model.grounding.state.keys)}
