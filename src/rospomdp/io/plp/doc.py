@@ -369,8 +369,11 @@ def _upon(n: XNode, inherited: str) -> str:
         return inherited
     v = n.attrs["effecting_upon"]
     if v not in UPON_VALUES:
-        raise _err(n, f"effecting_upon={v!r}: expected one of {', '.join(UPON_VALUES)}",
-                   did_you_mean(v, UPON_VALUES))
+        raise _err(
+            n,
+            f"effecting_upon={v!r}: expected one of {', '.join(UPON_VALUES)}",
+            did_you_mean(v, UPON_VALUES),
+        )
     return v
 
 
@@ -396,26 +399,40 @@ def parse_cond(n: XNode) -> Cond:
         op = _child(n, "operator")
         rng = _child(n, "inside_range")
         if not exprs or (op is None) == (rng is None):
-            raise _err(n, "expected <expression/> then either <operator/> <expression/> or "
-                          "<inside_range>")
+            raise _err(
+                n, "expected <expression/> then either <operator/> <expression/> or <inside_range>"
+            )
         if op is not None:
             t = _req(op, "type")
             if t not in OPERATORS:
-                raise _err(op, f"operator type={t!r}: expected one of {', '.join(OPERATORS)}",
-                           did_you_mean(t, OPERATORS))
+                raise _err(
+                    op,
+                    f"operator type={t!r}: expected one of {', '.join(OPERATORS)}",
+                    did_you_mean(t, OPERATORS),
+                )
             if len(exprs) != 2:
                 raise _err(n, "an <operator> needs an <expression> on each side")
-            return FormulaCond(n.attrs.get("key_description", ""), _req(exprs[0], "value"), t,
-                               _req(exprs[1], "value"), None, src)
+            return FormulaCond(
+                n.attrs.get("key_description", ""),
+                _req(exprs[0], "value"),
+                t,
+                _req(exprs[1], "value"),
+                None,
+                src,
+            )
         assert rng is not None
         r = _child(rng, "range")
         if r is None:
             raise _err(rng, "expected one <range .../>")
-        rv = (_req(r, "min_value"), _bool(r, "min_inclusive") if "min_inclusive" in r.attrs
-              else True, _req(r, "max_value"),
-              _bool(r, "max_inclusive") if "max_inclusive" in r.attrs else True)
-        return FormulaCond(n.attrs.get("key_description", ""), _req(exprs[0], "value"), None,
-                           None, rv, src)
+        rv = (
+            _req(r, "min_value"),
+            _bool(r, "min_inclusive") if "min_inclusive" in r.attrs else True,
+            _req(r, "max_value"),
+            _bool(r, "max_inclusive") if "max_inclusive" in r.attrs else True,
+        )
+        return FormulaCond(
+            n.attrs.get("key_description", ""), _req(exprs[0], "value"), None, None, rv, src
+        )
     if n.tag == "not_condition":
         if len(n.children) != 1:
             raise _err(n, f"<not_condition> takes exactly one condition, found {len(n.children)}")
@@ -428,8 +445,9 @@ def parse_cond(n: XNode) -> Cond:
         params = tuple(_req(c, "name") for c in n.children if c.tag == "param")
         body = [c for c in n.children if c.tag != "param"]
         if not params or len(body) != 1:
-            raise _err(n, f"<{n.tag}> takes one or more <param name=.../> then exactly one "
-                          "condition")
+            raise _err(
+                n, f"<{n.tag}> takes one or more <param name=.../> then exactly one condition"
+            )
         return QuantCond(n.tag.split("_")[0], params, parse_cond(body[0]), src)
     if n.tag == "bernoulli_sample_condition":
         p = _child(n, "probability")
@@ -448,8 +466,9 @@ def parse_effect(n: XNode, upon: str = "always") -> Effect:
     src = n.src(_construct(n))
     up = _upon(n, upon)
     if n.tag == "predicate_effect":
-        return PredEffect(_req(n, "name"), tuple(_req(f, "value") for f in n.children), True,
-                          up, src)
+        return PredEffect(
+            _req(n, "name"), tuple(_req(f, "value") for f in n.children), True, up, src
+        )
     if n.tag == "not_effect":
         if len(n.children) != 1:
             raise _err(n, "<not_effect> takes exactly one <predicate_effect>")
@@ -461,8 +480,9 @@ def parse_effect(n: XNode, upon: str = "always") -> Effect:
         e = _child(n, "expression")
         if p is None or e is None:
             raise _err(n, "<assignment_effect> takes a <param> and an <expression/>")
-        return AssignEffect(_req(p, "name"), tuple(_req(f, "value") for f in p.children),
-                            _req(e, "value"), up, src)
+        return AssignEffect(
+            _req(p, "name"), tuple(_req(f, "value") for f in p.children), _req(e, "value"), up, src
+        )
     if n.tag == "forall_effect":
         params = tuple(_req(c, "name") for c in n.children if c.tag == "param")
         body = [c for c in n.children if c.tag != "param"]
@@ -473,8 +493,11 @@ def parse_effect(n: XNode, upon: str = "always") -> Effect:
         conds = [c for c in n.children if c.tag in CONDITIONS]
         effs = [c for c in n.children if c.tag in EFFECTS]
         if len(conds) != 1 or not effs:
-            raise _err(n, "<conditional_effect> takes exactly one condition then one or more "
-                          f"effects (found {len(conds)} condition(s), {len(effs)} effect(s))")
+            raise _err(
+                n,
+                "<conditional_effect> takes exactly one condition then one or more "
+                f"effects (found {len(conds)} condition(s), {len(effs)} effect(s))",
+            )
         return CondEffect(parse_cond(conds[0]), tuple(parse_effect(c, up) for c in effs), up, src)
     raise _err(n, f"<{n.tag}> is not an effect", did_you_mean(n.tag, EFFECTS))
 
@@ -488,8 +511,9 @@ def parse_prob(n: XNode | None) -> ProbSpec | None:
     single = [c for c in n.children if c.tag == "probability"]
     conds = [c for c in n.children if c.tag == "conditional_probability"]
     if single and conds:
-        raise _err(n, "give either one <probability/> or <conditional_probability> elements, "
-                      "not both")
+        raise _err(
+            n, "give either one <probability/> or <conditional_probability> elements, not both"
+        )
     if len(single) > 1:
         raise _err(single[1], "only one <probability/> is allowed here")
     if single:
@@ -499,8 +523,9 @@ def parse_prob(n: XNode | None) -> ProbSpec | None:
         cs = [x for x in c.children if x.tag in CONDITIONS]
         ps = [x for x in c.children if x.tag == "probability"]
         if len(cs) != 1 or len(ps) != 1:
-            raise _err(c, "<conditional_probability> takes one condition and one "
-                          "<probability value=.../>")
+            raise _err(
+                c, "<conditional_probability> takes one condition and one <probability value=.../>"
+            )
         out.append((parse_cond(cs[0]), _prob(ps[0]), c.src(_construct(c))))
     return ProbSpec(None, tuple(out), src)
 
@@ -516,12 +541,14 @@ def parse_runtimes(n: XNode | None) -> tuple[Distribution, ...]:
             cs = [x for x in c.children if x.tag in CONDITIONS]
             ds = [x for x in c.children if x.tag == "distribution"]
             if len(cs) != 1 or len(ds) != 1:
-                raise _err(c, "<conditional_distribution> takes one condition and one "
-                              "<distribution>")
+                raise _err(
+                    c, "<conditional_distribution> takes one condition and one <distribution>"
+                )
             cond, d = parse_cond(cs[0]), ds[0]
         if len(d.children) != 1:
-            raise _err(d, "<distribution> takes exactly one of uniform, normal, gamma, exp, "
-                          "other_dist")
+            raise _err(
+                d, "<distribution> takes exactly one of uniform, normal, gamma, exp, other_dist"
+            )
         k = d.children[0]
         params = tuple((p.tag, p.attrs.get("value", "")) for p in k.children)
         if k.tag == "other_dist":
@@ -534,8 +561,12 @@ def _params(n: XNode | None) -> tuple[Param, ...]:
     if n is None:
         return ()
     return tuple(
-        Param(_req(p, "name"), tuple(_req(f, "value") for f in p.children),
-              p.attrs.get("read_frequency"), p.src(_construct(p)))
+        Param(
+            _req(p, "name"),
+            tuple(_req(f, "value") for f in p.children),
+            p.attrs.get("read_frequency"),
+            p.src(_construct(p)),
+        )
         for p in n.children
     )
 
@@ -549,14 +580,22 @@ def _failure_modes(n: XNode | None) -> tuple[FailureMode, ...]:
         desc = _child(fm, "description")
         probs = [c for c in fm.children if c.tag in ("probability", "conditional_probability")]
         if len(conds) + (desc is not None) != 1 or not probs:
-            raise _err(fm, "<failure_mode> takes one condition (or <description/>) then a "
-                           "<probability/> or <conditional_probability> list")
+            raise _err(
+                fm,
+                "<failure_mode> takes one condition (or <description/>) then a "
+                "<probability/> or <conditional_probability> list",
+            )
         fake = XNode("failure_mode", {}, fm.line, fm.file, children=probs)
         prob = parse_prob(fake)
         assert prob is not None
-        out.append(FailureMode(parse_cond(conds[0]) if conds else None,
-                               desc.attrs.get("value") if desc is not None else None, prob,
-                               fm.src(_construct(fm))))
+        out.append(
+            FailureMode(
+                parse_cond(conds[0]) if conds else None,
+                desc.attrs.get("value") if desc is not None else None,
+                prob,
+                fm.src(_construct(fm)),
+            )
+        )
     return tuple(out)
 
 
@@ -564,9 +603,12 @@ def _failure_modes(n: XNode | None) -> tuple[FailureMode, ...]:
 def _check_name(root: XNode, path: Path) -> str:
     name = _req(root, "name")
     if name != path.stem:
-        raise _err(root, f"the PLP is named '{name}' but its file is '{path.name}': the name "
-                         "must equal the file name without .xml",
-                   f"rename the file to '{name}.xml' or set name=\"{path.stem}\"")
+        raise _err(
+            root,
+            f"the PLP is named '{name}' but its file is '{path.name}': the name "
+            "must equal the file name without .xml",
+            f"rename the file to '{name}.xml' or set name=\"{path.stem}\"",
+        )
     return name
 
 
@@ -599,18 +641,28 @@ def _common(root: XNode, path: Path, kind: str) -> dict[str, object]:
         output_parameters=_params(get("output_parameters")),
         non_observable=_params(get("non_observable")),
         variables=tuple((_req(v, "name"), v.attrs.get("type")) for v in variables.children)
-        if variables is not None else (),
-        constants=tuple((_req(c, "name"), c.attrs.get("type"), c.attrs.get("value"))
-                        for c in constants.children) if constants is not None else (),
+        if variables is not None
+        else (),
+        constants=tuple(
+            (_req(c, "name"), c.attrs.get("type"), c.attrs.get("value")) for c in constants.children
+        )
+        if constants is not None
+        else (),
         resources=tuple(_req(r, "name") for r in resources.children)
-        if resources is not None else (),
+        if resources is not None
+        else (),
         preconditions=parse_conds(_child(root, "preconditions")),
         concurrency_conditions=parse_conds(_child(root, "concurrency_conditions")),
-        concurrent_modules=tuple((_req(m, "name"), m.attrs.get("concurrency_type", ""))
-                                 for m in modules.children if m.tag == "module")
-        if modules is not None else (),
-        progress_measures=tuple(c for pm in (progress.children if progress is not None else [])
-                                for c in parse_conds(pm)),
+        concurrent_modules=tuple(
+            (_req(m, "name"), m.attrs.get("concurrency_type", ""))
+            for m in modules.children
+            if m.tag == "module"
+        )
+        if modules is not None
+        else (),
+        progress_measures=tuple(
+            c for pm in (progress.children if progress is not None else []) for c in parse_conds(pm)
+        ),
     )
     se = _child(root, "side_effects")
     out["side_effects"] = tuple(parse_effect(c) for c in se.children) if se is not None else ()
@@ -639,8 +691,11 @@ def _observe(root: XNode, path: Path) -> ObserveDoc:
     gc = _child(root, "observation_goal_condition")
     gp = _child(root, "observation_goal_parameter")
     if gc is not None and gp is not None:
-        raise _err(gp, "an Observe PLP has either <observation_goal_condition> or "
-                       "<observation_goal_parameter>, not both")
+        raise _err(
+            gp,
+            "an Observe PLP has either <observation_goal_condition> or "
+            "<observation_goal_parameter>, not both",
+        )
     goal_cond = None
     if gc is not None:
         conds = parse_conds(gc)
@@ -658,22 +713,30 @@ def _observe(root: XNode, path: Path) -> ObserveDoc:
     cp = _child(root, "correct_param_observation_probability")
     if cp is not None:
         if correct is not None:
-            raise _err(cp, "give correct_condition_observation_probability or "
-                           "correct_param_observation_probability, not both")
+            raise _err(
+                cp,
+                "give correct_condition_observation_probability or "
+                "correct_param_observation_probability, not both",
+            )
         pv = _child(cp, "probability_given_observed_value")
         ci = _child(cp, "confidence_interval")
         if pv is not None:
             correct = parse_prob(pv)
         elif ci is not None:
-            lo, hi, lvl = _child(ci, "lower_bound"), _child(ci, "upper_bound"), _child(
-                cp, "confidence_level")
+            lo, hi, lvl = (
+                _child(ci, "lower_bound"),
+                _child(ci, "upper_bound"),
+                _child(cp, "confidence_level"),
+            )
             if lo is None or hi is None or lvl is None:
-                raise _err(ci, "a confidence interval needs <lower_bound/>, <upper_bound/> and "
-                               "a <confidence_level/>")
+                raise _err(
+                    ci,
+                    "a confidence interval needs <lower_bound/>, <upper_bound/> and "
+                    "a <confidence_level/>",
+                )
             confidence = (_req(lo, "value"), _req(hi, "value"), str(_prob(lvl)))
         else:
-            raise _err(cp, "expected <probability_given_observed_value> or "
-                           "<confidence_interval>")
+            raise _err(cp, "expected <probability_given_observed_value> or <confidence_interval>")
     return ObserveDoc(
         **c,  # type: ignore[arg-type]
         goal_condition=goal_cond,
@@ -701,12 +764,20 @@ def _maintain(root: XNode, path: Path) -> MaintainDoc:
         **c,  # type: ignore[arg-type]
         maintained_condition=cond,
         initially_true=initially,
-        success_termination=tuple(parse_cond(x) for x in (
-            _child(root, "success_termination_condition") or XNode("", {}, 0, "")).children
-            if x.tag != "time_exception"),
-        failure_termination=tuple(parse_cond(x) for x in (
-            _child(root, "failure_termination_conditions") or XNode("", {}, 0, "")).children
-            if x.tag != "time_exception"),
+        success_termination=tuple(
+            parse_cond(x)
+            for x in (
+                _child(root, "success_termination_condition") or XNode("", {}, 0, "")
+            ).children
+            if x.tag != "time_exception"
+        ),
+        failure_termination=tuple(
+            parse_cond(x)
+            for x in (
+                _child(root, "failure_termination_conditions") or XNode("", {}, 0, "")
+            ).children
+            if x.tag != "time_exception"
+        ),
         success_probability=parse_prob(_child(root, "success_probability")),
         failure_modes=_failure_modes(_child(root, "failure_modes")),
         general_failure_probability=parse_prob(_child(root, "general_failure_probability")),
@@ -749,24 +820,29 @@ def _assign(n: XNode) -> ValueAssign:
     sv = _child(n, "state_variable")
     val = _child(n, "value")
     if sv is None or val is None:
-        raise _err(n, "<state_variable_with_value> takes a <state_variable type=...> and a "
-                      "<value>")
+        raise _err(n, "<state_variable_with_value> takes a <state_variable type=...> and a <value>")
     p = None
     pt = n.attrs.get("probability_type")
     if pt is not None:
         if pt != "bernoulli":
-            raise _err(n, f"probability_type={pt!r}: only 'bernoulli' is supported",
-                       did_you_mean(pt, ["bernoulli"]))
+            raise _err(
+                n,
+                f"probability_type={pt!r}: only 'bernoulli' is supported",
+                did_you_mean(pt, ["bernoulli"]),
+            )
         if "probability_parameters" not in n.attrs:
-            raise _err(n, "probability_type=\"bernoulli\" needs probability_parameters=\"p\"")
+            raise _err(n, 'probability_type="bernoulli" needs probability_parameters="p"')
         p = _prob(n, "probability_parameters")
     elif "probability_parameters" in n.attrs:
-        raise _err(n, "probability_parameters needs probability_type=\"bernoulli\"")
+        raise _err(n, 'probability_parameters needs probability_type="bernoulli"')
     args = []
     for c in sv.children:
         if c.tag != "param":
-            raise _err(c, f"unknown element <{c.tag}> inside a state variable reference "
-                          "(expected: param)", did_you_mean(c.tag, ["param"]))
+            raise _err(
+                c,
+                f"unknown element <{c.tag}> inside a state variable reference (expected: param)",
+                did_you_mean(c.tag, ["param"]),
+            )
         args.append(_req(c, "name"))
     return ValueAssign(_req(sv, "type"), tuple(args), _text(val), p, n.src(_construct(sv)))
 
@@ -774,23 +850,34 @@ def _assign(n: XNode) -> ValueAssign:
 def _decl(n: XNode, intermediate: bool = False) -> StateVarDecl:
     for c in n.children:
         if c.tag != "parameter_type":
-            raise _err(c, f"unknown element <{c.tag}> in a state variable declaration "
-                          "(expected: parameter_type)", did_you_mean(c.tag, ["parameter_type"]))
+            raise _err(
+                c,
+                f"unknown element <{c.tag}> in a state variable declaration "
+                "(expected: parameter_type)",
+                did_you_mean(c.tag, ["parameter_type"]),
+            )
     const = False
     if not intermediate and "is_constant" in n.attrs:
         const = _bool(n, "is_constant")
     return StateVarDecl(
-        _req(n, "name"), const, n.attrs.get("type", "boolean"), n.attrs.get("default"),
-        tuple(_text(c) for c in n.children), n.src(_construct(n)),
+        _req(n, "name"),
+        const,
+        n.attrs.get("type", "boolean"),
+        n.attrs.get("default"),
+        tuple(_text(c) for c in n.children),
+        n.src(_construct(n)),
     )
 
 
 def _env(root: XNode, path: Path) -> EnvDoc:
     name = _req(root, "name")
     if name != path.stem:
-        raise _err(root, f"the environment file is named '{name}' but its file is "
-                         f"'{path.name}': the name must equal the file name without .xml",
-                   f"rename the file to '{name}.xml' or set name=\"{path.stem}\"")
+        raise _err(
+            root,
+            f"the environment file is named '{name}' but its file is "
+            f"'{path.name}': the name must equal the file name without .xml",
+            f"rename the file to '{name}.xml' or set name=\"{path.stem}\"",
+        )
     for a in ("horizon", "discount"):
         _req(root, a)
     horizon = _int(root, "horizon")
@@ -800,14 +887,19 @@ def _env(root: XNode, path: Path) -> EnvDoc:
     if not 0.0 < discount <= 1.0:
         raise _err(root, f"discount={discount}: expected a number in (0, 1]")
     mca = _int(root, "max_concurrent_actions") if "max_concurrent_actions" in root.attrs else None
-    penalty = (_number(root, "invalid_action_penalty")
-               if "invalid_action_penalty" in root.attrs else None)
+    penalty = (
+        _number(root, "invalid_action_penalty") if "invalid_action_penalty" in root.attrs else None
+    )
     types = []
     od = _child(root, "objects_declaration")
     for t in od.children if od is not None else []:
-        types.append(TypedObjects(
-            _req(t, "type"), tuple((_req(o, "name"), o.src(_construct(o))) for o in t.children),
-            t.src(f'<typed_objects type="{t.attrs.get("type", "")}">')))
+        types.append(
+            TypedObjects(
+                _req(t, "type"),
+                tuple((_req(o, "name"), o.src(_construct(o))) for o in t.children),
+                t.src(f'<typed_objects type="{t.attrs.get("type", "")}">'),
+            )
+        )
     svt = _child(root, "state_variable_types")
     ivs = _child(root, "intermediate_variables")
     acv = _child(root, "assign_constants_values")
@@ -831,16 +923,22 @@ def _env(root: XNode, path: Path) -> EnvDoc:
         if total > 1.0 + 1e-9:
             raise _err(c, f"the option weights of this choice sum to {total:g}, more than 1")
         if all(o.weight is not None for o in opts) and abs(total - 1.0) > 1e-9:
-            raise _err(c, f"the option weights of this choice sum to {total:g}, not 1",
-                       "give every option a weight that sums to 1, or leave one option "
-                       "without a weight to take the rest")
+            raise _err(
+                c,
+                f"the option weights of this choice sum to {total:g}, not 1",
+                "give every option a weight that sums to 1, or leave one option "
+                "without a weight to take the rest",
+            )
         initial.append(ChoiceDoc(tuple(opts), c.src("<choice>")))
     goal = None
     gs = _child(root, "goal_state")
     if gs is not None:
         if len(gs.children) != 1:
-            raise _err(gs, f"<goal_state> takes exactly one condition (use <AND> for several), "
-                           f"found {len(gs.children)}")
+            raise _err(
+                gs,
+                f"<goal_state> takes exactly one condition (use <AND> for several), "
+                f"found {len(gs.children)}",
+            )
         reward = _number(gs, "goal_reward") if "goal_reward" in gs.attrs else 0.0
         goal = GoalDoc(reward, parse_cond(gs.children[0]), gs.src("<goal_state>"))
     temporal = _child(root, "temporal")
@@ -861,7 +959,8 @@ def _env(root: XNode, path: Path) -> EnvDoc:
         types=tuple(types),
         state_variables=tuple(_decl(s) for s in svt.children) if svt is not None else (),
         intermediate_variables=tuple(_decl(s, True) for s in ivs.children)
-        if ivs is not None else (),
+        if ivs is not None
+        else (),
         constants=tuple(_assign(a) for a in acv.children) if acv is not None else (),
         initial=tuple(initial),
         goal=goal,
@@ -901,6 +1000,7 @@ def read_plp_file(path: str | Path) -> PLPDoc:
     if not isinstance(d, PLPDoc):
         raise ModelError(
             f"not a PLP file: its root is a {'glue file' if isinstance(d, GlueDoc) else 'environment file'}",
-            d.src, f"PLP roots are {', '.join('<plps:' + r + '>' for r in PLP_ROOTS)}",
+            d.src,
+            f"PLP roots are {', '.join('<plps:' + r + '>' for r in PLP_ROOTS)}",
         )
     return d

@@ -12,8 +12,14 @@ from rospomdp.io.plp.xmlsafe import XNode
 
 CONDITIONS = frozenset(
     {
-        "predicate_condition", "formula_condition", "not_condition", "AND", "OR",
-        "forall_condition", "exists_condition", "bernoulli_sample_condition",
+        "predicate_condition",
+        "formula_condition",
+        "not_condition",
+        "AND",
+        "OR",
+        "forall_condition",
+        "exists_condition",
+        "bernoulli_sample_condition",
     }
 )
 EFFECTS = frozenset(
@@ -23,13 +29,27 @@ PROBS = frozenset({"probability", "conditional_probability"})
 RUNTIMES = frozenset({"distribution", "conditional_distribution"})
 UPON = frozenset({"effecting_upon"})
 ROOT_ATTRS = frozenset(
-    {"name", "version", "glue_file_location", "action_cost", "is_action_success_observable",
-     "xsi:schemaLocation", "xsi:noNamespaceSchemaLocation"}
+    {
+        "name",
+        "version",
+        "glue_file_location",
+        "action_cost",
+        "is_action_success_observable",
+        "xsi:schemaLocation",
+        "xsi:noNamespaceSchemaLocation",
+    }
 )
 COMMON = frozenset(
     {
-        "parameters", "variables", "constants", "required_resources", "preconditions",
-        "concurrency_conditions", "concurrent_modules", "side_effects", "progress_measures",
+        "parameters",
+        "variables",
+        "constants",
+        "required_resources",
+        "preconditions",
+        "concurrency_conditions",
+        "concurrent_modules",
+        "side_effects",
+        "progress_measures",
     }
 )
 PLP_ROOTS = ("achieve_plp", "observe_plp", "maintain_plp", "detect_plp")
@@ -38,23 +58,54 @@ E = frozenset
 #: element -> (allowed attributes, allowed child elements)
 SCHEMA: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     # ---- roots
-    "achieve_plp": (ROOT_ATTRS, COMMON | {
-        "achievement_goal", "success_termination_condition", "success_probability",
-        "runtime_given_success", "failure_modes", "general_failure_probability",
-        "failure_termination_condition", "runtime_given_failure"}),
-    "observe_plp": (ROOT_ATTRS, COMMON | {
-        "observation_goal_condition", "observation_goal_parameter",
-        "failure_to_observe_probability", "failure_termination_condition",
-        "correct_condition_observation_probability", "correct_param_observation_probability",
-        "runtime_given_success", "runtime_given_failure"}),
-    "maintain_plp": (ROOT_ATTRS, COMMON | {
-        "maintained_condition", "success_termination_condition",
-        "failure_termination_conditions", "success_probability", "runtime_given_success",
-        "failure_modes", "general_failure_probability", "runtime_given_failure"}),
+    "achieve_plp": (
+        ROOT_ATTRS,
+        COMMON
+        | {
+            "achievement_goal",
+            "success_termination_condition",
+            "success_probability",
+            "runtime_given_success",
+            "failure_modes",
+            "general_failure_probability",
+            "failure_termination_condition",
+            "runtime_given_failure",
+        },
+    ),
+    "observe_plp": (
+        ROOT_ATTRS,
+        COMMON
+        | {
+            "observation_goal_condition",
+            "observation_goal_parameter",
+            "failure_to_observe_probability",
+            "failure_termination_condition",
+            "correct_condition_observation_probability",
+            "correct_param_observation_probability",
+            "runtime_given_success",
+            "runtime_given_failure",
+        },
+    ),
+    "maintain_plp": (
+        ROOT_ATTRS,
+        COMMON
+        | {
+            "maintained_condition",
+            "success_termination_condition",
+            "failure_termination_conditions",
+            "success_probability",
+            "runtime_given_success",
+            "failure_modes",
+            "general_failure_probability",
+            "runtime_given_failure",
+        },
+    ),
     "detect_plp": (ROOT_ATTRS, COMMON | {"detection_goal", "success_prob_given_condition"}),
     # ---- common part
-    "parameters": (E(), E({"execution_parameters", "input_parameters", "output_parameters",
-                           "non_observable"})),
+    "parameters": (
+        E(),
+        E({"execution_parameters", "input_parameters", "output_parameters", "non_observable"}),
+    ),
     "execution_parameters": (E(), E({"param"})),
     "input_parameters": (E(), E({"param"})),
     "output_parameters": (E(), E({"param"})),
@@ -107,7 +158,9 @@ SCHEMA: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "probability_given_observed_value": (E(), PROBS),
     "success_prob_given_condition": (E(), PROBS),
     "correct_param_observation_probability": (
-        E(), E({"probability_given_observed_value", "confidence_interval", "confidence_level"})),
+        E(),
+        E({"probability_given_observed_value", "confidence_interval", "confidence_level"}),
+    ),
     "confidence_interval": (E(), E({"lower_bound", "upper_bound"})),
     "confidence_level": (E({"value"}), E()),
     "failure_modes": (E(), E({"failure_mode"})),
@@ -153,36 +206,67 @@ SCHEMA: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     "field_in_message": (E({"field_name", "field_type"}), E()),
     # ---- the Environment file
     "environment_file": (
-        E({"name", "max_concurrent_actions", "horizon", "discount", "version",
-           "invalid_action_penalty"}),
-        E({"objects_declaration", "state_variable_types", "intermediate_variables",
-           "assign_constants_values", "initial_state", "goal_state", "temporal"})),
+        E(
+            {
+                "name",
+                "max_concurrent_actions",
+                "horizon",
+                "discount",
+                "version",
+                "invalid_action_penalty",
+            }
+        ),
+        E(
+            {
+                "objects_declaration",
+                "state_variable_types",
+                "intermediate_variables",
+                "assign_constants_values",
+                "initial_state",
+                "goal_state",
+                "temporal",
+            }
+        ),
+    ),
     "objects_declaration": (E(), E({"typed_objects"})),
     "typed_objects": (E({"type"}), E({"object"})),
     "object": (E({"name"}), E()),
     "state_variable_types": (E(), E({"state_variable"})),
     # state_variable: a declaration (name, is_constant, ...) or a reference (type)
-    "state_variable": (E({"name", "is_constant", "type", "default"}),
-                       E({"parameter_type", "param"})),
+    "state_variable": (
+        E({"name", "is_constant", "type", "default"}),
+        E({"parameter_type", "param"}),
+    ),
     "parameter_type": (E(), E()),
     "intermediate_variables": (E(), E({"intermediate_variable"})),
-    "intermediate_variable": (E({"name", "type", "default", "intermediate_level"}),
-                              E({"parameter_type"})),
+    "intermediate_variable": (
+        E({"name", "type", "default", "intermediate_level"}),
+        E({"parameter_type"}),
+    ),
     "assign_constants_values": (E(), E({"state_variable_with_value"})),
-    "state_variable_with_value": (E({"probability_type", "probability_parameters"}),
-                                  E({"state_variable", "value"})),
+    "state_variable_with_value": (
+        E({"probability_type", "probability_parameters"}),
+        E({"state_variable", "value"}),
+    ),
     "value": (E(), E()),
     "initial_state": (E(), E({"state_variable_with_value", "choice"})),
     "choice": (E({"type"}), E({"option"})),
     "option": (E({"weight"}), E({"state_variable_with_value"})),
     "goal_state": (E({"goal_reward"}), CONDITIONS),
-    "temporal": (E({"termination_time"}), E({"time_reward_function",
-                                              "temporal_environment_changes"})),
+    "temporal": (
+        E({"termination_time"}),
+        E({"time_reward_function", "temporal_environment_changes"}),
+    ),
     "time_reward_function": (E(), E({"reward_by_goal_reached_time"})),
     "reward_by_goal_reached_time": (
-        E({"time_range_start", "time_range_end", "one_time_reward", "reward_per_time_unit"}), E()),
+        E({"time_range_start", "time_range_end", "one_time_reward", "reward_per_time_unit"}),
+        E(),
+    ),
     "temporal_environment_changes": (E(), E({"temporal_environment_change"})),
-    "temporal_environment_change": (E({"change_time", "reaccuring_every"}), E({"conditional_effect"})),
+    "temporal_environment_change": (
+        E({"change_time", "reaccuring_every"}),
+        E({"conditional_effect"}),
+    ),
 }
 
 #: Elements whose text content is their value.
@@ -193,7 +277,9 @@ def validate(node: XNode) -> None:
     """Raise ModelError at the first unknown child element or attribute below ``node``."""
     allowed = SCHEMA.get(node.tag)
     if allowed is None:  # only possible for the root: children are checked by their parent
-        raise ModelError(f"unknown element <{node.tag}>", node.src(), did_you_mean(node.tag, SCHEMA))
+        raise ModelError(
+            f"unknown element <{node.tag}>", node.src(), did_you_mean(node.tag, SCHEMA)
+        )
     attrs, children = allowed
     for a in node.attrs:
         if a not in attrs:

@@ -117,7 +117,8 @@ def parse_xml_bytes(data: bytes, file: str) -> XNode:
     except (ET.ParseError, expat.ExpatError) as e:
         line, col = getattr(e, "position", (None, None))
         raise ModelError(
-            f"malformed XML: {_expat_message(e)}" + (f" (column {col + 1})" if col is not None else ""),
+            f"malformed XML: {_expat_message(e)}"
+            + (f" (column {col + 1})" if col is not None else ""),
             SourceRef(file, line),
         ) from None
     if root is None:
