@@ -1,1 +1,39 @@
-"""rospomdp.solvers."""
+"""Online planners behind one ``Planner`` interface, built by name with ``make_planner``.
+
+``make_planner("pomcp", compiled, SolverConfig(...))`` gives POMCP (Silver & Veness 2010) over
+the cached numba kernel in ``pomcp_kernel``; other solvers register with ``register_planner``.
+"""
+
+from rospomdp.solvers.base import (
+    CANDIDATES,
+    ROLLOUTS,
+    Budget,
+    CompiledLike,
+    PlanInfo,
+    Planner,
+    PlanningError,
+    SolverConfig,
+    SolverConfigError,
+    SolverError,
+    available_planners,
+    make_planner,
+    register_planner,
+)
+from rospomdp.solvers.pomcp import POMCP
+
+__all__ = [
+    "CANDIDATES",
+    "POMCP",
+    "ROLLOUTS",
+    "Budget",
+    "CompiledLike",
+    "PlanInfo",
+    "Planner",
+    "PlanningError",
+    "SolverConfig",
+    "SolverConfigError",
+    "SolverError",
+    "available_planners",
+    "make_planner",
+    "register_planner",
+]

@@ -1,0 +1,240 @@
+"""A particle belief over compiled-model states and its rejection-sampling updater.
+
+The belief is an int64 array ``[n, state_size]`` (equal weights; duplicates carry the
+probability mass). After the world executes ``a`` and shows ``o`` the posterior is
+``b'(s') ∝ Σ_s b(s) T(s' | s, a) O(o | s', a)``; the updater samples it exactly (for the
+particle set) by rejection: draw ``s`` from the particles, step it with ``a``, keep ``s'`` iff
+its observation equals ``o``. When too few survive the try budget, the belief is reinvigorated
+from the prior by replaying the whole action/observation history on fresh initial samples
+(rejection on the full history: exact samples of the true posterior).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit, types
+
+from rospomdp.compile.api import INIT_FT, INVALID_OBS, RNG, STEP_FT
+from rospomdp.compile.rng import randint
+from rospomdp.errors import RospomdpError
+
+log = logging.getLogger(__name__)
+
+I64_1D = types.Array(types.int64, 1, "C")
+I64_2D = types.Array(types.int64, 2, "C")
+_PAIR = types.UniTuple(types.int64, 2)
+
+
+class BeliefDepletedError(RospomdpError):
+    """No particle (and no replay of the history from the prior) explains an observation.
+
+    The execution loop re-seeds the belief from the model (``ParticleBelief.from_initial``)
+    and logs the event; ``action``/``obs`` say which step could not be explained."""
+
+    def __init__(self, action: int, obs: int, tries: int, action_name: str | None = None):
+        self.action = action
+        self.obs = obs
+        self.tries = tries
+        what = action_name or f"action {action}"
+        obs_text = "invalid" if obs == INVALID_OBS else f"observation {obs}"
+        super().__init__(
+            f"belief depleted: no particle explains {obs_text} after {what} "
+            f"({tries} rejection tries and the history replay found none)"
+        )
+
+
+@njit(_PAIR(STEP_FT, I64_2D, types.int64, types.int64, I64_2D, types.int64, types.int64, RNG),
+      cache=True)
+def reject_update(step, particles, action, obs, out, n_target, max_tries, rng):  # pragma: no cover
+    """Fill ``out[:k]`` with successors whose observation is ``obs``; returns (k, tries)."""
+    n, size = particles.shape
+    s = np.empty(size, np.int64)
+    s2 = np.empty(size, np.int64)
+    k = 0
+    tries = 0
+    while k < n_target and tries < max_tries:
+        tries += 1
+        p = randint(rng, n)
+        for j in range(size):
+            s[j] = particles[p, j]
+        o, _r, _d = step(s, action, s2, rng)
+        if o == obs:
+            for j in range(size):
+                out[k, j] = s2[j]
+            k += 1
+    return k, tries
+
+
+@njit(_PAIR(STEP_FT, INIT_FT, I64_1D, I64_1D, I64_2D, types.int64, types.int64, types.int64, RNG),
+      cache=True)
+def replay_fill(step, init, actions, observations, out, start, n_target, max_tries,
+                rng):  # pragma: no cover
+    """Fill ``out[start:k]`` with fresh initial samples run through the whole history and kept
+    iff every observation matches; returns (k, tries)."""
+    size = out.shape[1]
+    s = np.empty(size, np.int64)
+    s2 = np.empty(size, np.int64)
+    k = start
+    tries = 0
+    while k < n_target and tries < max_tries:
+        tries += 1
+        init(s, rng)
+        ok = True
+        for t in range(actions.shape[0]):
+            o, _r, _d = step(s, actions[t], s2, rng)
+            s, s2 = s2, s
+            if o != observations[t]:
+                ok = False
+                break
+        if ok:
+            for j in range(size):
+                out[k, j] = s[j]
+            k += 1
+    return k, tries
+
+
+@njit(types.void(INIT_FT, I64_2D, RNG), cache=True)
+def sample_initial(init, out, rng):  # pragma: no cover - compiled
+    for i in range(out.shape[0]):
+        init(out[i], rng)
+
+
+@dataclass(frozen=True)
+class UpdateStats:
+    """What one update did: survivors of rejection, replayed particles, tries of each."""
+
+    survivors: int
+    replayed: int
+    tries: int
+    replay_tries: int
+
+    @property
+    def reinvigorated(self) -> bool:
+        return self.replayed > 0
+
+
+class ParticleBelief:
+    """A set of equally weighted particles (``particles``: int64 [n, state_size]).
+
+    ``n_target`` is the size every update refills to; ``history`` the (action, obs) pairs
+    since the last re-seed, used to reinvigorate from the prior.
+    """
+
+    def __init__(
+        self,
+        compiled: Any,
+        particles: np.ndarray,
+        n_target: int | None = None,
+        history: Sequence[tuple[int, int]] = (),
+    ):
+        parts = np.ascontiguousarray(particles, dtype=np.int64)
+        if parts.ndim != 2 or parts.shape[1] != compiled.state_size or parts.shape[0] == 0:
+            raise ValueError(
+                f"particles must be a non-empty int64 array (n, {compiled.state_size}); "
+                f"got shape {parts.shape}"
+            )
+        self.compiled = compiled
+        self.particles = parts
+        self.n_target = int(n_target or parts.shape[0])
+        self.history: list[tuple[int, int]] = [(int(a), int(o)) for a, o in history]
+
+    @classmethod
+    def from_initial(cls, compiled: Any, n: int, rng: np.ndarray) -> ParticleBelief:
+        """``n`` samples of the model's initial belief drawn with stream ``rng``."""
+        if n < 1:
+            raise ValueError(f"a belief needs at least one particle; got n={n}")
+        out = np.empty((int(n), int(compiled.state_size)), np.int64)
+        sample_initial(compiled.init, out, rng)
+        return cls(compiled, out)
+
+    def __len__(self) -> int:
+        return int(self.particles.shape[0])
+
+    def copy(self) -> ParticleBelief:
+        return ParticleBelief(self.compiled, self.particles.copy(), self.n_target, self.history)
+
+    # ---- update ------------------------------------------------------------------------
+    def update(
+        self,
+        action: int,
+        obs: int,
+        rng: np.ndarray,
+        max_tries: int | None = None,
+        min_survivors: int | None = None,
+        replay_tries: int | None = None,
+    ) -> UpdateStats:
+        """Condition on the executed ``action`` and the real ``obs`` (-1 = invalid action).
+
+        Rejection first (``max_tries``, default ``max(10000, 200 n)``); if fewer than
+        ``min_survivors`` (default ``n_target``) were kept, the rest is drawn by history
+        replay (``replay_tries``, default the same). Raises ``BeliefDepletedError`` (belief
+        unchanged) when nothing explains ``obs``; otherwise replaces the particles."""
+        n = self.n_target
+        max_tries = int(max_tries if max_tries is not None else max(10_000, 200 * n))
+        min_survivors = n if min_survivors is None else int(min_survivors)
+        replay_tries = int(replay_tries if replay_tries is not None else max_tries)
+        step = self.compiled.step
+        out = np.empty((n, self.particles.shape[1]), np.int64)
+        k, tries = reject_update(step, self.particles, int(action), int(obs), out, n, max_tries,
+                                 rng)
+        k, tries = int(k), int(tries)
+        history = [*self.history, (int(action), int(obs))]
+        k2, rtries = k, 0
+        if k < min_survivors and replay_tries > 0:
+            acts = np.array([a for a, _ in history], np.int64)
+            obss = np.array([o for _, o in history], np.int64)
+            k2, rtries = replay_fill(step, self.compiled.init, acts, obss, out, k, n,
+                                     replay_tries, rng)
+            k2, rtries = int(k2), int(rtries)
+            log.debug("belief: %d/%d survived rejection; history replay added %d", k, n, k2 - k)
+        if k2 == 0:
+            names = getattr(self.compiled, "action_names", None)
+            name = names[action] if names is not None and 0 <= action < len(names) else None
+            raise BeliefDepletedError(int(action), int(obs), tries + rtries, name)
+        self.particles = out[:k2].copy() if k2 < n else out
+        self.history = history
+        return UpdateStats(k, k2 - k, tries, rtries)
+
+    # ---- summaries ---------------------------------------------------------------------
+    def state_names(self) -> list[str]:
+        names = getattr(self.compiled, "state_names", None)
+        if names is None:
+            return [f"s[{i}]" for i in range(self.particles.shape[1])]
+        return list(names)
+
+    def marginals(self) -> np.ndarray:
+        """P(slot != 0) for every state slot: for a bool fluent, the probability it holds."""
+        return (self.particles != 0).mean(axis=0)
+
+    def marginal_table(self, names: Sequence[str] | None = None) -> dict[str, float]:
+        """{ground fluent name: P(true)} in state order."""
+        names = list(names) if names is not None else self.state_names()
+        return {nm: float(p) for nm, p in zip(names, self.marginals(), strict=True)}
+
+    def distribution(self, slot: int) -> dict[int, float]:
+        """{value: probability} of one state slot (int / enum fluents)."""
+        vals, counts = np.unique(self.particles[:, slot], return_counts=True)
+        return {int(v): c / len(self) for v, c in zip(vals, counts, strict=True)}
+
+    def worlds(self, top: int | None = 5) -> list[tuple[np.ndarray, float]]:
+        """The distinct states, most frequent first, with their probabilities."""
+        rows, counts = np.unique(self.particles, axis=0, return_counts=True)
+        order = np.lexsort((np.arange(len(counts)), -counts))
+        if top is not None:
+            order = order[:top]
+        return [(rows[i], counts[i] / len(self)) for i in order]
+
+    def goal_probability(self, goal: Callable[[np.ndarray], bool] | None = None) -> float | None:
+        """P(goal holds) under the belief, from ``goal(state_row)`` or the compiled model's
+        ``goal`` hook; None when neither exists."""
+        goal = goal or getattr(self.compiled, "goal", None)
+        if goal is None:
+            return None
+        rows, counts = np.unique(self.particles, axis=0, return_counts=True)
+        hit = sum(int(c) for r, c in zip(rows, counts, strict=True) if goal(np.ascontiguousarray(r)))
+        return hit / len(self)

@@ -1,0 +1,237 @@
+"""What every online planner shares: its config, budget, result info, protocol and registry.
+
+Solvers see only a compiled model (``CompiledLike``: the numba ``step``/``legal``/``init`` of
+``rospomdp.compile.api`` plus sizes) and a ``ParticleBelief``; they never import readers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from rospomdp.errors import RospomdpError, did_you_mean
+
+#: rollout policy names -> the int code the search kernel switches on (add new policies here
+#: and in ``pomcp_kernel._rollout``).
+ROLLOUTS: dict[str, int] = {"random": 0, "random-legal": 1}
+
+#: how a tree node chooses its candidate actions -> kernel code. "union": actions legal in
+#: *some* state that reached the node (default: the planner sees the penalty of actions whose
+#: legality depends on hidden state); "state": only actions legal in the simulated state (the
+#: original ROS-POMDP behaviour; blind to hidden-state illegality); "all": every action.
+CANDIDATES: dict[str, int] = {"union": 0, "state": 1, "all": 2}
+
+
+class SolverError(RospomdpError):
+    """A planner could not be built or could not choose an action."""
+
+
+class SolverConfigError(SolverError, ValueError):
+    """A planner configuration field has a bad value."""
+
+
+class PlanningError(SolverError):
+    """The planner found no action to take (and its fallback is ``"raise"``)."""
+
+
+@runtime_checkable
+class CompiledLike(Protocol):
+    """The part of ``rospomdp.compile.CompiledModel`` a solver or belief needs."""
+
+    step: Any
+    legal: Any
+    init: Any
+    n_actions: int
+    state_size: int
+    discount: float
+    horizon: int
+    action_names: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Planner settings; every field maps one for one onto a CLI flag.
+
+    * ``ucb_c``: UCB1 exploration constant on the return scale. ``None`` (default) is
+      scale-aware: ``ucb_c_scale * (Rmax - Rmin)``, with Rmin/Rmax the smallest and largest
+      one-step rewards seen so far in simulation (so ARMadillo's -3400..+1300 gives c ~ 4700, a
+      unit-reward model c ~ 1), which makes one default fit models of any reward scale.
+    * ``max_depth``: search depth (tree + rollout) in steps; ``None`` = the model's horizon.
+    * ``rollout``: default policy at new leaves, one of ``ROLLOUTS``.
+    * ``candidates``: which actions a tree node considers, one of ``CANDIDATES``.
+    * ``max_nodes`` / ``max_edges``: tree capacity (nodes; (node, action) pairs, default
+      ``4 * max_nodes``). A full tree keeps searching with rollouts from its frontier.
+    * ``particles``: belief size the execution loop keeps (used by ``ParticleBelief``).
+    * ``time_per_move`` / ``sims_per_move``: the default budget; when both are set the first
+      reached stops the search. ``sims_per_move`` alone makes plans fully deterministic.
+    * ``reuse_tree``: keep the subtree under the executed (action, observation) child.
+    * ``fallback``: ``"raise"`` (``PlanningError``) or the name of a safe action to return
+      when no root action was simulated.
+    * ``legal_tries``: rejection tries for a uniform legal rollout action before the exact
+      enumeration (cached per state) takes over; the result is exactly uniform either way.
+    * ``legal_cache``: distinct states whose legal-action sets are cached (power of two).
+    * ``seed``: the planner's random stream (``rospomdp.compile.rng.seed_stream``).
+    """
+
+    ucb_c: float | None = None
+    ucb_c_scale: float = 1.0
+    max_depth: int | None = None
+    rollout: str = "random-legal"
+    candidates: str = "union"
+    max_nodes: int = 1 << 19
+    max_edges: int | None = None
+    particles: int = 80
+    time_per_move: float | None = 1.0
+    sims_per_move: int | None = None
+    reuse_tree: bool = True
+    fallback: str = "raise"
+    legal_tries: int = 4
+    legal_cache: int = 1 << 16
+    seed: int = 0
+    extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
+
+    def __post_init__(self) -> None:
+        def bad(name: str, expected: str, hint: str | None = None) -> SolverConfigError:
+            value = getattr(self, name)
+            msg = f"solver config: {name}={value!r}; expected {expected}"
+            return SolverConfigError(msg + (f" ({hint})" if hint else ""))
+
+        if self.ucb_c is not None and not (math.isfinite(self.ucb_c) and self.ucb_c >= 0):
+            raise bad("ucb_c", "a finite number >= 0 or None (scale-aware)")
+        if not (math.isfinite(self.ucb_c_scale) and self.ucb_c_scale >= 0):
+            raise bad("ucb_c_scale", "a finite number >= 0")
+        if self.max_depth is not None and self.max_depth < 1:
+            raise bad("max_depth", "an int >= 1 or None (the model's horizon)")
+        if self.rollout not in ROLLOUTS:
+            raise bad("rollout", f"one of {sorted(ROLLOUTS)}", did_you_mean(self.rollout, ROLLOUTS))
+        if self.candidates not in CANDIDATES:
+            hint = did_you_mean(self.candidates, CANDIDATES)
+            raise bad("candidates", f"one of {sorted(CANDIDATES)}", hint)
+        if self.max_nodes < 16:
+            raise bad("max_nodes", "an int >= 16")
+        if self.max_edges is not None and self.max_edges < 16:
+            raise bad("max_edges", "an int >= 16 or None")
+        if self.particles < 1:
+            raise bad("particles", "an int >= 1")
+        if self.time_per_move is not None and not self.time_per_move > 0:
+            raise bad("time_per_move", "seconds > 0 or None")
+        if self.sims_per_move is not None and self.sims_per_move < 1:
+            raise bad("sims_per_move", "an int >= 1 or None")
+        if self.legal_tries < 0:
+            raise bad("legal_tries", "an int >= 0")
+        if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):
+            raise bad("legal_cache", "a power of two >= 16")
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How long one ``plan`` call may search: simulations, seconds, or both (first reached)."""
+
+    sims: int | None = None
+    seconds: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.sims is None and self.seconds is None:
+            raise SolverConfigError("budget: give sims, seconds or both")
+        if self.sims is not None and self.sims < 1:
+            raise SolverConfigError(f"budget: sims={self.sims!r}; expected an int >= 1")
+        if self.seconds is not None and not self.seconds > 0:
+            raise SolverConfigError(f"budget: seconds={self.seconds!r}; expected seconds > 0")
+
+    @classmethod
+    def of(cls, budget: Budget | int | float | None, config: SolverConfig) -> Budget:
+        """An int is simulations, a float seconds, None the config's per-move budget."""
+        if isinstance(budget, Budget):
+            return budget
+        if budget is None:
+            if config.sims_per_move is None and config.time_per_move is None:
+                raise SolverConfigError("solver config: set time_per_move or sims_per_move")
+            return cls(config.sims_per_move, config.time_per_move)
+        if isinstance(budget, bool):
+            raise SolverConfigError(f"budget: {budget!r} is neither simulations nor seconds")
+        if isinstance(budget, (int, np.integer)):
+            return cls(sims=int(budget))
+        return cls(seconds=float(budget))
+
+
+@dataclass(frozen=True)
+class PlanInfo:
+    """What one ``plan`` call did. ``q``/``n`` are per ground action (NaN / 0 where the root
+    never considered the action)."""
+
+    action: int
+    action_name: str
+    simulations: int
+    max_depth: int
+    wall_time: float
+    q: np.ndarray
+    n: np.ndarray
+    tree_nodes: int
+    tree_edges: int
+    reused: bool
+    fallback: bool = False
+    ucb_c: float = 0.0
+
+    def to_dict(self, top: int | None = 10) -> dict[str, Any]:
+        """JSON-friendly form; ``top`` keeps the most visited root actions only."""
+        order = [int(i) for i in np.argsort(-self.n, kind="stable") if self.n[i] > 0]
+        if top is not None:
+            order = order[:top]
+        return {
+            "action": self.action,
+            "action_name": self.action_name,
+            "simulations": self.simulations,
+            "max_depth": self.max_depth,
+            "wall_time": round(self.wall_time, 6),
+            "tree_nodes": self.tree_nodes,
+            "tree_edges": self.tree_edges,
+            "reused": self.reused,
+            "fallback": self.fallback,
+            "ucb_c": self.ucb_c,
+            "root": [{"a": i, "n": int(self.n[i]), "q": float(self.q[i])} for i in order],
+        }
+
+
+class Planner(Protocol):
+    """An online planner: choose an action for a belief, then follow the executed step."""
+
+    config: SolverConfig
+
+    def plan(self, belief: Any, budget: Budget | int | float | None = None) -> tuple[int, PlanInfo]:
+        """Search from ``belief`` within ``budget``; return the chosen action and what it did."""
+        ...
+
+    def update(self, action: int, obs: int) -> bool:
+        """The world executed ``action`` and showed ``obs``: keep what still applies (tree
+        reuse). Returns whether anything was kept."""
+        ...
+
+    def reset(self) -> None:
+        """Forget everything searched so far (new episode)."""
+        ...
+
+
+PlannerFactory = Callable[[CompiledLike, SolverConfig], Planner]
+_REGISTRY: dict[str, PlannerFactory] = {}
+
+
+def register_planner(name: str, factory: PlannerFactory) -> None:
+    """Make a planner available to ``make_planner`` (and the CLI) under ``name``."""
+    _REGISTRY[name] = factory
+
+
+def available_planners() -> tuple[str, ...]:
+    return tuple(sorted(_REGISTRY))
+
+
+def make_planner(name: str, compiled: CompiledLike, config: SolverConfig | None = None) -> Planner:
+    """Build the planner registered as ``name`` for ``compiled``."""
+    if name not in _REGISTRY:
+        hint = did_you_mean(name, _REGISTRY)
+        msg = f"unknown planner {name!r}; expected one of {list(available_planners())}"
+        raise SolverConfigError(msg + (f" ({hint})" if hint else ""))
+    return _REGISTRY[name](compiled, config or SolverConfig())

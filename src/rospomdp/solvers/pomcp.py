@@ -1,0 +1,241 @@
+"""POMCP (Silver & Veness 2010) over the flat-array kernel in ``pomcp_kernel``.
+
+The Python side only allocates the tree, slices the time budget into batches of simulations
+(numba cannot read the clock; each batch is sized to ~10 ms so the per-call overhead stays
+below 1%) and turns the root's statistics into a decision.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+import numpy as np
+
+from rospomdp.compile.rng import seed_stream
+from rospomdp.errors import did_you_mean
+from rospomdp.solvers import pomcp_kernel as K
+from rospomdp.solvers.base import (
+    CANDIDATES,
+    ROLLOUTS,
+    Budget,
+    CompiledLike,
+    PlanInfo,
+    PlanningError,
+    SolverConfig,
+    SolverConfigError,
+    register_planner,
+)
+
+log = logging.getLogger(__name__)
+
+_BATCH_SECONDS = 0.01
+_FIRST_BATCH = 64
+
+
+def _pow2_at_least(n: int) -> int:
+    return 1 << max(4, int(n - 1).bit_length())
+
+
+class Tree:
+    """The search tree's flat arrays and the per-state legal-action cache (see the kernel)."""
+
+    def __init__(self, n_actions: int, max_nodes: int, max_edges: int, legal_cache: int):
+        self.words = (n_actions + 63) // 64
+        self.nd = np.empty((max_nodes, 3), np.int64)
+        self.nmask = np.zeros((max_nodes, self.words), np.uint64)
+        self.ed = np.empty((max_edges, 4), np.int64)
+        self.eq = np.empty(max_edges, np.float64)
+        self.ht = np.empty((_pow2_at_least(2 * max_nodes), 3), np.int64)
+        self.cnt = np.zeros(K.N_CNT, np.int64)
+        self.nmap = np.empty(max_nodes, np.int64)
+        self.emap = np.empty(max_edges, np.int64)
+        # legal-action cache: survives tree resets (legality of a state never changes)
+        n_ent = legal_cache
+        self.lkey = np.zeros(2 * n_ent, np.int64)
+        self.lidx = np.full(2 * n_ent, -1, np.int64)
+        self.lmask = np.zeros((n_ent + 1, self.words), np.uint64)
+        self.loff = np.zeros((n_ent + 1, 2), np.int64)
+        self.lpool = np.zeros(n_ent * min(n_actions, 16) + 2 * n_actions, np.int64)
+        self.reset()
+
+    def reset(self) -> None:
+        lce, lcp = self.cnt[K.C_LCE], self.cnt[K.C_LCP]
+        self.cnt[:] = 0
+        self.cnt[K.C_ROOT] = -1
+        self.cnt[K.C_LCE], self.cnt[K.C_LCP] = lce, lcp
+        self.ht[:, 0] = -1
+
+    @property
+    def root(self) -> int:
+        return int(self.cnt[K.C_ROOT])
+
+    @property
+    def n_nodes(self) -> int:
+        return int(self.cnt[K.C_NODES])
+
+    @property
+    def n_edges(self) -> int:
+        return int(self.cnt[K.C_EDGES])
+
+
+class POMCP:
+    """POMCP planner (``make_planner("pomcp", compiled, config)``).
+
+    Each simulation draws a start state uniformly from the belief's particles, descends the
+    tree by UCB1 over the node's candidate actions (``config.candidates``; default the union of
+    actions legal in any state that reached the node, so hidden-state illegality is priced),
+    expands one node, values it by a rollout (``config.rollout``) and backs up discounted
+    returns. Depth (tree + rollout) is ``config.max_depth`` or the model's horizon, or the
+    ``depth`` given to ``plan`` (e.g. the steps left in the episode).
+    """
+
+    def __init__(self, compiled: CompiledLike, config: SolverConfig | None = None):
+        self.compiled = compiled
+        self.config = config = config or SolverConfig()
+        self.n_actions = int(compiled.n_actions)
+        self.action_names = tuple(compiled.action_names)
+        if self.n_actions < 1:
+            raise SolverConfigError(f"model {getattr(compiled, 'name', '?')!r} has no actions")
+        self.fallback_action: int | None = None
+        if config.fallback != "raise":
+            if config.fallback not in self.action_names:
+                hint = did_you_mean(config.fallback, self.action_names)
+                raise SolverConfigError(
+                    f"solver config: fallback={config.fallback!r}; expected 'raise' or the name "
+                    "of a ground action of the model" + (f" ({hint})" if hint else "")
+                )
+            self.fallback_action = self.action_names.index(config.fallback)
+        self.depth = int(config.max_depth or compiled.horizon)
+        max_edges = config.max_edges or 4 * config.max_nodes
+        self.tree = Tree(self.n_actions, config.max_nodes, max_edges, config.legal_cache)
+        self.fp = np.zeros(K.N_FP, np.float64)
+        self.ip = np.zeros(K.N_IP, np.int64)
+        self.fp[K.F_C] = -1.0 if config.ucb_c is None else config.ucb_c
+        self.fp[K.F_CSCALE] = config.ucb_c_scale
+        self.fp[K.F_GAMMA] = float(compiled.discount)
+        self.ip[K.I_ROLLOUT] = ROLLOUTS[config.rollout]
+        self.ip[K.I_NACT] = self.n_actions
+        self.ip[K.I_TRIES] = config.legal_tries
+        self.ip[K.I_CAND] = CANDIDATES[config.candidates]
+        self.rng = seed_stream(config.seed)
+        self._reused = False
+        self.reset()
+
+    # ---- Planner protocol --------------------------------------------------------------
+    def reset(self) -> None:
+        """New episode: empty tree, fresh random stream, forgotten reward range."""
+        self.tree.reset()
+        self.fp[K.F_RMIN] = np.inf
+        self.fp[K.F_RMAX] = -np.inf
+        self.rng = seed_stream(self.config.seed)
+        self._reused = False
+
+    def plan(
+        self,
+        belief: Any,
+        budget: Budget | int | float | None = None,
+        depth: int | None = None,
+    ) -> tuple[int, PlanInfo]:
+        """Search from ``belief`` (a ``ParticleBelief`` or an int64 [n, state_size] array)."""
+        bud = Budget.of(budget, self.config)
+        particles = np.ascontiguousarray(getattr(belief, "particles", belief), dtype=np.int64)
+        if particles.ndim != 2 or particles.shape[1] != self.compiled.state_size:
+            raise SolverConfigError(
+                f"plan: belief particles have shape {particles.shape}; expected "
+                f"(n, {self.compiled.state_size})"
+            )
+        if particles.shape[0] == 0:
+            raise PlanningError("plan: the belief has no particles")
+        t = self.tree
+        self.ip[K.I_MAXDEPTH] = max(1, int(depth if depth is not None else self.depth))
+        self.ip[K.I_MERGE] = 1
+        t.cnt[K.C_SIMS] = 0
+        t.cnt[K.C_DEPTH] = 0
+        t.cnt[K.C_FULL] = 0
+        step, legal = self.compiled.step, self.compiled.legal
+        t0 = time.perf_counter()
+        done = 0
+        batch = _FIRST_BATCH
+        while True:
+            n = batch if bud.sims is None else min(batch, bud.sims - done)
+            done += K.search(step, legal, particles, n, t.nd, t.nmask, t.ed, t.eq, t.ht, t.cnt,
+                             t.lkey, t.lidx, t.lmask, t.loff, t.lpool, self.fp, self.ip,
+                             self.rng)
+            elapsed = time.perf_counter() - t0
+            if bud.sims is not None and done >= bud.sims:
+                break
+            if bud.seconds is not None:
+                left = bud.seconds - elapsed
+                if left <= 0:
+                    break
+                rate = done / max(elapsed, 1e-9)
+                batch = int(min(max(rate * min(_BATCH_SECONDS, left), 16), 1 << 22))
+            else:
+                batch = min(batch * 4, 1 << 16)
+        wall = time.perf_counter() - t0
+        if t.cnt[K.C_FULL]:
+            log.debug("pomcp: tree full (%d refused expansions)", int(t.cnt[K.C_FULL]))
+        q = np.full(self.n_actions, np.nan)
+        nvis = np.zeros(self.n_actions, np.int64)
+        K.root_stats(t.nd, t.ed, t.eq, t.root, q, nvis)
+        fallback = False
+        if nvis.max() > 0:
+            cand = np.where(nvis > 0, q, -np.inf)
+            action = int(np.argmax(cand))
+        elif self.fallback_action is not None:
+            action, fallback = self.fallback_action, True
+            log.warning("pomcp: no action simulated at the root; falling back to %s",
+                        self.action_names[action])
+        else:
+            raise PlanningError(
+                "pomcp: no action was simulated at the root (no particle has a legal action, "
+                "or the budget was too small); set fallback to a safe action name to continue"
+            )
+        c = self.fp[K.F_C]
+        if c < 0:
+            spread = self.fp[K.F_RMAX] - self.fp[K.F_RMIN]
+            c = self.fp[K.F_CSCALE] * spread if np.isfinite(spread) else 0.0
+        info = PlanInfo(
+            action=action,
+            action_name=self.action_names[action],
+            simulations=int(t.cnt[K.C_SIMS]),
+            max_depth=int(t.cnt[K.C_DEPTH]),
+            wall_time=wall,
+            q=q,
+            n=nvis,
+            tree_nodes=t.n_nodes,
+            tree_edges=t.n_edges,
+            reused=self._reused,
+            fallback=fallback,
+            ucb_c=float(c),
+        )
+        return action, info
+
+    def update(self, action: int, obs: int) -> bool:
+        """Re-root at the (action, obs) child if ``reuse_tree`` and it exists, else reset."""
+        t = self.tree
+        child = -1
+        if self.config.reuse_tree and t.root >= 0:
+            child = int(K.find_child(t.nd, t.ed, t.ht, t.root, int(action), int(obs)))
+        if child < 0:
+            t.reset()
+            self._reused = False
+            return False
+        K.reroot(child, t.nd, t.nmask, t.ed, t.eq, t.ht, t.cnt, t.nmap, t.emap)
+        self._reused = True
+        return True
+
+    def root_children(self) -> dict[int, tuple[int, float]]:
+        """{action: (visits, Q)} at the current root (for tests and logs)."""
+        t = self.tree
+        if t.root < 0:
+            return {}
+        q = np.full(self.n_actions, np.nan)
+        n = np.zeros(self.n_actions, np.int64)
+        K.root_stats(t.nd, t.ed, t.eq, t.root, q, n)
+        return {a: (int(n[a]), float(q[a])) for a in range(self.n_actions) if not np.isnan(q[a])}
+
+
+register_planner("pomcp", POMCP)

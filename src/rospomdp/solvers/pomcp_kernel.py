@@ -1,0 +1,470 @@
+"""The POMCP search kernel: one cached numba function shared by every compiled model.
+
+The model's ``step``/``legal`` arrive as first-class functions (``types.FunctionType``,
+shared/notes/numba.md pattern B), so the kernel compiles once and loads from the disk cache in
+milliseconds for any model. The tree is flat arrays (see ``Tree``):
+
+* nodes ``nd[M, 3]`` = (visits, first edge, parent edge) and ``nmask[M, W]``, the bitset of the
+  node's candidate actions (one edge per candidate);
+* edges ``ed[E, 4]`` = (node, action, next edge of the node, visits) and ``eq[E]`` the mean
+  return of taking the action at the node (a linked list per node: a node's candidate set
+  grows as new states reach it);
+* children ``ht[H, 3]`` = (edge, obs, child): open addressing, linear probing, load <= 1/2;
+* a per-state cache of legal-action sets (``lkey``/``lidx`` hash -> entry; ``lmask`` bitset,
+  ``loff`` (offset, count) into ``lpool``, the list of legal actions). States are keyed by a
+  64-bit hash of the row (collision odds ~ n^2 / 2^64, ignored).
+
+All counters live in ``cnt`` and all randomness in the caller's SplitMix64 stream, so N
+simulations give the same tree whether run in one call or in many batches.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, types
+
+from rospomdp.compile.api import LEGAL_FT, RNG, STEP_FT
+from rospomdp.compile.rng import randint
+
+KERNEL_VERSION = "pomcp-1"  # bump when the arrays' meaning changes
+
+I64_1D = types.Array(types.int64, 1, "C")
+I64_2D = types.Array(types.int64, 2, "C")
+U64_2D = types.Array(types.uint64, 2, "C")
+F64_1D = types.Array(types.float64, 1, "C")
+
+# cnt[] slots
+C_NODES, C_EDGES, C_ROOT, C_HT, C_SIMS, C_DEPTH, C_LCE, C_LCP, C_FULL = range(9)
+N_CNT = 9
+# fp[] slots: absolute c (<0: auto), scale of auto c, discount, min / max one-step reward seen
+F_C, F_CSCALE, F_GAMMA, F_RMIN, F_RMAX = range(5)
+N_FP = 5
+# ip[] slots
+I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE = range(6)
+N_IP = 6
+
+_ONE = np.uint64(1)
+_NEG_INF = -np.inf
+
+
+@njit(inline="always")
+def _hash_state(s):  # pragma: no cover - compiled
+    h = np.int64(1469598103934665603)
+    for i in range(s.shape[0]):
+        h = (h ^ s[i]) * np.int64(1099511628211)
+    h ^= h >> np.int64(29)
+    h *= np.int64(0x3C79AC492BA7B653)
+    h ^= h >> np.int64(32)
+    return h
+
+
+@njit(inline="always")
+def _ht_slot(e, obs, mask):  # pragma: no cover - compiled
+    h = e * np.int64(0x1E3779B97F4A7C15) + obs * np.int64(0x632BE59BD9B4E019)
+    h ^= h >> np.int64(31)
+    h *= np.int64(0x3C79AC492BA7B653)
+    h ^= h >> np.int64(29)
+    return h & mask
+
+
+@njit
+def ht_find(ht, e, obs):  # pragma: no cover - compiled
+    """The child under (edge, obs), or -1."""
+    mask = ht.shape[0] - 1
+    i = _ht_slot(e, obs, mask)
+    while True:
+        k = ht[i, 0]
+        if k == -1:
+            return -1
+        if k == e and ht[i, 1] == obs:
+            return ht[i, 2]
+        i = (i + 1) & mask
+
+
+@njit
+def _ht_insert(ht, e, obs, child):  # pragma: no cover - compiled
+    mask = ht.shape[0] - 1
+    i = _ht_slot(e, obs, mask)
+    while ht[i, 0] != -1:
+        i = (i + 1) & mask
+    ht[i, 0] = e
+    ht[i, 1] = obs
+    ht[i, 2] = child
+
+
+@njit
+def _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt):  # pragma: no cover
+    """The cache entry holding ``s``'s legal actions (computed with ``n_act`` legal calls on a
+    miss). When the cache is full the last row is a scratch entry recomputed on every call."""
+    h = _hash_state(s)
+    cap = lkey.shape[0]
+    m = cap - 1
+    i = h & m
+    while True:
+        ent = lidx[i]
+        if ent == -1:
+            break
+        if lkey[i] == h:
+            return ent
+        i = (i + 1) & m
+    n_ent = cnt[C_LCE]
+    scratch = lmask.shape[0] - 1
+    pool_used = cnt[C_LCP]
+    full = (
+        n_ent >= scratch
+        or 2 * (n_ent + 1) > cap
+        or pool_used + n_act > lpool.shape[0] - n_act
+    )
+    ent = scratch if full else n_ent
+    off = lpool.shape[0] - n_act if full else pool_used
+    for w in range(lmask.shape[1]):
+        lmask[ent, w] = np.uint64(0)
+    k = 0
+    for a in range(n_act):
+        if legal(s, a):
+            lpool[off + k] = a
+            k += 1
+            lmask[ent, a >> 6] |= _ONE << np.uint64(a & 63)
+    loff[ent, 0] = off
+    loff[ent, 1] = k
+    if not full:
+        cnt[C_LCE] = n_ent + 1
+        cnt[C_LCP] = pool_used + k
+        lkey[i] = h
+        lidx[i] = ent
+    return ent
+
+
+@njit
+def _add_edge(node, a, nd, nmask, ed, eq, cnt):  # pragma: no cover - compiled
+    e = cnt[C_EDGES]
+    if e >= ed.shape[0]:
+        cnt[C_FULL] += 1
+        return False
+    cnt[C_EDGES] = e + 1
+    ed[e, 0] = node
+    ed[e, 1] = a
+    ed[e, 2] = nd[node, 1]
+    ed[e, 3] = 0
+    eq[e] = 0.0
+    nd[node, 1] = e
+    nmask[node, a >> 6] |= _ONE << np.uint64(a & 63)
+    return True
+
+
+@njit
+def _merge(node, ent, nd, nmask, ed, eq, cnt, lmask, loff, lpool):  # pragma: no cover
+    """Add an edge for each action of cache entry ``ent`` the node does not have yet."""
+    fresh = False
+    for w in range(nmask.shape[1]):
+        if lmask[ent, w] & ~nmask[node, w]:
+            fresh = True
+            break
+    if not fresh:
+        return
+    off = loff[ent, 0]
+    for j in range(loff[ent, 1]):
+        a = lpool[off + j]
+        if (nmask[node, a >> 6] >> np.uint64(a & 63)) & _ONE == 0:
+            if not _add_edge(node, a, nd, nmask, ed, eq, cnt):
+                return
+
+
+@njit
+def _add_all(node, n_act, nd, nmask, ed, eq, cnt):  # pragma: no cover - compiled
+    if nd[node, 1] != -1:
+        return
+    for a in range(n_act - 1, -1, -1):
+        if not _add_edge(node, a, nd, nmask, ed, eq, cnt):
+            return
+
+
+@njit
+def _eligible(e, ed, only_state, ent, lmask):  # pragma: no cover - compiled
+    if not only_state:
+        return True
+    a = ed[e, 1]
+    return (lmask[ent, a >> 6] >> np.uint64(a & 63)) & _ONE == _ONE
+
+
+@njit
+def _select(node, nd, ed, eq, c, rng, only_state, ent, lmask):  # pragma: no cover
+    """UCB1: an untried candidate first (uniformly), else argmax Q + c sqrt(ln N / n)."""
+    n_unv = 0
+    n_cand = 0
+    e = nd[node, 1]
+    while e != -1:
+        if _eligible(e, ed, only_state, ent, lmask):
+            n_cand += 1
+            if ed[e, 3] == 0:
+                n_unv += 1
+        e = ed[e, 2]
+    if n_cand == 0:
+        return -1
+    if n_unv > 0:
+        k = randint(rng, n_unv)
+        e = nd[node, 1]
+        while True:
+            if ed[e, 3] == 0 and _eligible(e, ed, only_state, ent, lmask):
+                if k == 0:
+                    return e
+                k -= 1
+            e = ed[e, 2]
+    log_n = np.log(max(nd[node, 0], 1))
+    best = _NEG_INF
+    be = -1
+    e = nd[node, 1]
+    while e != -1:
+        if _eligible(e, ed, only_state, ent, lmask):
+            v = eq[e] + c * np.sqrt(log_n / ed[e, 3])
+            if v > best:
+                best = v
+                be = e
+        e = ed[e, 2]
+    return be
+
+
+@njit
+def _seen(fp, r):  # pragma: no cover - compiled
+    if r < fp[F_RMIN]:
+        fp[F_RMIN] = r
+    if r > fp[F_RMAX]:
+        fp[F_RMAX] = r
+
+
+@njit
+def _rollout(step, legal, s, s2, depth, max_depth, code, tries, rng, n_act, gamma,
+             lkey, lidx, lmask, loff, lpool, cnt, fp):  # pragma: no cover - compiled
+    """Discounted return of the default policy from ``s`` until ``max_depth`` or done.
+
+    code 0 "random": uniform over all actions; code 1 "random-legal": uniform over the
+    actions legal in the simulated state (``tries`` rejection draws, then the exact cached
+    enumeration: a mixture of uniforms over the same set, so exactly uniform)."""
+    g = 0.0
+    disc = 1.0
+    while depth < max_depth:
+        a = -1
+        if code == 0:
+            a = randint(rng, n_act)
+        else:
+            for _ in range(tries):
+                b = randint(rng, n_act)
+                if legal(s, b):
+                    a = b
+                    break
+            if a < 0:
+                ent = _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+                k = loff[ent, 1]
+                if k == 0:
+                    break
+                a = lpool[loff[ent, 0] + randint(rng, k)]
+        obs, r, done = step(s, a, s2, rng)
+        s, s2 = s2, s
+        _seen(fp, r)
+        g += disc * r
+        disc *= gamma
+        depth += 1
+        if done:
+            break
+    return g
+
+
+SEARCH_SIG = types.int64(
+    STEP_FT, LEGAL_FT, I64_2D, types.int64,
+    I64_2D, U64_2D, I64_2D, F64_1D, I64_2D, I64_1D,
+    I64_1D, I64_1D, U64_2D, I64_2D, I64_1D,
+    F64_1D, I64_1D, RNG,
+)
+
+
+@njit(SEARCH_SIG, cache=True)
+def search(step, legal, particles, n_sims, nd, nmask, ed, eq, ht, cnt,
+           lkey, lidx, lmask, loff, lpool, fp, ip, rng):  # pragma: no cover - compiled
+    """Run ``n_sims`` POMCP simulations from root ``cnt[C_ROOT]``, each from a particle drawn
+    uniformly; returns the number run. Backup: G = r + gamma G up the path, running means."""
+    n_state = particles.shape[1]
+    n_part = particles.shape[0]
+    n_act = ip[I_NACT]
+    max_depth = ip[I_MAXDEPTH]
+    code = ip[I_ROLLOUT]
+    tries = ip[I_TRIES]
+    mode = ip[I_CAND]
+    gamma = fp[F_GAMMA]
+    s = np.empty(n_state, np.int64)
+    s2 = np.empty(n_state, np.int64)
+    path_e = np.empty(max_depth + 1, np.int64)
+    path_r = np.empty(max_depth + 1, np.float64)
+    if cnt[C_ROOT] < 0:
+        cnt[C_ROOT] = 0
+        cnt[C_NODES] = 1
+        nd[0, 0] = 0
+        nd[0, 1] = -1
+        nd[0, 2] = -1
+        for w in range(nmask.shape[1]):
+            nmask[0, w] = np.uint64(0)
+    root = cnt[C_ROOT]
+    if ip[I_MERGE] == 1:  # root candidates: union over every particle of the belief
+        for p in range(n_part):
+            for j in range(n_state):
+                s[j] = particles[p, j]
+            if mode == 2:
+                _add_all(root, n_act, nd, nmask, ed, eq, cnt)
+            else:
+                ent = _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+                if mode == 0:
+                    _merge(root, ent, nd, nmask, ed, eq, cnt, lmask, loff, lpool)
+        ip[I_MERGE] = 0
+    for _ in range(n_sims):
+        p = randint(rng, n_part)
+        for j in range(n_state):
+            s[j] = particles[p, j]
+        node = root
+        depth = 0
+        leaf = 0.0
+        while depth < max_depth:
+            ent = -1
+            if mode == 2:
+                _add_all(node, n_act, nd, nmask, ed, eq, cnt)
+            else:
+                ent = _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+                _merge(node, ent, nd, nmask, ed, eq, cnt, lmask, loff, lpool)
+            if fp[F_C] >= 0.0:
+                c = fp[F_C]
+            elif fp[F_RMAX] >= fp[F_RMIN]:
+                c = fp[F_CSCALE] * (fp[F_RMAX] - fp[F_RMIN])
+            else:
+                c = 0.0
+            e = _select(node, nd, ed, eq, c, rng, mode == 1, ent, lmask)
+            if e < 0:
+                if nd[node, 1] == -1 and cnt[C_EDGES] >= ed.shape[0]:  # no room: estimate
+                    leaf = _rollout(step, legal, s, s2, depth, max_depth, code, tries, rng,
+                                    n_act, gamma, lkey, lidx, lmask, loff, lpool, cnt, fp)
+                break  # else no action is legal here: a dead end worth 0
+            a = ed[e, 1]
+            obs, r, done = step(s, a, s2, rng)
+            s, s2 = s2, s
+            _seen(fp, r)
+            path_e[depth] = e
+            path_r[depth] = r
+            depth += 1
+            if done:
+                break
+            child = ht_find(ht, e, obs)
+            if child < 0:
+                n = cnt[C_NODES]
+                if n < nd.shape[0] and 2 * (cnt[C_HT] + 1) <= ht.shape[0]:
+                    nd[n, 0] = 0
+                    nd[n, 1] = -1
+                    nd[n, 2] = e
+                    for w in range(nmask.shape[1]):
+                        nmask[n, w] = np.uint64(0)
+                    _ht_insert(ht, e, obs, n)
+                    cnt[C_NODES] = n + 1
+                    cnt[C_HT] += 1
+                else:
+                    cnt[C_FULL] += 1
+                leaf = _rollout(step, legal, s, s2, depth, max_depth, code, tries, rng,
+                                n_act, gamma, lkey, lidx, lmask, loff, lpool, cnt, fp)
+                break
+            node = child
+        if depth > cnt[C_DEPTH]:
+            cnt[C_DEPTH] = depth
+        g = leaf
+        for i in range(depth - 1, -1, -1):
+            g = path_r[i] + gamma * g
+            e = path_e[i]
+            nd[ed[e, 0], 0] += 1
+            n = ed[e, 3] + 1
+            ed[e, 3] = n
+            eq[e] += (g - eq[e]) / n
+        cnt[C_SIMS] += 1
+    return n_sims
+
+
+@njit(cache=True)
+def find_child(nd, ed, ht, node, action, obs):  # pragma: no cover - compiled
+    """The child of ``node`` under (action, obs), or -1."""
+    e = nd[node, 1]
+    while e != -1:
+        if ed[e, 1] == action:
+            return ht_find(ht, e, obs)
+        e = ed[e, 2]
+    return -1
+
+
+@njit(cache=True)
+def root_stats(nd, ed, eq, node, q, n):  # pragma: no cover - compiled
+    """Fill per-action arrays with the node's edge values and visit counts."""
+    e = nd[node, 1]
+    while e != -1:
+        q[ed[e, 1]] = eq[e]
+        n[ed[e, 1]] = ed[e, 3]
+        e = ed[e, 2]
+
+
+@njit(cache=True)
+def reroot(new_root, nd, nmask, ed, eq, ht, cnt, nmap, emap):  # pragma: no cover - compiled
+    """Compact the subtree under ``new_root`` to the front of the arrays, in place.
+
+    Children are always created after their parents, so renumbering kept nodes (and edges)
+    by rank in old-id order gives new id <= old id: a forward pass never overwrites a row it
+    still has to read. The child table is rebuilt from the kept (edge, obs, child) triples."""
+    nn = cnt[C_NODES]
+    ne = cnt[C_EDGES]
+    for i in range(nn):
+        nmap[i] = -1
+    nmap[new_root] = 0
+    k = 1
+    for i in range(new_root + 1, nn):
+        pe = nd[i, 2]
+        if pe >= 0 and nmap[ed[pe, 0]] >= 0:
+            nmap[i] = k
+            k += 1
+    m = 0
+    for e in range(ne):
+        if nmap[ed[e, 0]] >= 0:
+            emap[e] = m
+            m += 1
+        else:
+            emap[e] = -1
+    for e in range(ne):
+        t = emap[e]
+        if t >= 0:
+            node = nmap[ed[e, 0]]
+            a = ed[e, 1]
+            nxt = ed[e, 2]
+            vis = ed[e, 3]
+            q = eq[e]
+            ed[t, 0] = node
+            ed[t, 1] = a
+            ed[t, 2] = emap[nxt] if nxt >= 0 else -1
+            ed[t, 3] = vis
+            eq[t] = q
+    for i in range(new_root, nn):
+        t = nmap[i]
+        if t >= 0:
+            vis = nd[i, 0]
+            first = nd[i, 1]
+            pe = nd[i, 2]
+            nd[t, 0] = vis
+            nd[t, 1] = emap[first] if first >= 0 else -1
+            nd[t, 2] = emap[pe] if (pe >= 0 and i != new_root) else -1
+            for w in range(nmask.shape[1]):
+                nmask[t, w] = nmask[i, w]
+    keep = np.empty((cnt[C_HT], 3), np.int64)
+    h = 0
+    for i in range(ht.shape[0]):
+        e = ht[i, 0]
+        if e >= 0 and emap[e] >= 0:
+            keep[h, 0] = emap[e]
+            keep[h, 1] = ht[i, 1]
+            keep[h, 2] = nmap[ht[i, 2]]
+            h += 1
+        ht[i, 0] = -1
+    for j in range(h):
+        _ht_insert(ht, keep[j, 0], keep[j, 1], keep[j, 2])
+    cnt[C_NODES] = k
+    cnt[C_EDGES] = m
+    cnt[C_HT] = h
+    cnt[C_ROOT] = 0
+    return k
