@@ -108,13 +108,33 @@ class Toy:
 
 
 def tiger(horizon: int = 4, discount: float = 0.95) -> Toy:
-    return Toy("tiger", tiger_step, tiger_legal, tiger_init, 3, 1, discount, horizon,
-               ("listen", "open_left", "open_right"), ("tiger_right",))
+    return Toy(
+        "tiger",
+        tiger_step,
+        tiger_legal,
+        tiger_init,
+        3,
+        1,
+        discount,
+        horizon,
+        ("listen", "open_left", "open_right"),
+        ("tiger_right",),
+    )
 
 
 def findcan(horizon: int = 10, discount: float = 0.95) -> Toy:
-    return Toy("findcan", findcan_step, findcan_legal, findcan_init, 5, 3, discount, horizon,
-               ("move(0)", "move(1)", "move(2)", "sense", "pick"), ("robot", "can", "holding"))
+    return Toy(
+        "findcan",
+        findcan_step,
+        findcan_legal,
+        findcan_init,
+        5,
+        3,
+        discount,
+        horizon,
+        ("move(0)", "move(1)", "move(2)", "sense", "pick"),
+        ("robot", "can", "holding"),
+    )
 
 
 def tiger_exact_q(b_right: float, horizon: int, gamma: float) -> np.ndarray:

@@ -48,8 +48,10 @@ class BeliefDepletedError(RospomdpError):
         )
 
 
-@njit(_PAIR(STEP_FT, I64_2D, types.int64, types.int64, I64_2D, types.int64, types.int64, RNG),
-      cache=True)
+@njit(
+    _PAIR(STEP_FT, I64_2D, types.int64, types.int64, I64_2D, types.int64, types.int64, RNG),
+    cache=True,
+)
 def reject_update(step, particles, action, obs, out, n_target, max_tries, rng):  # pragma: no cover
     """Fill ``out[:k]`` with successors whose observation is ``obs``; returns (k, tries)."""
     n, size = particles.shape
@@ -70,10 +72,13 @@ def reject_update(step, particles, action, obs, out, n_target, max_tries, rng): 
     return k, tries
 
 
-@njit(_PAIR(STEP_FT, INIT_FT, I64_1D, I64_1D, I64_2D, types.int64, types.int64, types.int64, RNG),
-      cache=True)
-def replay_fill(step, init, actions, observations, out, start, n_target, max_tries,
-                rng):  # pragma: no cover
+@njit(
+    _PAIR(STEP_FT, INIT_FT, I64_1D, I64_1D, I64_2D, types.int64, types.int64, types.int64, RNG),
+    cache=True,
+)
+def replay_fill(
+    step, init, actions, observations, out, start, n_target, max_tries, rng
+):  # pragma: no cover
     """Fill ``out[start:k]`` with fresh initial samples run through the whole history and kept
     iff every observation matches; returns (k, tries)."""
     size = out.shape[1]
@@ -180,16 +185,18 @@ class ParticleBelief:
         replay_tries = int(replay_tries if replay_tries is not None else max_tries)
         step = self.compiled.step
         out = np.empty((n, self.particles.shape[1]), np.int64)
-        k, tries = reject_update(step, self.particles, int(action), int(obs), out, n, max_tries,
-                                 rng)
+        k, tries = reject_update(
+            step, self.particles, int(action), int(obs), out, n, max_tries, rng
+        )
         k, tries = int(k), int(tries)
         history = [*self.history, (int(action), int(obs))]
         k2, rtries = k, 0
         if k < min_survivors and replay_tries > 0:
             acts = np.array([a for a, _ in history], np.int64)
             obss = np.array([o for _, o in history], np.int64)
-            k2, rtries = replay_fill(step, self.compiled.init, acts, obss, out, k, n,
-                                     replay_tries, rng)
+            k2, rtries = replay_fill(
+                step, self.compiled.init, acts, obss, out, k, n, replay_tries, rng
+            )
             k2, rtries = int(k2), int(rtries)
             log.debug("belief: %d/%d survived rejection; history replay added %d", k, n, k2 - k)
         if k2 == 0:
@@ -236,5 +243,7 @@ class ParticleBelief:
         if goal is None:
             return None
         rows, counts = np.unique(self.particles, axis=0, return_counts=True)
-        hit = sum(int(c) for r, c in zip(rows, counts, strict=True) if goal(np.ascontiguousarray(r)))
+        hit = sum(
+            int(c) for r, c in zip(rows, counts, strict=True) if goal(np.ascontiguousarray(r))
+        )
         return hit / len(self)

@@ -160,9 +160,26 @@ class POMCP:
         batch = _FIRST_BATCH
         while True:
             n = batch if bud.sims is None else min(batch, bud.sims - done)
-            done += K.search(step, legal, particles, n, t.nd, t.nmask, t.ed, t.eq, t.ht, t.cnt,
-                             t.lkey, t.lidx, t.lmask, t.loff, t.lpool, self.fp, self.ip,
-                             self.rng)
+            done += K.search(
+                step,
+                legal,
+                particles,
+                n,
+                t.nd,
+                t.nmask,
+                t.ed,
+                t.eq,
+                t.ht,
+                t.cnt,
+                t.lkey,
+                t.lidx,
+                t.lmask,
+                t.loff,
+                t.lpool,
+                self.fp,
+                self.ip,
+                self.rng,
+            )
             elapsed = time.perf_counter() - t0
             if bud.sims is not None and done >= bud.sims:
                 break
@@ -186,8 +203,10 @@ class POMCP:
             action = int(np.argmax(cand))
         elif self.fallback_action is not None:
             action, fallback = self.fallback_action, True
-            log.warning("pomcp: no action simulated at the root; falling back to %s",
-                        self.action_names[action])
+            log.warning(
+                "pomcp: no action simulated at the root; falling back to %s",
+                self.action_names[action],
+            )
         else:
             raise PlanningError(
                 "pomcp: no action was simulated at the root (no particle has a legal action, "

@@ -110,11 +110,7 @@ def _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt):  # pragm
     n_ent = cnt[C_LCE]
     scratch = lmask.shape[0] - 1
     pool_used = cnt[C_LCP]
-    full = (
-        n_ent >= scratch
-        or 2 * (n_ent + 1) > cap
-        or pool_used + n_act > lpool.shape[0] - n_act
-    )
+    full = n_ent >= scratch or 2 * (n_ent + 1) > cap or pool_used + n_act > lpool.shape[0] - n_act
     ent = scratch if full else n_ent
     off = lpool.shape[0] - n_act if full else pool_used
     for w in range(lmask.shape[1]):
@@ -233,8 +229,26 @@ def _seen(fp, r):  # pragma: no cover - compiled
 
 
 @njit
-def _rollout(step, legal, s, s2, depth, max_depth, code, tries, rng, n_act, gamma,
-             lkey, lidx, lmask, loff, lpool, cnt, fp):  # pragma: no cover - compiled
+def _rollout(
+    step,
+    legal,
+    s,
+    s2,
+    depth,
+    max_depth,
+    code,
+    tries,
+    rng,
+    n_act,
+    gamma,
+    lkey,
+    lidx,
+    lmask,
+    loff,
+    lpool,
+    cnt,
+    fp,
+):  # pragma: no cover - compiled
     """Discounted return of the default policy from ``s`` until ``max_depth`` or done.
 
     code 0 "random": uniform over all actions; code 1 "random-legal": uniform over the
@@ -270,16 +284,48 @@ def _rollout(step, legal, s, s2, depth, max_depth, code, tries, rng, n_act, gamm
 
 
 SEARCH_SIG = types.int64(
-    STEP_FT, LEGAL_FT, I64_2D, types.int64,
-    I64_2D, U64_2D, I64_2D, F64_1D, I64_2D, I64_1D,
-    I64_1D, I64_1D, U64_2D, I64_2D, I64_1D,
-    F64_1D, I64_1D, RNG,
+    STEP_FT,
+    LEGAL_FT,
+    I64_2D,
+    types.int64,
+    I64_2D,
+    U64_2D,
+    I64_2D,
+    F64_1D,
+    I64_2D,
+    I64_1D,
+    I64_1D,
+    I64_1D,
+    U64_2D,
+    I64_2D,
+    I64_1D,
+    F64_1D,
+    I64_1D,
+    RNG,
 )
 
 
 @njit(SEARCH_SIG, cache=True)
-def search(step, legal, particles, n_sims, nd, nmask, ed, eq, ht, cnt,
-           lkey, lidx, lmask, loff, lpool, fp, ip, rng):  # pragma: no cover - compiled
+def search(
+    step,
+    legal,
+    particles,
+    n_sims,
+    nd,
+    nmask,
+    ed,
+    eq,
+    ht,
+    cnt,
+    lkey,
+    lidx,
+    lmask,
+    loff,
+    lpool,
+    fp,
+    ip,
+    rng,
+):  # pragma: no cover - compiled
     """Run ``n_sims`` POMCP simulations from root ``cnt[C_ROOT]``, each from a particle drawn
     uniformly; returns the number run. Backup: G = r + gamma G up the path, running means."""
     n_state = particles.shape[1]
@@ -337,8 +383,26 @@ def search(step, legal, particles, n_sims, nd, nmask, ed, eq, ht, cnt,
             e = _select(node, nd, ed, eq, c, rng, mode == 1, ent, lmask)
             if e < 0:
                 if nd[node, 1] == -1 and cnt[C_EDGES] >= ed.shape[0]:  # no room: estimate
-                    leaf = _rollout(step, legal, s, s2, depth, max_depth, code, tries, rng,
-                                    n_act, gamma, lkey, lidx, lmask, loff, lpool, cnt, fp)
+                    leaf = _rollout(
+                        step,
+                        legal,
+                        s,
+                        s2,
+                        depth,
+                        max_depth,
+                        code,
+                        tries,
+                        rng,
+                        n_act,
+                        gamma,
+                        lkey,
+                        lidx,
+                        lmask,
+                        loff,
+                        lpool,
+                        cnt,
+                        fp,
+                    )
                 break  # else no action is legal here: a dead end worth 0
             a = ed[e, 1]
             obs, r, done = step(s, a, s2, rng)
@@ -363,8 +427,26 @@ def search(step, legal, particles, n_sims, nd, nmask, ed, eq, ht, cnt,
                     cnt[C_HT] += 1
                 else:
                     cnt[C_FULL] += 1
-                leaf = _rollout(step, legal, s, s2, depth, max_depth, code, tries, rng,
-                                n_act, gamma, lkey, lidx, lmask, loff, lpool, cnt, fp)
+                leaf = _rollout(
+                    step,
+                    legal,
+                    s,
+                    s2,
+                    depth,
+                    max_depth,
+                    code,
+                    tries,
+                    rng,
+                    n_act,
+                    gamma,
+                    lkey,
+                    lidx,
+                    lmask,
+                    loff,
+                    lpool,
+                    cnt,
+                    fp,
+                )
                 break
             node = child
         if depth > cnt[C_DEPTH]:
