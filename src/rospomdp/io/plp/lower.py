@@ -170,6 +170,8 @@ class Lowerer:
         self.fluents: dict[str, FluentDef] = {}
         self.decl_src: dict[str, SourceRef] = {}
         self.plp_names = {p.name for p in plps}
+        #: what the user should know about how the files were read (shown by ``check``)
+        self.notes: list[str] = []
 
     # -- environment ---------------------------------------------------------------------
     def lower_types(self) -> None:
@@ -511,13 +513,10 @@ class Lowerer:
                             g.src,
                             did_you_mean(a, [n for n, _ in params]),
                         )
-                    log.warning(
-                        "%s: observed argument %s is not an execution parameter; "
-                        "using %s, the only '%s' parameter",
-                        g.src,
-                        a,
-                        same[0],
-                        t,
+                    self.notes.append(
+                        f"{Path(g.src.file).name}:{g.src.line}: the observed '{g.name}' names "
+                        f"{a}, which is not an execution parameter of '{p.name}'; read as "
+                        f"{same[0]}, its only '{t}' parameter"
                     )
                     a = same[0]
                 args.append(a)
@@ -776,7 +775,7 @@ class Lowerer:
             self.effects(
                 p.side_effects, p, params, Scope(dict(params), what=f"'{p.name}'"), TRUE, (), rules
             )
-            meta = [("plp", p.kind), ("cost", f"{cost:g}"), ("file", p.file)]
+            meta = [("plp", p.kind), ("cost", f"{cost:g}")]
             if p.glue_file:
                 meta.append(("glue_file", p.glue_file))
             actions[p.name] = ActionDef(p.name, params, pre, observes, tuple(meta), p.src)
@@ -922,7 +921,7 @@ def read_documents(path: str | Path) -> tuple[EnvDoc | None, list[Document], lis
                 "runs per step"
             )
     for n in notes:
-        log.warning("%s", n)
+        log.info("%s", n)
     return env, docs, notes
 
 
@@ -942,8 +941,11 @@ def read_plp_folder_full(path: str | Path, invalid_penalty: float | None = None)
             SourceRef(str(path)),
         )
     sources = tuple(d.file for d in docs)  # type: ignore[union-attr]
-    model = Lowerer(env, plps).build(invalid_penalty, sources)
-    return PLPFolder(docs, model, notes)
+    lowerer = Lowerer(env, plps)
+    model = lowerer.build(invalid_penalty, sources)
+    for n in lowerer.notes:
+        log.info("%s", n)
+    return PLPFolder(docs, model, notes + lowerer.notes)
 
 
 def read_plp_folder(path: str | Path, invalid_penalty: float | None = None) -> Model:
