@@ -1,0 +1,506 @@
+"""``read_rddl``: an RDDL domain + instance (parsed by pyRDDLGym) lowered into the one model.
+
+pyRDDLGym parses and builds its lifted model (types, objects, defaults, CPFs); this module maps
+that onto ``Model``: one action per step (each bool action fluent is an action schema, plus the
+``noop``), action constraints split into per-schema preconditions, observ-fluents as the
+observation, termination blocks as ``terminal``. What the model cannot express is refused with
+file, line and the construct's text. See docs/rddl.md for the conventions.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import itertools
+import logging
+import re
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from rospomdp.errors import ModelError, SourceRef, did_you_mean
+from rospomdp.io.rddl import pragmas as prag
+from rospomdp.io.rddl.actions import (
+    fix_action,
+    mentions_action,
+    mentions_state,
+    one_point,
+)
+from rospomdp.io.rddl.lower import Lowerer
+from rospomdp.io.rddl.source import (
+    RDDL_SUFFIXES,
+    Block,
+    RddlFile,
+    find,
+    load_file,
+    strip_dollar_objects,
+)
+from rospomdp.model.expr import FALSE, TRUE, Expr, Fluent, Var, and_, or_, to_text
+from rospomdp.model.pomdp import (
+    CPF,
+    ActionDef,
+    Assignment,
+    FluentDef,
+    InitialBelief,
+    Model,
+    TypeDef,
+    Value,
+)
+from rospomdp.model.simplify import partial_eval
+
+log = logging.getLogger(__name__)
+
+KINDS = {"state-fluent": "state", "non-fluent": "nonfluent", "interm-fluent": "interm",
+         "derived-fluent": "interm", "observ-fluent": "observ"}
+CONCURRENCY = ("one", "refuse")
+
+
+@lru_cache(maxsize=1)
+def _parser() -> Any:
+    """pyRDDLGym's parser, built once per process (its table build takes ~0.4 s)."""
+    from ply import yacc
+    from pyRDDLGym.core.parser.parser import RDDLParser
+
+    p = RDDLParser(lexer=None, verbose=False)
+    with contextlib.redirect_stdout(io.StringIO()):
+        p.build(debug=False, write_tables=False, errorlog=yacc.NullLogger())
+    return p
+
+
+@dataclass
+class Sources:
+    """The blocks one model is read from, and how lines of the joined text map back."""
+
+    domain: Block
+    instance: Block
+    nonfluents: Block | None
+    files: list[RddlFile]
+
+    def blocks(self) -> list[Block]:
+        return [b for b in (self.domain, self.nonfluents, self.instance) if b is not None]
+
+    def joined(self) -> tuple[str, list[tuple[int, Block]]]:
+        parts, segs, line = [], [], 1
+        for b in self.blocks():
+            segs.append((line, b))
+            parts.append(b.text)
+            line += b.text.count("\n") + 2
+        return "\n\n".join(parts) + "\n", segs
+
+    def where(self, joined_line: int, segs: list[tuple[int, Block]]) -> SourceRef:
+        start, block = segs[0]
+        for s, b in segs:
+            if s <= joined_line:
+                start, block = s, b
+        line = block.first_line + joined_line - start
+        return SourceRef(block.file.path, line, block.file.line_text(line))
+
+
+# ---- finding the files ----------------------------------------------------------------------
+def _rddl_files(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix in RDDL_SUFFIXES)
+
+
+def _pick_instance(cands: list[Block], want: str | int | None, where: SourceRef) -> Block:
+    if want is None:
+        if len(cands) == 1:
+            return cands[0]
+        names = ", ".join(f"{Path(b.file.path).name}:{b.name}" for b in cands)
+        if not cands:
+            raise ModelError("no RDDL instance block found", where,
+                             "an instance file says: instance NAME { domain = ...; ... }")
+        raise ModelError(f"{len(cands)} instances found ({names})", where,
+                         "choose one with instance=NAME, a file name or a number")
+    w = str(want)
+    for b in cands:
+        stem = Path(b.file.path).stem
+        if w in (b.name, stem, Path(b.file.path).name, b.file.path) or \
+                (w.isdigit() and stem in (f"instance{w}", f"instance_{w}")):
+            return b
+    p = Path(w)
+    if p.is_file():
+        f = load_file(p)
+        inst = [b for b in f.blocks if b.kind == "instance"]
+        if inst:
+            return inst[0]
+    names = [b.name for b in cands] + [Path(b.file.path).stem for b in cands]
+    raise ModelError(f"no instance '{w}'", where, did_you_mean(w, names) or
+                     "available: " + ", ".join(sorted(set(names))))
+
+
+def _ref_name(block: Block, key: str) -> tuple[str, SourceRef] | None:
+    m = re.search(r"\b" + key + r"\s*=\s*([A-Za-z_][\w\-]*)\s*;", block.text)
+    if m is None:
+        return None
+    off = block.start + m.start(1)
+    return m.group(1), SourceRef(block.file.path, block.file.line_of(off), m.group(0))
+
+
+def find_sources(path: str | Path, instance: str | int | None = None) -> Sources:
+    """The domain, instance and non-fluents blocks for ``path`` (a file or a folder)."""
+    p = Path(path)
+    if not p.exists():
+        raise ModelError("no such file or folder", SourceRef(str(p)))
+    folder = p if p.is_dir() else p.parent
+    files = [load_file(f) for f in _rddl_files(folder)] if p.is_dir() else []
+    if p.is_file():
+        main = load_file(p)
+        files = [main] + [load_file(f) for f in _rddl_files(folder) if f.resolve() != p.resolve()]
+        kinds = {b.kind for b in main.blocks}
+        if not kinds:
+            raise ModelError("no RDDL domain, non-fluents or instance block in this file",
+                             SourceRef(str(p)))
+        if "instance" in kinds and instance is None:
+            instance = next(b.name for b in main.blocks if b.kind == "instance")
+    blocks = [b for f in files for b in f.blocks]
+    where = SourceRef(str(p))
+    inst = _pick_instance([b for b in blocks if b.kind == "instance"], instance, where)
+    dom_ref = _ref_name(inst, "domain")
+    domains = [b for b in blocks if b.kind == "domain"]
+    if dom_ref is None:
+        raise ModelError("the instance does not name its domain", inst.ref(),
+                         "add: domain = NAME;")
+    dom = [b for b in domains if b.name == dom_ref[0]]
+    if not dom:
+        raise ModelError(f"domain '{dom_ref[0]}' not found in {folder}", dom_ref[1],
+                         did_you_mean(dom_ref[0], [b.name for b in domains]))
+    nf = None
+    nf_ref = _ref_name(inst, "non-fluents")
+    if nf_ref is not None:
+        nfs = [b for b in blocks if b.kind == "non-fluents" and b.name == nf_ref[0]]
+        if not nfs:
+            raise ModelError(f"non-fluents '{nf_ref[0]}' not found in {folder}", nf_ref[1],
+                             did_you_mean(nf_ref[0], [b.name for b in blocks
+                                                      if b.kind == "non-fluents"]))
+        nf = nfs[0]
+    used = {id(b.file) for b in (dom[0], inst, nf) if b is not None}
+    return Sources(dom[0], inst, nf, [f for f in files if id(f) in used])
+
+
+# ---- parsing ---------------------------------------------------------------------------------
+def parse_sources(src: Sources) -> Any:
+    """pyRDDLGym's ``RDDLLiftedModel`` of the sources; its errors become ``ModelError``."""
+    from pyRDDLGym.core.compiler.model import RDDLLiftedModel
+    from pyRDDLGym.core.debug.exception import RDDLParseError
+
+    for b in src.blocks():
+        m = re.search(r"\$\s*[A-Za-z_][\w\-]*\s*\[", b.text)
+        if m:
+            at = b.start + m.start()
+            raise ModelError("external Python functions ($name[...]) are not supported",
+                             SourceRef(b.file.path, b.file.line_of(at),
+                                       b.file.line_text(b.file.line_of(at))))
+    text, segs = src.joined()
+    text = strip_dollar_objects(text)
+    parser = _parser()
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out):
+            parser.lexer._lexer.lineno = 1
+            ast = parser.parse(text)
+    except RDDLParseError as e:
+        msg = str(e)
+        m = re.search(r"line (\d+)", msg)
+        ref = src.where(int(m.group(1)), segs) if m else src.domain.ref()
+        reason = msg.strip().splitlines()[-1] if msg.strip() else "syntax error"
+        raise ModelError(f"RDDL syntax error: {reason}", ref) from None
+    try:
+        with contextlib.redirect_stdout(out):
+            model = RDDLLiftedModel(ast)
+    except (SyntaxError, ValueError, TypeError, KeyError, NotImplementedError) as e:
+        msg = " ".join(str(e).split())
+        names = re.findall(r"<([^<>]+)>", msg)
+        ref = None
+        for n in names:
+            ref = find(src.files, r"\b" + re.escape(n.rstrip("'")) + r"\b", src.blocks())
+            if ref:
+                break
+        raise ModelError(f"pyRDDLGym rejects the model: {msg}", ref or src.domain.ref()) from None
+    if out.getvalue().strip():
+        log.info("pyRDDLGym: %s", out.getvalue().strip())
+    return model
+
+
+# ---- lowering -------------------------------------------------------------------------------
+class _Reader:
+    def __init__(self, src: Sources, rddl: Any, *, concurrency: str,
+                 invalid_penalty: float | None):
+        self.src = src
+        self.r = rddl
+        self.concurrency = concurrency
+        self.penalty_opt = invalid_penalty
+        self.pragmas = prag.parse_all(src.files)
+        self.dom_blocks = [src.domain]
+
+    # -- locations --------------------------------------------------------------------------
+    def locate(self, pattern: str, blocks: list[Block] | None = None) -> SourceRef | None:
+        return find(self.src.files, pattern, blocks or self.src.blocks())
+
+    def decl(self, name: str) -> SourceRef:
+        """Where a pvariable is declared."""
+        return self.locate(r"(?<![\w\-])" + re.escape(name) + r"\s*(\([^)]*\))?\s*:\s*\{",
+                           self.dom_blocks) or self.src.domain.ref(name)
+
+    def cpf_ref(self, name: str) -> SourceRef:
+        return self.locate(r"(?<![\w\-])" + re.escape(name) + r"\s*(\([^)]*\))?\s*=(?!=)",
+                           self.dom_blocks) or self.decl(name.rstrip("'"))
+
+    def lowerer(self, where: SourceRef, blocks: list[Block] | None = None) -> Lowerer:
+        def loc(pattern: str) -> SourceRef | None:
+            # search near ``where`` first (same file, from its line on), then everywhere
+            f = next((f for f in self.src.files if f.path == where.file), None)
+            if f is not None and where.line is not None:
+                start = f._line_starts[where.line - 1]
+                m = re.compile(pattern).search(f.clean, start)
+                if m:
+                    from rospomdp.io.rddl.source import snippet
+
+                    return SourceRef(f.path, f.line_of(m.start()), snippet(f.clean, m.start()))
+            return self.locate(pattern, blocks)
+
+        return Lowerer(self.r, loc, where)
+
+    # -- values -----------------------------------------------------------------------------
+    def value(self, rng: str, v: Any, where: SourceRef) -> Value:
+        if v is None:
+            return False if rng == "bool" else 0.0 if rng == "real" else 0
+        if rng == "bool":
+            return bool(v)
+        if rng == "int":
+            return int(v)
+        if rng == "real":
+            return float(v)
+        t = self.types.get(rng)
+        name = str(v).lstrip("@$")
+        if t is None or name not in t.objects:
+            raise ModelError(f"'{v}' is not a value of '{rng}'", where,
+                             did_you_mean(name, t.objects if t else ()))
+        return t.objects.index(name)
+
+    # -- the model ---------------------------------------------------------------------------
+    def read(self) -> Model:
+        r = self.r
+        self.types = self.read_types()
+        levels = self.levels()
+        fluents: dict[str, FluentDef] = {}
+        action_fluents: list[str] = []
+        for name, vkind in r.variable_types.items():
+            if vkind == "next-state-fluent":
+                continue
+            rng = r.variable_ranges[name]
+            params = tuple(r.variable_params[name])
+            src = self.decl(name)
+            if vkind == "action-fluent":
+                if rng != "bool":
+                    raise ModelError(f"action fluent '{name}' has range '{rng}'; only bool "
+                                     "action fluents are supported", src,
+                                     "model each value as its own bool action fluent")
+                action_fluents.append(name)
+                continue
+            kind = KINDS.get(vkind)
+            if kind is None:
+                raise ModelError(f"fluents of kind '{vkind}' are not supported", src)
+            if kind in ("state", "observ") and rng == "real":
+                raise ModelError(f"real-valued {vkind} '{name}' is not supported", src,
+                                 "the model's states and observations are discrete: use bool, "
+                                 "int or an enum")
+            for t in params:
+                if t not in self.types:
+                    raise ModelError(f"unknown type '{t}' for '{name}'", src,
+                                     did_you_mean(t, self.types))
+            default = self.value(rng, r.variable_defaults.get(name), src)
+            cpf = None
+            key = name + "'" if kind == "state" else name
+            if key in r.cpfs:
+                objects, expr = r.cpfs[key]
+                where = self.cpf_ref(key)
+                ir = self.lowerer(where).lower(expr)
+                vars_ = tuple(v for v, _ in objects)
+                identity = Fluent(name, tuple(Var(v) for v in vars_))
+                if not (kind == "state" and ir == identity):
+                    cpf = CPF(vars_, ir, where)
+            fluents[name] = FluentDef(name, params, kind, rng, default, cpf,
+                                      prag.bounds(self.pragmas, name),
+                                      levels.get(name, 1), src)
+        nf_values = self.nonfluent_values(fluents)
+        reward = self.lowerer(self.locate(r"\breward\s*=", self.dom_blocks)
+                              or self.src.domain.ref()).lower(r.reward)
+        terms = [self.lowerer(self.locate(r"\btermination\s*\{", self.dom_blocks)
+                              or self.src.domain.ref()).lower(t) for t in r.terminations]
+        terminal = or_(*terms) if terms else None
+        base = Model(
+            name=self.src.instance.name, types=self.types, fluents=fluents, actions={},
+            reward=reward, initial=InitialBelief(), nonfluent_values=nf_values,
+            terminal=terminal, horizon=int(r.horizon), discount=float(r.discount),
+            sources=tuple(f.path for f in self.src.files), src=self.src.domain.ref(),
+        )
+        self.check_concurrency()
+        actions = self.read_actions(base, action_fluents)
+        penalty = self.penalty_opt
+        if penalty is None:
+            penalty = prag.invalid_penalty(self.pragmas)
+        model = replace(base, actions=actions, initial=self.read_initial(base),
+                        invalid_penalty=base.invalid_penalty if penalty is None else penalty)
+        self.check_invariants(model)
+        return model
+
+    def read_types(self) -> dict[str, TypeDef]:
+        r = self.r
+        types: dict[str, TypeDef] = {}
+        for name, parent in r.ast.domain.types:
+            src = self.locate(r"(?<![\w\-])" + re.escape(name) + r"\s*:", self.dom_blocks)
+            if isinstance(parent, list | tuple):
+                types[name] = TypeDef(name, tuple(v.lstrip("@") for v in parent), True, src)
+                continue
+            if parent != "object":
+                raise ModelError(f"type '{name}' is a subtype of '{parent}'; only subtypes of "
+                                 "'object' and enums are supported", src)
+            objs = tuple(r.type_to_objects.get(name, ()))
+            types[name] = TypeDef(name, objs, name in r.enum_types, src)
+        return types
+
+    def levels(self) -> dict[str, int]:
+        from pyRDDLGym.core.compiler.levels import RDDLLevelAnalysis
+
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            lv = RDDLLevelAnalysis(self.r).compute_levels()
+        return {n: k + 1 for k, names in lv.items() for n in names
+                if self.r.variable_types.get(n) in ("interm-fluent", "derived-fluent")}
+
+    def nonfluent_values(self, fluents: dict[str, FluentDef]) -> dict[tuple[str, tuple[int, ...]],
+                                                                          Value]:
+        r = self.r
+        out: dict[tuple[str, tuple[int, ...]], Value] = {}
+        for name, vals in r.non_fluents.items():
+            f = fluents[name]
+            src = self.locate(r"(?<![\w\-])" + re.escape(name) + r"\b",
+                              [self.src.nonfluents] if self.src.nonfluents else None) or f.src
+            combos = list(itertools.product(*(range(len(self.types[t].objects))
+                                              for t in f.params)))
+            seq = vals if isinstance(vals, list | tuple) else [vals]
+            if not f.params:
+                seq = [vals]
+            for args, v in zip(combos, seq, strict=True):
+                value = self.value(f.range, v, src)  # type: ignore[arg-type]
+                if value != f.default:
+                    out[(name, args)] = value
+        return out
+
+    def check_concurrency(self) -> None:
+        n = getattr(self.r.ast.instance, "max_nondef_actions", "pos-inf")
+        if n != "pos-inf" and int(n) <= 1:
+            return
+        ref = self.locate(r"\bmax-nondef-actions\b", [self.src.instance]) or self.src.instance.ref()
+        if self.concurrency == "refuse":
+            raise ModelError(f"max-nondef-actions = {n}: concurrent actions are not supported",
+                             ref, "pass concurrency='one' to plan one action per step")
+        log.warning("%s: max-nondef-actions = %s, but rospomdp plans one action per step "
+                    "(the no-op or one action fluent true)", ref, n)
+
+    def read_actions(self, base: Model, names: list[str]) -> dict[str, ActionDef]:
+        r = self.r
+        blocks = self.dom_blocks
+        cons: list[tuple[Expr, SourceRef]] = []
+        for e in r.preconditions:
+            ref = self.locate(r"\baction-preconditions\s*\{", blocks) or self.src.domain.ref()
+            cons.append((self.lowerer(ref).lower(e), ref))
+        nonfl = {n for n, f in base.fluents.items() if f.kind == "nonfluent"}
+        self.invariants: list[tuple[Expr, SourceRef]] = []
+        for e in getattr(r.ast.domain, "constraints", []) or []:
+            ref = self.locate(r"\bstate-action-constraints\s*\{", blocks) or self.src.domain.ref()
+            ir = self.lowerer(ref).lower(e)
+            (cons if mentions_action(ir) else self.invariants).append((ir, ref))
+        for e in r.invariants:
+            ref = self.locate(r"\bstate-invariants\s*\{", blocks) or self.src.domain.ref()
+            self.invariants.append((self.lowerer(ref).lower(e), ref))
+        del nonfl
+        observes = prag.observes(self.pragmas)
+        actions: dict[str, ActionDef] = {}
+        for name in names:
+            types = tuple(r.variable_params[name])
+            used = {n.name for e, _ in cons for n in e.walk() if isinstance(n, Var)}
+            params: list[tuple[str, str]] = []
+            for t in types:
+                v, k = f"?{t}", 2
+                while v in used or any(v == p for p, _ in params):
+                    v, k = f"?{t}{k}", k + 1
+                params.append((v, t))
+            pv = tuple(Var(v) for v, _ in params)
+            pre = and_(*(one_point(fix_action(c, name, pv)) for c, _ in cons))
+            pre = partial_eval(pre, base, {})
+            actions[name] = ActionDef(name, tuple(params), pre, observes.get(name),
+                                      src=self.decl(name))
+        noop = and_(*(fix_action(c, None, ()) for c, _ in cons))
+        noop = partial_eval(noop, base, {})
+        if noop != FALSE:
+            nname = prag.noop_name(self.pragmas) or "noop"
+            while nname in actions or nname in base.fluents:
+                nname += "_"
+            actions[nname] = ActionDef(nname, (), noop, observes.get(nname),
+                                       src=self.src.domain.ref("the no-op (all action fluents "
+                                                               "false)"))
+        return actions
+
+    def check_invariants(self, model: Model) -> None:
+        nonfl = {n for n, f in model.fluents.items() if f.kind == "nonfluent"}
+        for e, ref in self.invariants:
+            if mentions_state(e, nonfl):
+                log.info("%s: state invariant %s is not enforced (rospomdp assumes the "
+                         "domain keeps it)", ref, to_text(e))
+                continue
+            if partial_eval(e, model, {}) == FALSE:
+                raise ModelError(f"the instance violates the constraint {to_text(e)}", ref)
+
+    def read_initial(self, base: Model) -> InitialBelief:
+        facts: list[Assignment] = []
+        inst = self.src.instance
+        for (name, args), value in getattr(self.r.ast.instance, "init_state", None) or []:
+            args = tuple(a.lstrip("@$") for a in (args or ()))
+            ref = self.locate(r"(?<![\w\-])" + re.escape(name) + r"\b", [inst]) or inst.ref()
+            f = base.fluents.get(name)
+            if f is None or f.kind != "state":
+                raise ModelError(f"init-state assigns '{name}', which is not a state fluent",
+                                 ref, did_you_mean(name, [n for n, g in base.fluents.items()
+                                                          if g.kind == "state"]))
+            facts.append(Assignment(name, args, self.value(f.range, value, ref), ref))
+        choices, bern = prag.initial_belief(self.pragmas, base)
+        return InitialBelief(tuple(facts), choices, bern)
+
+
+def read_rddl(path: str | Path, instance: str | int | None = None, *,
+              initial_state: str | Path | None = None, concurrency: str = "one",
+              invalid_penalty: float | None = None) -> Model:
+    """Read an RDDL domain + instance into a ``Model``.
+
+    ``path``: a .rddl file (instance, domain, or both) or a folder of .rddl/.rddl2 files;
+    ``instance``: which instance (block name, file name, path, or IPPC number) when several;
+    ``initial_state``: a ROS-POMDP initial-state domain+instance (file or folder) whose one
+    step samples the start state (found automatically in an ``*init*`` sub-folder);
+    ``concurrency``: 'one' plans one action per step even if max-nondef-actions > 1 (a
+    logged warning), 'refuse' raises; ``invalid_penalty`` overrides the pragma/default.
+    """
+    if concurrency not in CONCURRENCY:
+        raise ModelError(f"concurrency must be one of {CONCURRENCY}, got {concurrency!r}")
+    src = find_sources(path, instance)
+    rddl = parse_sources(src)
+    model = _Reader(src, rddl, concurrency=concurrency, invalid_penalty=invalid_penalty).read()
+    init_path = Path(initial_state) if initial_state is not None else _init_folder(Path(path))
+    if init_path is not None:
+        from rospomdp.io.rddl.initstate import lower_initial_state
+
+        model = lower_initial_state(model, init_path)
+    return model
+
+
+def _init_folder(p: Path) -> Path | None:
+    """A ROS-POMDP initial-state sub-folder (name containing 'init') of a model folder."""
+    if not p.is_dir():
+        return None
+    subs = [d for d in sorted(p.iterdir()) if d.is_dir() and "init" in d.name.lower()
+            and _rddl_files(d)]
+    return subs[0] if subs else None
+
+
+__all__ = ["read_rddl", "find_sources", "parse_sources", "TRUE"]
