@@ -1,0 +1,402 @@
+"""The planner side of the wire protocol: an ``Executor`` that runs actions on a ROS dispatcher.
+
+``DispatcherExecutor("tcp://127.0.0.1:1771", ...)`` speaks protocol v1 (docs/protocol.md):
+it handshakes, sends ``execute`` with a request id, pings while it waits, and maps the result to
+an ``Outcome``. A dropped connection is reconnected (bounded retries with exponential backoff)
+and the *same* request id is resent, which the dispatcher answers from its journal instead of
+running the action twice. ``legacy://HOST:PORT`` speaks the original ROS-POMDP protocol.
+Every observation is checked against the symbols the planner allows for that action.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import time
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+from urllib.parse import urlsplit
+
+from rospomdp.execution.executor import ActionCall, Outcome
+from rospomdp.protocol import legacy, wire
+from rospomdp.protocol.wire import ConnectionClosed, FrameReader, ProtocolError
+
+log = logging.getLogger(__name__)
+
+INVALID = "invalid"
+Observations = Mapping[str, Sequence[str]] | Callable[[ActionCall], Sequence[str] | None]
+
+#: handshake refusals that no retry can fix
+_FATAL = {"auth", "model", "version", "handshake"}
+
+
+class DispatcherError(Exception):
+    """The dispatcher cannot be used at all (bad URL, refused handshake)."""
+
+
+@dataclass(frozen=True)
+class Endpoint:
+    mode: str  # "v1" or "legacy"
+    host: str
+    port: int
+
+
+def parse_url(url: str) -> Endpoint:
+    """``tcp://HOST:PORT`` (protocol v1) or ``legacy://HOST:PORT`` (original ROS-POMDP)."""
+    u = urlsplit(url)
+    modes = {"tcp": "v1", "legacy": "legacy"}
+    if u.scheme not in modes or not u.hostname:
+        raise DispatcherError(
+            f"executor URL {url!r}: expected tcp://HOST:PORT or legacy://HOST:PORT"
+        )
+    default = wire.DEFAULT_PORT if u.scheme == "tcp" else wire.LEGACY_PORT
+    try:
+        port = u.port or default
+    except ValueError:
+        raise DispatcherError(f"executor URL {url!r}: the port is not a number") from None
+    return Endpoint(modes[u.scheme], u.hostname, port)
+
+
+class DispatcherExecutor:
+    """Executes ``ActionCall``s on a dispatcher over TCP; see the module docstring.
+
+    ``observations`` gives the allowed symbols per action (a ``{schema: symbols}`` mapping or a
+    callable on the call); ``invalid`` is always allowed. In legacy mode their order also
+    decodes numeric answers (``i`` -> ``symbols[i]``). ``episode`` + ``start_seq`` make request
+    ids deterministic (``<episode>-<seq>``), so a resumed planner re-asking step ``seq`` gets the
+    dispatcher's recorded result rather than a second execution.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        model_name: str = "",
+        model_hash: str = "",
+        token: str | None = None,
+        observations: Observations | None = None,
+        objects: Mapping[str, Sequence[str]] | None = None,
+        episode: str | None = None,
+        start_seq: int = 0,
+        connect_timeout: float = 5.0,
+        retries: int = 5,
+        backoff: float = 0.2,
+        max_backoff: float = 5.0,
+        heartbeat: float = 2.0,
+        default_timeout: float = 60.0,
+        slack: float = 10.0,
+        max_frame: int = wire.MAX_FRAME,
+    ):
+        self.endpoint = parse_url(url)
+        self.url = url
+        self.model_name = model_name
+        self.model_hash = model_hash
+        self.token = token if token is not None else os.environ.get("ROSPOMDP_TOKEN")
+        self.observations = observations
+        self.objects = {k: list(v) for k, v in (objects or {}).items()}
+        self.episode = episode or uuid.uuid4().hex[:12]
+        self.seq = start_seq
+        self.connect_timeout = connect_timeout
+        self.retries = retries
+        self.backoff = backoff
+        self.max_backoff = max_backoff
+        self.heartbeat = heartbeat
+        self.default_timeout = default_timeout
+        self.slack = slack
+        self.max_frame = max_frame
+        self._sock: socket.socket | None = None
+        self._reader: FrameReader | None = None
+        self.welcome: dict[str, Any] | None = None
+        self.reconnects = 0
+
+    # ---- Executor ------------------------------------------------------------------------
+    def execute(
+        self, call: ActionCall, timeout: float | None = None, request_id: str | None = None
+    ) -> Outcome:
+        """Run ``call`` on the robot; never raises for robot or network faults (see status)."""
+        rid = request_id or f"{self.episode}-{self.seq}"
+        self.seq += 1
+        t = timeout if timeout is not None else self.default_timeout
+        if self.endpoint.mode == "legacy":
+            return self._execute_legacy(call, t, rid)
+        return self._execute_v1(call, t, rid)
+
+    def close(self) -> None:
+        self._disconnect()
+
+    def __enter__(self) -> DispatcherExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- protocol v1 ---------------------------------------------------------------------
+    def _connect(self) -> None:
+        ep = self.endpoint
+        s = socket.create_connection((ep.host, ep.port), timeout=self.connect_timeout)
+        s.settimeout(wire.SEND_TIMEOUT)
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        reader = FrameReader(s, self.max_frame)
+        try:
+            hello: dict[str, Any] = {
+                "type": "hello",
+                "model": self.model_name,
+                "model_hash": self.model_hash,
+                "client": "rospomdp",
+            }
+            if self.token:
+                hello["token"] = self.token
+            if self.objects:
+                hello["objects"] = self.objects
+            wire.send(s, hello, self.max_frame)
+            msg = reader.read(self.connect_timeout)
+        except BaseException:
+            s.close()
+            raise
+        if msg is None:
+            s.close()
+            raise ConnectionClosed(f"no handshake answer within {self.connect_timeout:g} s")
+        if msg["type"] == "error":
+            s.close()
+            raise ProtocolError(msg["code"], msg["detail"])
+        if msg["type"] != "welcome":
+            s.close()
+            raise ProtocolError("handshake", f"expected 'welcome', got '{msg['type']}'")
+        self._sock, self._reader, self.welcome = s, reader, msg
+        log.info("connected to dispatcher %s:%d", ep.host, ep.port)
+
+    def _disconnect(self) -> None:
+        if self._sock is not None:
+            try:
+                self._sock.close()
+            except OSError:
+                pass
+        self._sock = self._reader = None
+
+    def _execute_v1(self, call: ActionCall, timeout: float, rid: str) -> Outcome:
+        t0 = time.monotonic()
+        # the dispatcher enforces `timeout` itself (plus its wait for the service); the local
+        # deadline only guards against a dispatcher that never answers
+        deadline = t0 + timeout + self.slack
+        request = {
+            "type": "execute",
+            "id": rid,
+            "action": call.schema,
+            "args": list(call.args),
+            "timeout": timeout,
+        }
+        failures = 0
+        last_error = ""
+        while True:
+            if time.monotonic() > deadline:
+                self._cancel(rid)
+                return self._outcome(
+                    call,
+                    rid,
+                    "timeout",
+                    None,
+                    t0,
+                    (
+                        f"no result within {timeout:g} s + {self.slack:g} s slack"
+                        + (f" (last error: {last_error})" if last_error else "")
+                    ),
+                    failures,
+                )
+            try:
+                if self._sock is None:
+                    self._connect()
+                    if failures:
+                        self.reconnects += 1
+                assert self._sock is not None and self._reader is not None
+                wire.send(self._sock, request, self.max_frame)
+                msg = self._await_result(rid, deadline)
+                if msg is None:
+                    continue  # deadline passed: handled at the top of the loop
+                return self._from_result(call, rid, msg, t0, failures)
+            except ProtocolError as e:
+                self._disconnect()
+                if e.code in _FATAL:
+                    return self._outcome(
+                        call,
+                        rid,
+                        "stopped",
+                        None,
+                        t0,
+                        f"dispatcher refused the handshake: {e}",
+                        failures,
+                    )
+                last_error = str(e)
+            except (ConnectionClosed, OSError) as e:
+                self._disconnect()
+                last_error = (
+                    f"{type(e).__name__}: {e}" if not isinstance(e, ConnectionClosed) else str(e)
+                )
+            failures += 1
+            if failures > self.retries:
+                return self._outcome(
+                    call,
+                    rid,
+                    "unavailable",
+                    None,
+                    t0,
+                    (
+                        f"dispatcher {self.url} unreachable after {failures} attempt(s): {last_error}"
+                    ),
+                    failures - 1,
+                )
+            pause = min(self.max_backoff, self.backoff * 2 ** (failures - 1))
+            log.warning(
+                "dispatcher %s: %s; retry %d/%d in %.2f s (request %s)",
+                self.url,
+                last_error,
+                failures,
+                self.retries,
+                pause,
+                rid,
+            )
+            time.sleep(min(pause, max(0.0, deadline - time.monotonic())))
+
+    def _await_result(self, rid: str, deadline: float) -> dict[str, Any] | None:
+        """Read until the result for ``rid``; ping every ``heartbeat`` s; a silent peer for three
+        heartbeats counts as a dropped connection."""
+        assert self._sock is not None and self._reader is not None
+        last_rx = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if now >= deadline:
+                return None
+            msg = self._reader.read(min(self.heartbeat, deadline - now))
+            if msg is None:
+                if time.monotonic() - last_rx > 3 * self.heartbeat:
+                    raise ConnectionClosed(f"no answer to heartbeats for {3 * self.heartbeat:g} s")
+                wire.send(self._sock, {"type": "ping", "t": time.time()}, self.max_frame)
+                continue
+            last_rx = time.monotonic()
+            kind = msg["type"]
+            if kind == "result" and msg["id"] == rid:
+                return msg
+            if kind == "error":
+                raise ProtocolError(
+                    msg["code"], f"dispatcher closed the connection: {msg['detail']}"
+                )
+            if kind == "result":
+                log.info("ignoring a stale result for %s", msg["id"])
+            # pong and anything else: just proof of life
+
+    def _cancel(self, rid: str) -> None:
+        if self._sock is None:
+            return
+        try:
+            wire.send(self._sock, {"type": "cancel", "id": rid}, self.max_frame)
+        except (ConnectionClosed, ProtocolError):
+            pass
+        self._disconnect()  # drop any late frames with the connection
+
+    def _from_result(
+        self, call: ActionCall, rid: str, msg: dict[str, Any], t0: float, failures: int
+    ) -> Outcome:
+        status = msg["status"]
+        obs = msg.get("observation")
+        detail = msg.get("detail", "")
+        extra = {k: msg[k] for k in ("replayed", "raw", "refused", "interrupted") if k in msg}
+        if status == "ok":
+            return self._outcome(call, rid, "ok", obs, t0, detail, failures, msg["duration"], extra)
+        return self._outcome(call, rid, status, None, t0, detail, failures, msg["duration"], extra)
+
+    # ---- legacy --------------------------------------------------------------------------
+    def _execute_legacy(self, call: ActionCall, timeout: float, rid: str) -> Outcome:
+        """One connection per action. Only a refused connection is retried: after the request
+        is sent the old protocol cannot tell whether the robot acted, so nothing is resent."""
+        t0 = time.monotonic()
+        ep = self.endpoint
+        failures = 0
+        while True:
+            try:
+                value = legacy.call(ep.host, ep.port, call.schema, list(call.args), timeout)
+                break
+            except ConnectionRefusedError as e:
+                failures += 1
+                if failures > self.retries:
+                    return self._outcome(
+                        call,
+                        rid,
+                        "unavailable",
+                        None,
+                        t0,
+                        f"legacy dispatcher {ep.host}:{ep.port}: {e}",
+                        failures - 1,
+                    )
+                time.sleep(min(self.max_backoff, self.backoff * 2 ** (failures - 1)))
+            except TimeoutError as e:
+                return self._outcome(call, rid, "timeout", None, t0, str(e), failures)
+            except ProtocolError as e:
+                return self._outcome(
+                    call, rid, "error", None, t0, f"legacy response: {e}", failures
+                )
+            except OSError as e:
+                return self._outcome(
+                    call, rid, "error", None, t0, f"legacy dispatcher: {e}", failures
+                )
+        symbols = self._symbols(call)
+        obs = legacy.decode_value(value, symbols)
+        if obs is None:
+            return self._outcome(
+                call,
+                rid,
+                "error",
+                None,
+                t0,
+                f"legacy answer {value!r} carries no observation",
+                failures,
+            )
+        return self._outcome(call, rid, "ok", obs, t0, "", failures, extra={"raw": value})
+
+    # ---- shared --------------------------------------------------------------------------
+    def _symbols(self, call: ActionCall) -> Sequence[str] | None:
+        if self.observations is None:
+            return None
+        if callable(self.observations):
+            return self.observations(call)
+        return self.observations.get(call.schema)
+
+    def _outcome(
+        self,
+        call: ActionCall,
+        rid: str,
+        status: str,
+        obs: str | None,
+        t0: float,
+        detail: str,
+        failures: int,
+        duration: float | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> Outcome:
+        info = {"request_id": rid, "attempts": failures + 1, **(extra or {})}
+        if status == "ok":
+            symbols = self._symbols(call)
+            if obs is None or (symbols is not None and obs != INVALID and obs not in symbols):
+                allowed = ", ".join([*(symbols or ()), INVALID])
+                detail = (
+                    f"unknown observation {obs!r} for {call.name}; expected one of {allowed}"
+                    + (f" ({detail})" if detail else "")
+                )
+                status, obs = "error", None
+                info["unknown_observation"] = True
+        d = duration if duration is not None else time.monotonic() - t0
+        if status != "ok":
+            log.warning("%s (%s): %s: %s", call.name, rid, status, detail)
+        return Outcome(
+            observation=obs,
+            duration=float(d),
+            status=status,  # type: ignore[arg-type]
+            detail=detail,
+            extra=info,
+        )
+
+
+def make_executor(url: str, **options: Any) -> DispatcherExecutor:
+    """The executor for a ``--executor`` URL (tcp:// or legacy://); options as for the class."""
+    return DispatcherExecutor(url, **options)

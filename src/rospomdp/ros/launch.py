@@ -1,0 +1,292 @@
+"""Start the ROS side for a demo or a test: a rosmaster on a free loopback port, the simulated
+robot node and the dispatcher, each a child process with a handle to stop it.
+
+Planner-side only (the dispatcher never imports this). Follows shared/notes/ros.md: a fresh
+free port per master (a master on a busy port stays alive talking to nobody), ``ROS_IP`` =
+127.0.0.1 and no ``ROS_HOSTNAME``, a temporary ``ROS_HOME``, and a readiness wait with a
+deadline and a liveness check for every child.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import selectors
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+SRC = Path(__file__).resolve().parents[2]  # .../src
+SYSTEM_PYTHON = "/usr/bin/python3"
+
+
+class LaunchError(Exception):
+    """A ROS-side process did not start; the message says which and why (with its output)."""
+
+
+def free_port() -> int:
+    """A TCP port that was free on 127.0.0.1 a moment ago."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Child:
+    """A child process started in its own session (so its whole group can be stopped)."""
+
+    name: str
+    proc: subprocess.Popen
+    log_path: Path | None = None
+    info: dict[str, str] = field(default_factory=dict)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """SIGTERM the child's group, SIGKILL after ``timeout``; returns the exit code."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        return self.proc.poll()
+
+    def kill(self) -> None:
+        """SIGKILL at once (a crash, as far as the child can tell)."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            self.proc.wait(10)
+
+    def output(self) -> str:
+        if self.log_path is not None and self.log_path.exists():
+            return self.log_path.read_text(errors="replace")[-4000:]
+        return ""
+
+
+def ros_env(master_uri: str, ros_home: str, extra_pythonpath: list[str] | None = None) -> dict[str, str]:
+    """The environment every ROS child gets (loopback only, its own ROS_HOME)."""
+    env = dict(os.environ)
+    env.update(ROS_MASTER_URI=master_uri, ROS_IP="127.0.0.1", ROS_HOME=ros_home)
+    env.pop("ROS_HOSTNAME", None)
+    paths = [str(SRC), *(extra_pythonpath or [])]
+    env["PYTHONPATH"] = os.pathsep.join(paths)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _spawn(name: str, cmd: list[str], env: dict[str, str], logdir: Path) -> Child:
+    logdir.mkdir(parents=True, exist_ok=True)
+    log_path = logdir / f"{name}.log"
+    out = open(log_path, "ab")  # noqa: SIM115 - owned by the child
+    try:
+        proc = subprocess.Popen(
+            cmd,
+            stdout=subprocess.PIPE,
+            stderr=out,
+            env=env,
+            start_new_session=True,
+        )
+    finally:
+        out.close()
+    log.info("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))
+    return Child(name, proc, log_path)
+
+
+def wait_line(child: Child, prefix: str, timeout: float) -> str:
+    """The first stdout line of ``child`` containing ``prefix``; LaunchError on exit or timeout."""
+    assert child.proc.stdout is not None
+    sel = selectors.DefaultSelector()
+    sel.register(child.proc.stdout, selectors.EVENT_READ)
+    deadline = time.monotonic() + timeout
+    buf = b""
+    try:
+        while time.monotonic() < deadline:
+            if not sel.select(timeout=max(0.0, min(0.2, deadline - time.monotonic()))):
+                if child.proc.poll() is not None:
+                    break
+                continue
+            chunk = os.read(child.proc.stdout.fileno(), 4096)
+            if not chunk:
+                child.proc.wait(5)
+                break
+            buf += chunk
+            for line in buf.decode(errors="replace").splitlines():
+                if prefix in line:
+                    return line
+    finally:
+        sel.close()
+    child.stop(2)
+    raise LaunchError(
+        f"{child.name} did not report '{prefix}' within {timeout:g} s "
+        f"(exit code {child.proc.poll()}); its log:\n{child.output()}"
+    )
+
+
+@dataclass
+class RosMaster:
+    """A rosmaster on a fresh loopback port with its own ROS_HOME."""
+
+    uri: str
+    port: int
+    home: str
+    child: Child
+
+    @classmethod
+    def start(cls, timeout: float = 15.0, home: str | None = None) -> RosMaster:
+        exe = shutil.which("rosmaster")
+        if exe is None:
+            raise LaunchError("rosmaster is not installed (Debian: apt-get install python3-rosmaster)")
+        import rosgraph  # Debian's; importable from the venv via scripts/setup.sh's .pth
+
+        port = free_port()
+        uri = f"http://127.0.0.1:{port}"
+        home = home or tempfile.mkdtemp(prefix="rospomdp_roshome_")
+        env = ros_env(uri, home)
+        proc = subprocess.Popen(
+            [exe, "--core", "-p", str(port)],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
+        child = Child("rosmaster", proc, Path(home) / "log" / "master.log")
+        deadline = time.monotonic() + timeout
+        while not rosgraph.is_master_online(master_uri=uri):
+            if proc.poll() is not None or time.monotonic() > deadline:
+                child.stop(2)
+                raise LaunchError(f"rosmaster on port {port} did not come up: {child.output()}")
+            time.sleep(0.02)
+        log.info("rosmaster up at %s", uri)
+        return cls(uri, port, home, child)
+
+    def env(self, extra_pythonpath: list[str] | None = None) -> dict[str, str]:
+        return ros_env(self.uri, self.home, extra_pythonpath)
+
+    def stop(self) -> None:
+        self.child.stop()
+
+
+def start_dispatcher(
+    master: RosMaster,
+    mapping: str | Path,
+    *,
+    port: int | None = None,
+    host: str = "127.0.0.1",
+    token: str | None = None,
+    journal: str | Path | None = None,
+    python: str = SYSTEM_PYTHON,
+    logdir: str | Path | None = None,
+    timeout: float = 30.0,
+    extra_args: list[str] | None = None,
+) -> Child:
+    """``python -m rospomdp.ros --mapping ...`` with only ``src`` on PYTHONPATH (the robot's
+    system Python by default). ``child.info['url']`` is the ``tcp://`` URL once it listens."""
+    port = free_port() if port is None else port
+    cmd = [python, "-m", "rospomdp.ros", "--mapping", str(mapping), "--host", host, "--port", str(port)]
+    if journal is not None:
+        cmd += ["--journal", str(journal)]
+    cmd += extra_args or []
+    env = master.env()
+    if python == SYSTEM_PYTHON:  # keep the venv's site-packages out: prove stdlib + rospy suffice
+        env.pop("VIRTUAL_ENV", None)
+    if token is not None:
+        env["ROSPOMDP_TOKEN"] = token
+    child = _spawn("dispatcher", cmd, env, Path(logdir or master.home))
+    line = wait_line(child, "listening on tcp://", timeout)
+    child.info["url"] = line.split("listening on ", 1)[1].split()[0]
+    child.info["port"] = str(port)
+    return child
+
+
+def start_robot(
+    master: RosMaster,
+    model_dir: str | Path,
+    *,
+    world: int | None = None,
+    seed: int = 0,
+    python: str = sys.executable,
+    logdir: str | Path | None = None,
+    timeout: float = 60.0,
+    extra_args: list[str] | None = None,
+) -> Child:
+    """The simulated ARMadillo robot node (examples/armadillo/ros/robot_node.py) serving the
+    model's skills as ROS services; it prints 'robot ready' once every service is advertised."""
+    script = Path(model_dir) / "ros" / "robot_node.py"
+    cmd = [python, str(script), "--model", str(model_dir), "--seed", str(seed)]
+    if world is not None:
+        cmd += ["--world", str(world)]
+    cmd += extra_args or []
+    child = _spawn("robot", cmd, master.env(), Path(logdir or master.home))
+    wait_line(child, "robot ready", timeout)
+    return child
+
+
+@dataclass
+class RosStack:
+    """Everything the ROS demo runs: master, robot, dispatcher. ``url`` is the executor URL."""
+
+    master: RosMaster
+    robot: Child
+    dispatcher: Child
+
+    @property
+    def url(self) -> str:
+        return self.dispatcher.info["url"]
+
+    def stop(self) -> None:
+        for c in (self.dispatcher, self.robot):
+            c.stop()
+        self.master.stop()
+
+    def __enter__(self) -> RosStack:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def launch_armadillo(
+    model_dir: str | Path,
+    *,
+    world: int | None = None,
+    seed: int = 0,
+    mapping: str | Path | None = None,
+    journal: str | Path | None = None,
+    dispatcher_python: str = SYSTEM_PYTHON,
+) -> RosStack:
+    """Start rosmaster, the simulated robot (true world ``world``: 1 = can in the corridor,
+    2 = outside lab 211, None = sampled) and the dispatcher on the example's mapping."""
+    model_dir = Path(model_dir)
+    master = RosMaster.start()
+    robot = dispatcher = None
+    try:
+        robot = start_robot(master, model_dir, world=world, seed=seed)
+        dispatcher = start_dispatcher(
+            master,
+            mapping or model_dir / "ros" / "mapping.yaml",
+            journal=journal,
+            python=dispatcher_python,
+        )
+    except BaseException:
+        for c in (dispatcher, robot):
+            if c is not None:
+                c.stop()
+        master.stop()
+        raise
+    return RosStack(master, robot, dispatcher)

@@ -1,0 +1,439 @@
+"""The dispatcher's TCP side: handshake, execute/cancel/ping, idempotent request ids, a journal.
+
+Each request id runs at most once per journal: a repeated ``execute`` with a known id gets the
+recorded result back (``replayed: true``) or waits for the run in progress, so a planner that
+lost its connection can resend safely. With a journal file, a restarted dispatcher also knows
+which requests were cut off mid-action and applies the action's ``on_interrupt`` policy.
+Standard library only (the caller behind it is rospy).
+"""
+
+from __future__ import annotations
+
+import hmac
+import ipaddress
+import json
+import logging
+import os
+import socket
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rospomdp.protocol import wire
+from rospomdp.protocol.wire import (
+    ConnectionClosed,
+    FrameReader,
+    FrameTooLarge,
+    ProtocolError,
+    error_msg,
+    result_msg,
+)
+from rospomdp.ros.caller import CallResult
+from rospomdp.ros.mapping import ActionSpec, Mapping
+
+log = logging.getLogger(__name__)
+
+HELLO_TIMEOUT = 10.0
+#: a connection with no frame (the planner pings while it waits) for this long is closed
+IDLE_TIMEOUT = 120.0
+MAX_CONNECTIONS = 8
+#: how many finished request ids are remembered for replay
+MAX_REMEMBERED = 10000
+
+Caller = Callable[[ActionSpec, dict[str, str], float], CallResult]
+
+
+class ListenRefused(Exception):
+    """The dispatcher refuses to listen where asked (a non-loopback address without a token)."""
+
+
+def is_loopback(host: str) -> bool:
+    """True if every address ``host`` resolves to is a loopback address."""
+    try:
+        infos = socket.getaddrinfo(host, None)
+    except socket.gaierror:
+        return False
+    addrs = {i[4][0] for i in infos}
+    return bool(addrs) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addrs)
+
+
+@dataclass
+class _Entry:
+    rid: str
+    action: str
+    args: list[str]
+    done: threading.Event = field(default_factory=threading.Event)
+    response: dict[str, Any] | None = None
+    interrupted: bool = False  # started by an earlier dispatcher process, never finished
+
+
+class Journal:
+    """Request id -> what happened; optionally an append-only JSON-lines file that survives a
+    restart (each line is flushed and fsync'ed before the action starts / its result is sent)."""
+
+    def __init__(self, path: str | Path | None = None):
+        self.path = Path(path) if path else None
+        self.entries: dict[str, _Entry] = {}
+        self._lock = threading.Lock()
+        self._file = None
+        if self.path is not None:
+            self._load()
+            self._file = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open
+
+    def _load(self) -> None:
+        assert self.path is not None
+        if not self.path.exists():
+            return
+        with open(self.path, encoding="utf-8") as f:
+            for n, line in enumerate(f, 1):
+                try:
+                    rec = json.loads(line)
+                    rid = rec["id"]
+                except (ValueError, KeyError, TypeError):
+                    log.warning("%s:%d: skipping an unreadable journal line", self.path, n)
+                    continue
+                if rec.get("event") == "start":
+                    e = _Entry(rid, rec.get("action", ""), list(rec.get("args", [])))
+                    e.interrupted = True
+                    self.entries[rid] = e
+                elif rec.get("event") == "done" and rid in self.entries:
+                    e = self.entries[rid]
+                    e.response = rec.get("response")
+                    e.interrupted = False
+                    e.done.set()
+
+    def _write(self, rec: dict[str, Any]) -> None:
+        if self._file is None:
+            return
+        self._file.write(json.dumps(rec, separators=(",", ":")) + "\n")
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def get(self, rid: str) -> _Entry | None:
+        with self._lock:
+            return self.entries.get(rid)
+
+    def start(self, rid: str, action: str, args: list[str]) -> tuple[_Entry, bool]:
+        """The entry for ``rid`` and whether the caller must run it (False: known already)."""
+        with self._lock:
+            e = self.entries.get(rid)
+            if e is not None and not e.interrupted:
+                return e, False
+            e = _Entry(rid, action, list(args))
+            self.entries[rid] = e
+            self._write(
+                {"event": "start", "id": rid, "action": action, "args": args, "t": time.time()}
+            )
+            if len(self.entries) > MAX_REMEMBERED:
+                for old in list(self.entries)[: len(self.entries) - MAX_REMEMBERED]:
+                    if self.entries[old].done.is_set():
+                        del self.entries[old]
+            return e, True
+
+    def finish(self, e: _Entry, response: dict[str, Any]) -> bool:
+        """Record the response unless one is recorded already (e.g. cancelled); True if stored."""
+        with self._lock:
+            if e.done.is_set():
+                self._write({"event": "late", "id": e.rid, "response": response, "t": time.time()})
+                return False
+            e.response = response
+            e.interrupted = False
+            self._write({"event": "done", "id": e.rid, "response": response, "t": time.time()})
+            e.done.set()
+            return True
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+
+class DispatcherServer:
+    """Serves the wire protocol on ``host:port`` and runs mapped actions through ``caller``."""
+
+    def __init__(
+        self,
+        mapping: Mapping,
+        caller: Caller,
+        host: str = "127.0.0.1",
+        port: int = wire.DEFAULT_PORT,
+        token: str | None = None,
+        journal: str | Path | None = None,
+        max_frame: int = wire.MAX_FRAME,
+        idle_timeout: float = IDLE_TIMEOUT,
+    ):
+        if not is_loopback(host) and not token:
+            raise ListenRefused(
+                f"refusing to listen on {host}: a non-loopback address needs a shared token "
+                "(--token or ROSPOMDP_TOKEN) that the planner presents in its handshake"
+            )
+        self.mapping = mapping
+        self.caller = caller
+        self.token = token
+        self.max_frame = max_frame
+        self.idle_timeout = idle_timeout
+        self.journal = Journal(journal)
+        self._stop = threading.Event()
+        self._conns: set[socket.socket] = set()
+        self._conn_lock = threading.Lock()
+        fam = socket.AF_INET6 if ":" in host else socket.AF_INET
+        self._sock = socket.socket(fam, socket.SOCK_STREAM)
+        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._sock.bind((host, port))
+        self._sock.listen(16)
+        self._sock.settimeout(0.2)
+        self.address: tuple[str, int] = self._sock.getsockname()[:2]
+
+    # ---- lifecycle -------------------------------------------------------------------------
+    def serve_forever(self) -> None:
+        """Accept connections until ``stop()``; each connection gets its own thread."""
+        log.info("listening on %s:%d (%d actions)", *self.address, len(self.mapping.actions))
+        while not self._stop.is_set():
+            try:
+                conn, peer = self._sock.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    break
+                raise
+            with self._conn_lock:
+                if len(self._conns) >= MAX_CONNECTIONS:
+                    self._reject(conn, "busy", f"at most {MAX_CONNECTIONS} connections")
+                    continue
+                self._conns.add(conn)
+            threading.Thread(target=self._serve_conn, args=(conn, peer), daemon=True).start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        try:
+            self._sock.close()
+        except OSError:
+            pass
+        with self._conn_lock:
+            for c in list(self._conns):
+                try:
+                    c.shutdown(socket.SHUT_RDWR)
+                except OSError:
+                    pass
+        self.journal.close()
+
+    def _reject(self, conn: socket.socket, code: str, detail: str) -> None:
+        try:
+            conn.settimeout(2.0)
+            conn.sendall(wire.encode(error_msg(code, detail)))
+        except OSError:
+            pass
+        conn.close()
+
+    # ---- one connection --------------------------------------------------------------------
+    def _serve_conn(self, conn: socket.socket, peer: Any) -> None:
+        conn.settimeout(wire.SEND_TIMEOUT)
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        reader = FrameReader(conn, self.max_frame)
+        wlock = threading.Lock()
+        alive = threading.Event()
+        alive.set()
+
+        def send(msg: dict[str, Any]) -> None:
+            if not alive.is_set():
+                return
+            with wlock:
+                try:
+                    wire.send(conn, msg, self.max_frame)
+                except ConnectionClosed:
+                    alive.clear()
+                except FrameTooLarge as e:  # cannot happen for our own results; be safe anyway
+                    log.error("dropping an oversized reply: %s", e)
+
+        try:
+            extra_objects = self._handshake(reader, send, peer)
+            if extra_objects is None:
+                return
+            while alive.is_set() and not self._stop.is_set():
+                msg = reader.read(self.idle_timeout)
+                if msg is None:
+                    log.info("%s: idle for %g s, closing", peer, self.idle_timeout)
+                    send(error_msg("idle", f"no frame for {self.idle_timeout:g} s"))
+                    return
+                self._handle(msg, send, extra_objects)
+        except ProtocolError as e:
+            log.warning("%s: %s; closing the connection", peer, e)
+            send(error_msg(e.code, e.detail))
+        except ConnectionClosed as e:
+            log.info("%s: %s", peer, e)
+        finally:
+            alive.clear()
+            with self._conn_lock:
+                self._conns.discard(conn)
+            try:
+                conn.close()
+            except OSError:
+                pass
+
+    def _handshake(
+        self, reader: FrameReader, send: Callable[[dict[str, Any]], None], peer: Any
+    ) -> dict[str, list[str]] | None:
+        msg = reader.read(HELLO_TIMEOUT)
+        if msg is None or msg["type"] != "hello":
+            send(error_msg("handshake", "the first frame must be 'hello'"))
+            return None
+        if self.token is not None:
+            got = msg.get("token")
+            if not isinstance(got, str) or not hmac.compare_digest(
+                got.encode(), self.token.encode()
+            ):
+                log.warning("%s: handshake with a wrong or missing token", peer)
+                send(error_msg("auth", "wrong or missing token"))
+                return None
+        m = self.mapping
+        if m.model is not None and msg["model"] != m.model:
+            send(
+                error_msg(
+                    "model", f"this dispatcher serves model '{m.model}', not '{msg['model']}'"
+                )
+            )
+            return None
+        if m.model_hash is not None and msg["model_hash"] != m.model_hash:
+            send(
+                error_msg(
+                    "model",
+                    f"model hash {msg['model_hash']} differs from the mapping's "
+                    f"{m.model_hash}; regenerate the mapping or load the same model",
+                )
+            )
+            return None
+        objs = msg.get("objects") or {}
+        extra = {
+            str(t): [str(o) for o in v]
+            for t, v in (objs.items() if isinstance(objs, dict) else [])
+            if isinstance(v, list)
+        }
+        send(
+            {
+                "type": "welcome",
+                "server": "rospomdp-dispatcher",
+                "session": uuid.uuid4().hex,
+                "max_frame": self.max_frame,
+                "actions": {a.name: [list(p) for p in a.params] for a in m.actions.values()},
+            }
+        )
+        log.info("%s: planner for model %s (%s) connected", peer, msg["model"], msg["model_hash"])
+        return extra
+
+    def _handle(
+        self,
+        msg: dict[str, Any],
+        send: Callable[[dict[str, Any]], None],
+        extra: dict[str, list[str]],
+    ) -> None:
+        kind = msg["type"]
+        if kind == "ping":
+            send({"type": "pong", "t": msg.get("t")})
+        elif kind == "execute":
+            self._execute(msg, send, extra)
+        elif kind == "cancel":
+            self._cancel(msg["id"], send)
+        else:
+            raise ProtocolError("unexpected", f"a planner does not send '{kind}'")
+
+    def _execute(
+        self,
+        msg: dict[str, Any],
+        send: Callable[[dict[str, Any]], None],
+        extra: dict[str, list[str]],
+    ) -> None:
+        rid, action, args = msg["id"], msg["action"], msg["args"]
+        try:
+            spec, binding = self.mapping.check_call(action, args, extra)
+        except ValueError as e:
+            log.warning("refused %s %s%s: %s", rid, action, tuple(args), e)
+            send(result_msg(rid, "error", detail=f"refused: {e}", refused=True))
+            return
+        known = self.journal.get(rid)
+        if known is not None and (known.action != action or known.args != list(args)):
+            send(
+                result_msg(
+                    rid,
+                    "error",
+                    detail=(
+                        f"refused: request id {rid} was already used for {known.action}{tuple(known.args)}"
+                    ),
+                    refused=True,
+                )
+            )
+            return
+        if known is not None and known.interrupted and spec.on_interrupt == "report":
+            e, _ = self.journal.start(rid, action, args)
+            self.journal.finish(
+                e,
+                result_msg(
+                    rid,
+                    "error",
+                    detail=(
+                        "interrupted: the dispatcher stopped while this action ran; whether the robot "
+                        "did it is unknown (on_interrupt: report)"
+                    ),
+                    interrupted=True,
+                ),
+            )
+        entry, run = self.journal.start(rid, action, args)
+        if run:
+            timeout = float(msg.get("timeout") or spec.timeout)
+            threading.Thread(
+                target=self._run, args=(entry, spec, binding, timeout), daemon=True
+            ).start()
+        else:
+            log.info(
+                "request %s is known: %s", rid, "replaying" if entry.done.is_set() else "waiting"
+            )
+
+        def reply() -> None:
+            entry.done.wait()
+            assert entry.response is not None
+            out = dict(entry.response)
+            if not run:
+                out["replayed"] = True
+            send(out)
+
+        threading.Thread(target=reply, daemon=True).start()
+
+    def _run(
+        self, entry: _Entry, spec: ActionSpec, binding: dict[str, str], timeout: float
+    ) -> None:
+        log.info(
+            "executing %s %s%s (timeout %g s)", entry.rid, spec.name, tuple(entry.args), timeout
+        )
+        try:
+            r = self.caller(spec, binding, timeout)
+        except Exception as e:  # noqa: BLE001 - a caller bug must still answer the planner
+            log.exception("caller failed on %s", entry.rid)
+            r = CallResult("error", None, 0.0, f"dispatcher error: {type(e).__name__}: {e}")
+        log.info("%s -> %s %s %s", entry.rid, r.status, r.observation, r.detail)
+        extra = {"raw": r.raw} if r.raw is not None else {}
+        self.journal.finish(
+            entry, result_msg(entry.rid, r.status, r.observation, r.duration, r.detail, **extra)
+        )
+
+    def _cancel(self, rid: str, send: Callable[[dict[str, Any]], None]) -> None:
+        e = self.journal.get(rid)
+        if e is None:
+            send(result_msg(rid, "error", detail=f"cancel: no request {rid}"))
+            return
+        stored = self.journal.finish(
+            e,
+            result_msg(
+                rid,
+                "cancelled",
+                detail=(
+                    "cancelled by the planner; a ROS service call cannot be aborted, so a late result "
+                    "is journaled but not reported"
+                ),
+            ),
+        )
+        if not stored:  # already finished: the execute's own reply carries the result
+            log.info("cancel of %s after it finished", rid)
