@@ -776,8 +776,6 @@ class Lowerer:
                 p.side_effects, p, params, Scope(dict(params), what=f"'{p.name}'"), TRUE, (), rules
             )
             meta = [("plp", p.kind), ("cost", f"{cost:g}")]
-            if p.glue_file:
-                meta.append(("glue_file", p.glue_file))
             actions[p.name] = ActionDef(p.name, params, pre, observes, tuple(meta), p.src)
 
         by_fluent: dict[str, list[Rule]] = {}
