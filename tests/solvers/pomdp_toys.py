@@ -90,6 +90,31 @@ def findcan_init(out, rng):  # pragma: no cover - compiled
     out[2] = 0
 
 
+# ---- Stuck: nothing is ever legal (the planner's fallback) ---------------------------------
+@njit(LEGAL_SIG, cache=True)
+def stuck_legal(s, a):  # pragma: no cover - compiled
+    return False
+
+
+@njit(STEP_SIG, cache=True)
+def stuck_step(s, a, out, rng):  # pragma: no cover - compiled
+    out[0] = s[0]
+    return -1, -5.0, False
+
+
+@njit(INIT_SIG, cache=True)
+def stuck_init(out, rng):  # pragma: no cover - compiled
+    out[0] = 0
+
+
+# ---- Sparse: 8 actions, legal ones depend on the state (rollout sampler test) --------------
+@njit(LEGAL_SIG, cache=True)
+def sparse_legal(s, a):  # pragma: no cover - compiled
+    if s[0] == 0:
+        return a == 1 or a == 4 or a == 6
+    return a != 3
+
+
 @dataclass
 class Toy:
     """The ``CompiledLike`` face of a hand-written model."""
@@ -158,3 +183,7 @@ def tiger_exact_q(b_right: float, horizon: int, gamma: float) -> np.ndarray:
         return out
 
     return q(b_right, horizon)
+
+
+def stuck() -> Toy:
+    return Toy("stuck", stuck_step, stuck_legal, stuck_init, 2, 1, 0.95, 5, ("noop", "wait"))

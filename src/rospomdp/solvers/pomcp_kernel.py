@@ -229,6 +229,49 @@ def _seen(fp, r):  # pragma: no cover - compiled
 
 
 @njit
+def _pick_legal(
+    legal, s, n_act, tries, rng, lkey, lidx, lmask, loff, lpool, cnt
+):  # pragma: no cover
+    """A uniform legal action of ``s`` (-1 if none): ``tries`` rejection draws, then the exact
+    cached enumeration; a mixture of uniforms over the same set, so exactly uniform."""
+    for _ in range(tries):
+        b = randint(rng, n_act)
+        if legal(s, b):
+            return b
+    ent = _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+    k = loff[ent, 1]
+    if k == 0:
+        return -1
+    return lpool[loff[ent, 0] + randint(rng, k)]
+
+
+@njit(
+    types.void(
+        LEGAL_FT,
+        I64_1D,
+        types.int64,
+        types.int64,
+        RNG,
+        I64_1D,
+        I64_1D,
+        U64_2D,
+        I64_2D,
+        I64_1D,
+        I64_1D,
+        I64_1D,
+    ),
+    cache=True,
+)
+def sample_legal_actions(
+    legal, s, n_act, tries, rng, lkey, lidx, lmask, loff, lpool, cnt, out
+):  # pragma: no cover - compiled
+    """Draw ``out.shape[0]`` rollout actions for ``s`` (the random-legal policy's sampler, for
+    its statistical test)."""
+    for i in range(out.shape[0]):
+        out[i] = _pick_legal(legal, s, n_act, tries, rng, lkey, lidx, lmask, loff, lpool, cnt)
+
+
+@njit
 def _rollout(
     step,
     legal,
@@ -251,27 +294,17 @@ def _rollout(
 ):  # pragma: no cover - compiled
     """Discounted return of the default policy from ``s`` until ``max_depth`` or done.
 
-    code 0 "random": uniform over all actions; code 1 "random-legal": uniform over the
-    actions legal in the simulated state (``tries`` rejection draws, then the exact cached
-    enumeration: a mixture of uniforms over the same set, so exactly uniform)."""
+    code 0 "random": uniform over all actions (illegal ones pay the penalty); code 1
+    "random-legal": uniform over the actions legal in the simulated state (``_pick_legal``)."""
     g = 0.0
     disc = 1.0
     while depth < max_depth:
-        a = -1
         if code == 0:
             a = randint(rng, n_act)
         else:
-            for _ in range(tries):
-                b = randint(rng, n_act)
-                if legal(s, b):
-                    a = b
-                    break
+            a = _pick_legal(legal, s, n_act, tries, rng, lkey, lidx, lmask, loff, lpool, cnt)
             if a < 0:
-                ent = _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
-                k = loff[ent, 1]
-                if k == 0:
-                    break
-                a = lpool[loff[ent, 0] + randint(rng, k)]
+                break
         obs, r, done = step(s, a, s2, rng)
         s, s2 = s2, s
         _seen(fp, r)
