@@ -364,10 +364,29 @@ class _Reader:
         from pyRDDLGym.core.compiler.levels import RDDLLevelAnalysis
 
         out = io.StringIO()
-        with contextlib.redirect_stdout(out):
-            lv = RDDLLevelAnalysis(self.r).compute_levels()
+        try:
+            with contextlib.redirect_stdout(out):
+                lv = RDDLLevelAnalysis(self.r).compute_levels()
+        except (SyntaxError, ValueError, NotImplementedError) as e:
+            # e.g. a reward reading an observ-fluent (the ROS-POMDP converter writes that):
+            # RDDL forbids it, our step semantics define it (observations are sampled first)
+            msg = " ".join(str(e).split())
+            names = re.findall(r"<([^<>]+)>", msg)
+            ref = self.cpf_ref(names[0]) if names and names[0] != "reward" else \
+                self.locate(r"\breward\s*=", self.dom_blocks)
+            log.warning("%s: %s (accepted: rospomdp evaluates interm fluents by level, then "
+                        "next state, observations, reward)", ref or self.src.domain.ref(), msg)
+            return self.declared_levels()
         return {n: k + 1 for k, names in lv.items() for n in names
                 if self.r.variable_types.get(n) in ("interm-fluent", "derived-fluent")}
+
+    def declared_levels(self) -> dict[str, int]:
+        out = {}
+        for pv in self.r.ast.domain.pvariables:
+            lv = getattr(pv, "level", None)
+            if pv.fluent_type in ("interm-fluent", "derived-fluent"):
+                out[pv.name] = int(lv) if isinstance(lv, int) else 1
+        return out
 
     def nonfluent_values(self, fluents: dict[str, FluentDef]) -> dict[tuple[str, tuple[int, ...]],
                                                                           Value]:
@@ -470,14 +489,15 @@ class _Reader:
 
 
 def read_rddl(path: str | Path, instance: str | int | None = None, *,
-              initial_state: str | Path | None = None, concurrency: str = "one",
+              initial_state: str | Path | bool | None = None, concurrency: str = "one",
               invalid_penalty: float | None = None) -> Model:
     """Read an RDDL domain + instance into a ``Model``.
 
     ``path``: a .rddl file (instance, domain, or both) or a folder of .rddl/.rddl2 files;
     ``instance``: which instance (block name, file name, path, or IPPC number) when several;
     ``initial_state``: a ROS-POMDP initial-state domain+instance (file or folder) whose one
-    step samples the start state (found automatically in an ``*init*`` sub-folder);
+    step samples the start state (found automatically in an ``*init*`` sub-folder of a
+    model folder; False: do not look);
     ``concurrency``: 'one' plans one action per step even if max-nondef-actions > 1 (a
     logged warning), 'refuse' raises; ``invalid_penalty`` overrides the pragma/default.
     """
@@ -486,7 +506,12 @@ def read_rddl(path: str | Path, instance: str | int | None = None, *,
     src = find_sources(path, instance)
     rddl = parse_sources(src)
     model = _Reader(src, rddl, concurrency=concurrency, invalid_penalty=invalid_penalty).read()
-    init_path = Path(initial_state) if initial_state is not None else _init_folder(Path(path))
+    if initial_state is False:
+        init_path = None
+    elif initial_state is None or initial_state is True:
+        init_path = _init_folder(Path(path))
+    else:
+        init_path = Path(initial_state)
     if init_path is not None:
         from rospomdp.io.rddl.initstate import lower_initial_state
 

@@ -1,0 +1,154 @@
+"""The ROS-POMDP probabilistic initial state: a separate domain run once to sample the start.
+
+ROS-POMDP ships, next to the main domain, an "initial state" domain + instance whose interm
+fluents draw a categorical choice (``opt = Discrete(enum_level, @opt1 : 0.37, ...)``) and
+whose state CPFs set the start state by ``switch (opt)``. We lower it exactly: enumerate every
+joint value of the interm fluents drawn from constant-probability Bernoulli/Discrete, evaluate
+the (otherwise deterministic) state CPFs once per value, and merge equal outcomes into one
+``Choice`` of the main model's initial belief.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from rospomdp.errors import ModelError, SourceRef
+from rospomdp.model.expr import Bernoulli, Const, Discrete, Obj
+from rospomdp.model.pomdp import Assignment, Choice, ChoiceOption, InitialBelief, Model
+from rospomdp.model.simplify import partial_eval
+
+log = logging.getLogger(__name__)
+
+MAX_OUTCOMES = 100_000
+
+
+class _NoRandom(np.random.Generator):
+    """A generator that refuses to be used: the state CPFs must not draw on their own."""
+
+    def __init__(self, src: SourceRef | None):
+        super().__init__(np.random.PCG64(0))
+        self.src = src
+
+    def _fail(self, *a: object, **k: object) -> float:
+        raise ModelError("the initial-state domain draws a random value outside its "
+                         "Discrete/Bernoulli interm-fluents; only those are enumerated",
+                         self.src)
+
+    random = normal = uniform = _fail  # type: ignore[assignment]
+
+
+def _support(model: Model, name: str) -> list[tuple[object, float]] | None:
+    """Values and probabilities of an interm fluent drawn with constant probabilities."""
+    f = model.fluents[name]
+    if f.cpf is None or f.params:
+        return None
+    e = partial_eval(f.cpf.expr, model, {})
+    if isinstance(e, Bernoulli) and isinstance(e.p, Const):
+        p = float(e.p.value)
+        return [(True, p), (False, 1.0 - p)]
+    if isinstance(e, Discrete) and all(isinstance(p, Const) and isinstance(v, Obj | Const)
+                                       for v, p in e.outcomes):
+        out = []
+        for v, p in e.outcomes:
+            val = model.types[v.type].index(v.name) if isinstance(v, Obj) else v.value
+            out.append((val, float(p.value)))  # type: ignore[union-attr]
+        return out
+    return None
+
+
+def outcomes(init: Model) -> list[tuple[float, dict, str]]:
+    """Every start state the initial-state domain can produce: (probability, state, label)."""
+    from rospomdp.model import interpreter as it
+
+    drawn = {n: s for n in init.fluents if init.fluents[n].kind == "interm"
+             and (s := _support(init, n)) is not None}
+    total = 1
+    for s in drawn.values():
+        total *= len(s)
+    if total > MAX_OUTCOMES:
+        raise ModelError(f"the initial-state domain has {total} joint outcomes "
+                         f"(more than {MAX_OUTCOMES})", init.src)
+    base = it.default_state(init)
+    for a in init.initial.facts:
+        base[it._key(init, a.fluent, a.args)] = a.value
+    out: list[tuple[float, dict, str]] = []
+    names = list(drawn)
+    for combo in itertools.product(*(drawn[n] for n in names)):
+        prob = float(np.prod([p for _, p in combo])) if combo else 1.0
+        if prob <= 0:
+            continue
+        ctx = it._Step(init, base, None, _NoRandom(init.src))
+        for n, (v, _) in zip(names, combo, strict=True):
+            ctx.memo[(False, (n, ()))] = v
+        state = {k: ctx.fluent(k[0], k[1], True) for k in init.grounding.state.keys}
+        label = ",".join(f"{n}={_label(init, n, v)}" for n, (v, _) in zip(names, combo,
+                                                                           strict=True))
+        out.append((prob, state, label))
+    return out
+
+
+def _label(model: Model, name: str, v: object) -> str:
+    rng = model.fluents[name].range
+    if rng in model.types:
+        return model.types[rng].objects[int(v)]  # type: ignore[call-overload]
+    return str(v).lower()
+
+
+def lower_initial_state(model: Model, init_path: Path) -> Model:
+    """``model`` with its initial belief replaced by the one the init domain samples."""
+    from rospomdp.io.rddl.reader import read_rddl
+    from rospomdp.model import interpreter as it
+
+    init = read_rddl(init_path, initial_state=False) if init_path.is_file() else \
+        _read_folder(init_path)
+    where = SourceRef(str(init_path))
+    for name, f in init.fluents.items():
+        if f.kind == "state":
+            g = model.fluents.get(name)
+            if g is None or g.kind != "state" or g.params != f.params or g.range != f.range:
+                raise ModelError(f"state fluent '{name}' of the initial-state domain does not "
+                                 "match a state fluent of the main domain", f.src or where)
+    for t, td in init.types.items():
+        if t in model.types and model.types[t].objects != td.objects:
+            raise ModelError(f"type '{t}' has other objects in the initial-state instance",
+                             td.src or where)
+    # base of the main model: its defaults, then the init instance's facts
+    facts = tuple(init.initial.facts)
+    probe = replace(model, initial=InitialBelief(facts))
+    base = it.default_state(probe)
+    for a in facts:
+        base[it._key(probe, a.fluent, a.args)] = a.value
+    merged: dict[tuple, tuple[float, list[str], dict]] = {}
+    for p, state, label in outcomes(init):
+        diff = {k: v for k, v in state.items() if base.get(k) != v}
+        key = tuple(sorted(diff.items()))
+        q, labels, _ = merged.get(key, (0.0, [], diff))
+        merged[key] = (q + p, labels + [label], diff)
+    options = []
+    for q, labels, diff in merged.values():
+        assigns = tuple(
+            Assignment(k[0], tuple(model.types[t].objects[i] for t, i in
+                                   zip(model.fluents[k[0]].params, k[1], strict=True)), v, where)
+            for k, v in sorted(diff.items()))
+        options.append(ChoiceOption(q, assigns, "|".join(labels), where))
+    if len(options) == 1:
+        facts = facts + options[0].assignments
+        choices: tuple[Choice, ...] = ()
+    else:
+        choices = (Choice(tuple(options), where),)
+    if model.initial.facts:
+        log.info("%s: the start state comes from the initial-state domain %s; the instance's "
+                 "init-state is not used", model.src, init_path)
+    return replace(model, initial=InitialBelief(facts, choices, model.initial.bernoulli),
+                   sources=model.sources + init.sources)
+
+
+def _read_folder(folder: Path) -> Model:
+    from rospomdp.io.rddl.reader import read_rddl
+
+    return read_rddl(folder, initial_state=False)
