@@ -79,7 +79,13 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------------- main
 #: Subcommands in the order ``--help`` lists them; add new ones here.
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_check]
+def _plan_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
+    from rospomdp.cli_plan import add_eval, add_run
+
+    return [add_run, add_eval]
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_check, *_plan_commands()]
 
 
 def build_parser() -> argparse.ArgumentParser:

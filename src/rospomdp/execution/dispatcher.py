@@ -400,3 +400,17 @@ class DispatcherExecutor:
 def make_executor(url: str, **options: Any) -> DispatcherExecutor:
     """The executor for a ``--executor`` URL (tcp:// or legacy://); options as for the class."""
     return DispatcherExecutor(url, **options)
+
+
+def model_observations(model: Any) -> dict[str, tuple[str, ...]]:
+    """``{schema: symbols}`` for ``observations=``: each action's observation symbols in
+    observation-value order (its observation fluent's enum; bool -> false, true)."""
+    from rospomdp.ros.scaffold import action_symbols
+
+    return {a.name: action_symbols(model, a) for a in model.actions.values()}
+
+
+def model_objects(model: Any) -> dict[str, list[str]]:
+    """``{type: objects}`` for ``objects=``: lets the dispatcher check argument types that its
+    mapping does not list."""
+    return {t.name: list(t.objects) for t in model.types.values() if not t.enum}

@@ -72,7 +72,8 @@ class SimulatedWorld:
         self.state, self._out = self._out, self.state
         self.done = bool(done)
         return Outcome(self.compiled.obs_symbol(a, int(obs)), time.perf_counter() - t0, "ok",
-                       reward=float(reward), done=bool(done))
+                       reward=float(reward), done=bool(done),
+                       extra={"world_state": self.state.tolist()})
 
     def close(self) -> None:
         pass

@@ -1,0 +1,234 @@
+"""The planning subcommands of ``rospomdp``: ``run`` (one episode) and ``eval`` (many).
+
+Split from ``cli.py`` only to keep each file short; like it, this module parses arguments and
+shows results, and leaves the work to ``rospomdp.execution.session``. Solver flags are made
+from ``SolverConfig``'s fields, one flag per field, so the CLI and the config cannot drift.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import re
+import sys
+from typing import Any
+
+EXIT_OK = 0
+
+
+# ---- solver flags, one per SolverConfig field ----------------------------------------------
+def _field_help() -> dict[str, str]:
+    from rospomdp.solvers.base import SolverConfig
+
+    doc = SolverConfig.__doc__ or ""
+    out: dict[str, str] = {}
+    for m in re.finditer(r"\* ((?:``\w+``(?: / )?)+): (.*?)(?=\n    \* |\Z)", doc, re.S):
+        text = " ".join(m.group(2).split())
+        for name in re.findall(r"``(\w+)``", m.group(1)):
+            out[name] = text
+    return out
+
+
+#: SolverConfig fields that have a dedicated, friendlier flag (or none).
+_SPECIAL = {"time_per_move": "--time", "sims_per_move": "--sims", "particles": "--particles",
+            "seed": "--seed", "extra": None}
+
+
+def add_solver_args(p: argparse.ArgumentParser) -> None:
+    from rospomdp.solvers import available_planners
+    from rospomdp.solvers.base import SolverConfig
+
+    g = p.add_argument_group("planner (SolverConfig fields)")
+    g.add_argument("--solver", default="pomcp", choices=available_planners(),
+                   help="planner to use (default: pomcp)")
+    budget = g.add_mutually_exclusive_group()
+    budget.add_argument("--time", type=float, metavar="SECONDS", default=None,
+                        help="planning time per decision (default 1.0)")
+    budget.add_argument("--sims", type=int, metavar="N", default=None,
+                        help="simulations per decision instead of a time budget (deterministic)")
+    g.add_argument("--particles", type=int, default=80, help="belief particles (default 80)")
+    helps = _field_help()
+    for f in dataclasses.fields(SolverConfig):
+        if f.name in _SPECIAL:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default
+        h = helps.get(f.name, "") + f" (default: {default})"
+        if isinstance(default, bool):
+            g.add_argument(flag, type=_bool, metavar="BOOL", default=None, help=h)
+        else:
+            kind = {int: int, float: float, str: str}.get(type(default), None)
+            if kind is None:  # Optional fields: infer from the annotation text
+                ann = str(f.type)
+                kind = int if "int" in ann else float if "float" in ann else str
+            g.add_argument(flag, type=kind, default=None, dest=f.name, help=h)
+
+
+def _bool(text: str) -> bool:
+    if text.lower() in ("1", "true", "yes", "on"):
+        return True
+    if text.lower() in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
+def solver_config(args: argparse.Namespace) -> Any:
+    from rospomdp.solvers.base import SolverConfig
+
+    kw: dict[str, Any] = {}
+    for f in dataclasses.fields(SolverConfig):
+        if f.name not in _SPECIAL and getattr(args, f.name, None) is not None:
+            kw[f.name] = getattr(args, f.name)
+    if args.sims is not None:
+        kw["sims_per_move"], kw["time_per_move"] = args.sims, None
+    elif args.time is not None:
+        kw["time_per_move"] = args.time
+    kw["particles"] = args.particles
+    kw["seed"] = args.seed
+    return SolverConfig(**kw)
+
+
+def episode_config(args: argparse.Namespace) -> Any:
+    from rospomdp.execution.loop import EpisodeConfig
+
+    return EpisodeConfig(seed=args.seed, particles=args.particles, max_steps=args.max_steps,
+                         goal_belief=args.goal_belief)
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("path", metavar="MODEL", help="a PLP folder (with environment*.xml) or RDDL")
+    p.add_argument("--world", type=int, metavar="N", default=None,
+                   help="fix the true world to option N of the initial choice (1-based)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--max-steps", type=int, default=None, metavar="N",
+                   help="step limit (default: the horizon for RDDL, 100 for PLP models)")
+    p.add_argument("--goal-belief", type=float, default=0.99, metavar="P",
+                   help="stop when P(goal) >= P under the belief, for executors that do not "
+                        "report the goal (default 0.99)")
+    p.add_argument("--invalid-penalty", type=float, metavar="X", default=None,
+                   help="reward of an invalid action (overrides the model's)")
+    p.add_argument("--cache-dir", default=None, help="compiled-model cache folder")
+    add_solver_args(p)
+
+
+# ---- run ------------------------------------------------------------------------------------
+def add_run(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="plan and act until the goal, printing each step",
+                       description="Plan online with POMCP over a particle belief and act in a "
+                       "simulated world (default) or on a robot through a dispatcher.")
+    _add_common(p)
+    p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
+    p.add_argument("--resume", default=None, metavar="LOG",
+                   help="continue an interrupted episode from its log (same belief)")
+    p.add_argument("--executor", default="sim", metavar="sim|tcp://HOST:PORT",
+                   help="where actions run: the simulated world (default) or a ROS dispatcher")
+    p.add_argument("--token", default=None, help="shared token for a non-loopback dispatcher")
+    p.add_argument("--legacy", action="store_true",
+                   help="speak the original ROS-POMDP dispatcher protocol")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_run)
+
+
+def _executor(args: argparse.Namespace, compiled: Any) -> Any:
+    if args.executor in ("sim", None):
+        return None
+    from rospomdp.execution.dispatcher import make_dispatcher_executor
+
+    return make_dispatcher_executor(args.executor, compiled, token=args.token, legacy=args.legacy)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from rospomdp.execution.session import compile_path, run_one
+
+    compiled = compile_path(args.path, args.invalid_penalty, args.cache_dir)
+    out = sys.stdout
+
+    def show(rec: Any) -> None:
+        if args.json:
+            return
+        belief = "  ".join(f"{k}={v:.2f}" for k, v in rec.belief.items())
+        r = "" if rec.reward is None else f"  r={rec.reward:+.0f}"
+        sims = rec.planning.get("simulations", 0)
+        print(f"{rec.t + 1:3d}  {rec.action:<55} -> {rec.observation or rec.status:<15}{r}"
+              f"  [{sims} sims]  {belief}", file=out, flush=True)
+
+    executor = _executor(args, compiled)
+    try:
+        result = run_one(compiled, args.solver, solver_config(args), episode_config(args),
+                         world=args.world, executor=executor, log_path=args.log, on_step=show,
+                         resume=args.resume)
+    finally:
+        if executor is not None:
+            executor.close()
+    summary = result.as_dict()
+    pt = result.planning_times
+    summary["mean_planning_time"] = sum(pt) / len(pt) if pt else 0.0
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"\n{result.reason}: {result.steps} steps, total reward {result.total_reward:+.1f}, "
+              f"discounted return {result.discounted_return:+.1f}, "
+              f"{summary['mean_planning_time']:.2f} s planning per decision")
+    return EXIT_OK if result.reached_goal else 3
+
+
+# ---- eval -----------------------------------------------------------------------------------
+def add_eval(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="run seeded episodes in parallel and summarise them",
+                       description="Run N seeded episodes (seeds SEED..SEED+N-1) in parallel "
+                       "processes; print success rate, discounted and undiscounted return with "
+                       "95% confidence intervals, mean steps and planning time per decision.")
+    _add_common(p)
+    p.add_argument("--episodes", type=int, default=20, metavar="N")
+    p.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="parallel processes (default: the number of cores)")
+    p.add_argument("--log-dir", default=None, help="write each episode's log here")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=cmd_eval)
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from rospomdp.execution.session import evaluate
+
+    progress_cb, close = _progress(args.episodes, quiet=args.json)
+    try:
+        res = evaluate(args.path, args.episodes, args.solver, solver_config(args),
+                       episode_config(args), world=args.world, workers=args.workers,
+                       invalid_penalty=args.invalid_penalty, cache_dir=args.cache_dir,
+                       log_dir=args.log_dir, progress=progress_cb)
+    finally:
+        close()
+    d = res.as_dict()
+    if args.json:
+        print(json.dumps(d, indent=2))
+        return EXIT_OK
+    lo, hi = d["success_rate_ci95"]
+    print(f"episodes            {res.episodes}")
+    print(f"success rate        {d['success_rate']:.3f}  (95% CI {lo:.3f}..{hi:.3f})")
+    for key, label in (("discounted_return", "discounted return"),
+                       ("undiscounted_return", "undiscounted return"), ("steps", "steps"),
+                       ("planning_time_per_decision", "planning s/decision")):
+        s = d[key]
+        print(f"{label:<19} {s['mean']:+.2f} ± {s['stderr']:.2f} (s.e.)  "
+              f"95% CI {s['ci95_low']:+.2f}..{s['ci95_high']:+.2f}")
+    print(f"wall time           {res.wall_time:.1f} s")
+    return EXIT_OK
+
+
+def _progress(total: int, quiet: bool) -> tuple[Any, Any]:
+    if quiet or not sys.stderr.isatty():
+        return None, lambda: None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    prog = Progress("[progress.description]{task.description}", BarColumn(),
+                    MofNCompleteColumn(), TimeRemainingColumn(), transient=True)
+    prog.start()
+    task = prog.add_task("episodes", total=total)
+    ok = [0]
+
+    def cb(done: int, n: int, res: dict[str, Any]) -> None:
+        ok[0] += bool(res["reached_goal"])
+        prog.update(task, completed=done, description=f"episodes (goal {ok[0]}/{done})")
+
+    return cb, prog.stop

@@ -1,0 +1,285 @@
+"""The plan -> act -> observe -> update loop, shared by the simulated world and the robot.
+
+Each step: the planner searches from the particle belief, the executor runs the chosen action,
+the observation symbol it reports is mapped to the model's observation id, the belief is
+conditioned on it (re-seeded from the model if nothing explains it), and the step is written
+to the episode log before the next decision. The episode ends when the world reports the goal,
+when the belief says the goal holds with probability >= ``goal_belief`` (a real robot reports
+no goal), at the step limit, or when the executor cannot go on.
+
+Randomness: step ``t`` plans with stream ``(seed, 2t)`` and updates the belief with stream
+``(seed, 2t + 1)``, so the same seed replays the same episode, and ``resume`` rebuilds exactly
+the belief the interrupted run had.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rospomdp.belief import BeliefDepletedError, ParticleBelief
+from rospomdp.compile.rng import seed_stream
+from rospomdp.errors import RospomdpError
+from rospomdp.execution.executor import ActionCall, Executor, Outcome
+from rospomdp.execution.log import LOG_VERSION, EpisodeLog, EpisodeLogError
+from rospomdp.model.interpreter import array_to_state, holds
+
+log = logging.getLogger(__name__)
+
+#: executor statuses worth retrying the same action for (the skill did not run or we do not
+#: know that it ran); anything else that is not "ok" stops the episode with the reason.
+RETRY_STATUSES = ("timeout", "unavailable")
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """How one episode runs (planner settings live in ``SolverConfig``).
+
+    * ``max_steps``: the step limit (None: the model's horizon for RDDL models, where the
+      horizon is the episode length; 100 otherwise, where it is the planning depth).
+    * ``goal_belief``: stop when P(goal) under the belief reaches this (None: only when the
+      world reports it).
+    * ``retries``: how often a timed-out / unavailable action is retried before stopping.
+    * ``depth_to_go``: limit the search depth to the steps left before ``max_steps``.
+    """
+
+    seed: int = 0
+    particles: int = 80
+    max_steps: int | None = None
+    goal_belief: float | None = 0.99
+    retries: int = 2
+    depth_to_go: bool = False
+
+
+@dataclass
+class StepRecord:
+    t: int
+    action: str
+    observation: str | None
+    reward: float | None
+    status: str
+    planning: dict[str, Any]
+    belief: dict[str, float]
+    duration: float
+    detail: str = ""
+
+
+@dataclass
+class EpisodeResult:
+    steps: int
+    total_reward: float
+    discounted_return: float
+    reached_goal: bool
+    reason: str
+    records: list[StepRecord] = field(default_factory=list)
+    planning_times: list[float] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("records")
+        return d
+
+
+class EpisodeError(RospomdpError):
+    """The episode could not start or continue (bad resume log, no compiled model…)."""
+
+
+def watched_fluents(compiled: Any, belief: ParticleBelief, limit: int = 8) -> list[int]:
+    """State slots worth showing: those uncertain in the initial belief (e.g. where the can is)."""
+    p = belief.marginals()
+    idx = [int(i) for i in np.flatnonzero((p > 0) & (p < 1))]
+    return idx[:limit]
+
+
+class Episode:
+    """One episode's state: belief, planner, executor, log; ``run`` drives it to the end."""
+
+    def __init__(self, compiled: Any, planner: Any, executor: Executor, config: EpisodeConfig,
+                 episode_log: EpisodeLog | None = None, budget: Any = None,
+                 on_step: Callable[[StepRecord], None] | None = None,
+                 header_extra: dict[str, Any] | None = None):
+        self.c = compiled
+        self.model = compiled.model
+        self.planner = planner
+        self.executor = executor
+        self.config = config
+        self.log = episode_log or EpisodeLog(None)
+        self.budget = budget
+        self.on_step = on_step
+        self.header_extra = header_extra or {}
+        self.names = tuple(compiled.action_names)
+        self.index = {n: i for i, n in enumerate(self.names)}
+        g = self.model.grounding
+        self.state_names = [g.key_name(self.model, k) for k in g.state.keys]
+        self.belief = ParticleBelief.from_initial(compiled, config.particles,
+                                                  seed_stream(config.seed, 0xB0))
+        self.watch = watched_fluents(compiled, self.belief)
+        self.t = 0
+        self.total = 0.0
+        self.discounted = 0.0
+        self.reached = False
+        self.result_records: list[StepRecord] = []
+        self.planning_times: list[float] = []
+        default_steps = self.model.horizon if self.model.sources and all(
+            s.endswith(".rddl") for s in self.model.sources) else 100
+        self.max_steps = config.max_steps or default_steps
+
+    # ---- helpers ---------------------------------------------------------------------------
+    def header(self) -> dict[str, Any]:
+        return {"type": "header", "version": LOG_VERSION, "model": self.model.name,
+                "model_hash": self.c.model_hash, "config": asdict(self.config),
+                "solver": _solver_dict(self.planner), "time": time.time(), **self.header_extra}
+
+    def belief_summary(self) -> dict[str, float]:
+        p = self.belief.marginals()
+        out = {self.state_names[i]: round(float(p[i]), 4) for i in self.watch}
+        gp = self.goal_probability()
+        if gp is not None:
+            out["P(goal)"] = round(gp, 4)
+        return out
+
+    def goal_probability(self) -> float | None:
+        goal = self.model.goal
+        if goal is None:
+            return None
+        worlds = self.belief.worlds(top=None)
+        return float(sum(w for row, w in worlds
+                         if holds(self.model, goal.condition, array_to_state(self.model, row))))
+
+    def _condition(self, a: int, obs_id: int | None) -> None:
+        """Update the belief on (a, obs); re-seed from the model if nothing explains it."""
+        rng = seed_stream(self.config.seed, 2 * self.t + 1)
+        if obs_id is None:  # unknown observation: propagate through the action unconditioned
+            out = np.empty_like(self.belief.particles)
+            for i, row in enumerate(self.belief.particles):
+                self.c.step(np.ascontiguousarray(row), a, out[i], rng)
+            self.belief = ParticleBelief(self.c, out, self.belief.n_target)
+            return
+        try:
+            self.belief.update(a, obs_id, rng)
+        except BeliefDepletedError as e:
+            log.warning("%s; re-seeding the belief from the model", e)
+            self.log.write({"type": "event", "t": self.t, "event": "belief_reseeded",
+                            "detail": str(e)})
+            self.belief = ParticleBelief.from_initial(self.c, self.config.particles, rng)
+
+    def _execute(self, call: ActionCall) -> Outcome:
+        outcome = self.executor.execute(call)
+        tries = 0
+        while outcome.status in RETRY_STATUSES and tries < self.config.retries:
+            tries += 1
+            self.log.write({"type": "event", "t": self.t, "event": "retry", "action": call.name,
+                            "status": outcome.status, "detail": outcome.detail})
+            outcome = self.executor.execute(call)
+        return outcome
+
+    def _obs_id(self, a: int, outcome: Outcome) -> tuple[int | None, str]:
+        try:
+            return int(self.c.obs_id(a, outcome.observation)), ""
+        except (KeyError, ValueError) as e:
+            allowed = ", ".join(self.c.observation_symbols(a))
+            return None, f"unknown observation {outcome.observation!r} (expected one of {allowed}): {e}"
+
+    def _record(self, a: int, outcome: Outcome, info: Any, detail: str) -> StepRecord:
+        rec = StepRecord(self.t, self.names[a], outcome.observation, outcome.reward,
+                         outcome.status, info.to_dict(top=5) if info is not None else {},
+                         self.belief_summary(), outcome.duration, detail or outcome.detail)
+        extra = {k: v for k, v in outcome.extra.items() if k == "world_state"}
+        self.log.write({"type": "step", **asdict(rec), **extra})
+        self.result_records.append(rec)
+        if self.on_step is not None:
+            self.on_step(rec)
+        return rec
+
+    def _apply(self, a: int, outcome: Outcome) -> str:
+        """Fold an executed step into the belief and the totals; returns a detail string."""
+        obs_id, detail = self._obs_id(a, outcome)
+        if outcome.reward is not None:
+            self.total += outcome.reward
+            self.discounted += outcome.reward * self.model.discount ** self.t
+        if obs_id is not None:
+            self.planner.update(a, obs_id)
+        else:
+            self.planner.reset()
+        self._condition(a, obs_id)
+        if outcome.done:
+            self.reached = True
+        return detail
+
+    # ---- the loop ----------------------------------------------------------------------
+    def run(self) -> EpisodeResult:
+        if not self.log.records:
+            self.log.write(self.header())
+        reason = "step limit"
+        while self.t < self.max_steps:
+            if hasattr(self.planner, "rng"):
+                self.planner.rng = seed_stream(self.config.seed, 2 * self.t)
+            depth = (self.max_steps - self.t) if self.config.depth_to_go else None
+            t0 = time.perf_counter()
+            a, info = self.planner.plan(self.belief, self.budget, depth=depth)
+            self.planning_times.append(time.perf_counter() - t0)
+            outcome = self._execute(ActionCall(*_split(self.c, a)))
+            if outcome.status != "ok":
+                self._record(a, outcome, info, "")
+                reason = f"executor: {outcome.status}: {outcome.detail}"
+                break
+            detail = self._apply(a, outcome)
+            self._record(a, outcome, info, detail)
+            self.t += 1
+            if self.reached:
+                reason = "goal reached"
+                break
+            if self.model.goal is not None and self.config.goal_belief is not None \
+                    and outcome.done is None:
+                gp = self.goal_probability()
+                if gp is not None and gp >= self.config.goal_belief:
+                    self.reached = True
+                    reason = f"goal believed (P={gp:.3f})"
+                    break
+        result = EpisodeResult(self.t, self.total, self.discounted, self.reached, reason,
+                               self.result_records, self.planning_times)
+        self.log.write({"type": "end", **result.as_dict()})
+        return result
+
+    def replay(self, records: list[dict[str, Any]]) -> None:
+        """Re-apply the logged steps of an interrupted episode (``run --resume``)."""
+        header = records[0]
+        if header.get("model_hash") != self.c.model_hash:
+            raise EpisodeLogError(
+                f"the log was written for model {header.get('model')!r} "
+                f"(hash {header.get('model_hash')}), not this one ({self.c.model_hash})")
+        for r in records[1:]:
+            if r.get("type") == "end":
+                raise EpisodeLogError("that episode already ended; nothing to resume")
+            if r.get("type") != "step" or r.get("status") != "ok":
+                continue
+            a = self.index.get(r["action"])
+            if a is None:
+                raise EpisodeLogError(f"step {r['t']}: unknown action {r['action']!r}")
+            outcome = Outcome(r["observation"], r.get("duration", 0.0), "ok",
+                              reward=r.get("reward"), done=None)
+            self._apply(a, outcome)
+            self.planner.reset()
+            self.t += 1
+        self.log.records.extend(records)
+        self.log.write({"type": "event", "t": self.t, "event": "resumed"})
+
+
+def _split(compiled: Any, a: int) -> tuple[str, tuple[str, ...]]:
+    g = compiled.ground_actions[a]
+    return g.schema, tuple(g.arg_names)
+
+
+def _solver_dict(planner: Any) -> dict[str, Any]:
+    cfg = getattr(planner, "config", None)
+    if cfg is None:
+        return {}
+    d = asdict(cfg)
+    d.pop("extra", None)
+    d["name"] = type(planner).__name__
+    return d
