@@ -100,7 +100,11 @@ def test_unknown_observation_is_an_error_not_a_crash(dispatcher, services):
         assert o.status == "error" and o.extra.get("unknown_observation")
         assert "unknown observation 'maybe'" in o.detail
         o = ex.execute(ActionCall("strict", ("apple",)), timeout=5)  # dispatcher refuses it
-        assert o.status == "error" and "result='maybe'" in o.detail and "not in the mapping" in o.detail
+        assert (
+            o.status == "error"
+            and "result='maybe'" in o.detail
+            and "not in the mapping" in o.detail
+        )
         services.echo_value = "invalid"  # the skill saw its preconditions unmet: always allowed
         o = ex.execute(ActionCall("echo", ("apple",)), timeout=5)
         assert (o.status, o.observation) == ("ok", "invalid")
@@ -252,7 +256,13 @@ def test_dispatcher_killed_mid_action_and_restarted(dispatcher, services, tmp_pa
     d = dispatcher(port=port, journal=journal)
     n = services.calls.get("slow", 0)
     s, _ = _raw_session(port)
-    req = {"v": 1, "type": "execute", "id": f"ep-kill-{policy}", "action": action, "args": ["apple"]}
+    req = {
+        "v": 1,
+        "type": "execute",
+        "id": f"ep-kill-{policy}",
+        "action": action,
+        "args": ["apple"],
+    }
     s.sendall((json.dumps(req) + "\n").encode())
     deadline = time.monotonic() + 5
     while services.calls.get("slow", 0) == n and time.monotonic() < deadline:
@@ -278,7 +288,9 @@ def test_dispatcher_runs_under_system_python_only(ros_master):
     env = ros_master.env()
     r = subprocess.run([SYSTEM_PYTHON, "-c", "import numpy"], env=env, capture_output=True)
     if r.returncode == 0:
-        pytest.skip("numpy is importable by the system Python here; the isolation claim is untestable")
+        pytest.skip(
+            "numpy is importable by the system Python here; the isolation claim is untestable"
+        )
     r = subprocess.run([SYSTEM_PYTHON, "-m", "rospomdp.ros", "--help"], env=env,
                        capture_output=True, text=True, timeout=30)  # fmt: skip
     assert r.returncode == 0 and "--mapping" in r.stdout

@@ -79,7 +79,9 @@ class Child:
         return ""
 
 
-def ros_env(master_uri: str, ros_home: str, extra_pythonpath: list[str] | None = None) -> dict[str, str]:
+def ros_env(
+    master_uri: str, ros_home: str, extra_pythonpath: list[str] | None = None
+) -> dict[str, str]:
     """The environment every ROS child gets (loopback only, its own ROS_HOME)."""
     env = dict(os.environ)
     env.update(ROS_MASTER_URI=master_uri, ROS_IP="127.0.0.1", ROS_HOME=ros_home)
@@ -151,7 +153,9 @@ class RosMaster:
     def start(cls, timeout: float = 15.0, home: str | None = None) -> RosMaster:
         exe = shutil.which("rosmaster")
         if exe is None:
-            raise LaunchError("rosmaster is not installed (Debian: apt-get install python3-rosmaster)")
+            raise LaunchError(
+                "rosmaster is not installed (Debian: apt-get install python3-rosmaster)"
+            )
         import rosgraph  # Debian's; importable from the venv via scripts/setup.sh's .pth
 
         port = free_port()
@@ -198,7 +202,17 @@ def start_dispatcher(
     """``python -m rospomdp.ros --mapping ...`` with only ``src`` on PYTHONPATH (the robot's
     system Python by default). ``child.info['url']`` is the ``tcp://`` URL once it listens."""
     port = free_port() if port is None else port
-    cmd = [python, "-m", "rospomdp.ros", "--mapping", str(mapping), "--host", host, "--port", str(port)]
+    cmd = [
+        python,
+        "-m",
+        "rospomdp.ros",
+        "--mapping",
+        str(mapping),
+        "--host",
+        host,
+        "--port",
+        str(port),
+    ]
     if journal is not None:
         cmd += ["--journal", str(journal)]
     cmd += extra_args or []

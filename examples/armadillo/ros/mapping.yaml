@@ -1,0 +1,60 @@
+# Skill mapping of the ARMadillo example: which ROS service each PLP action calls.
+# Started from `rospomdp ros scaffold examples/armadillo OUT`, then edited to the robot's
+# services (docs/skill-mapping.md). sense_object, pick_unknown and place_unknown use the
+# original ROS-POMDP .srv files unchanged; navigation calls one service per destination,
+# as the original dispatcher did.
+version: 1
+model: environment_armadillo
+defaults: {timeout: 60, wait: 5}
+srv:
+  armadillo_skills/robot_navigation: srv/robot_navigation.srv
+  armadillo_skills/sense_object: srv/sense_object.srv
+  armadillo_skills/pick_unknown: srv/pick_unknown.srv
+  armadillo_skills/place_unknown: srv/place_unknown.srv
+  armadillo_skills/push_button: srv/push_button.srv
+objects:
+  robot: [armadillo]
+  obj: [can, table1, table2, table3, table4]
+  discrete_location: [lab211, outside_lab211, auditorium, corridor, near_elevator1, elevator1,
+                      open_area, corner_area]
+  outer_elv_button: [up, down]
+actions:
+  robot_navigation:
+    params: {robot: robot, location1: discrete_location, location2: discrete_location}
+    service: "/armadillo/navigate/{location2}"
+    type: armadillo_skills/robot_navigation
+    request: {robot: "{robot}", location: "{location1}", destination: "{location2}"}
+    response: {field: result, values: {success: success, failure: failure, invalid: invalid}}
+    timeout: 40          # 2 x the PLP's runtime (uniform 20..20 s)
+    on_interrupt: retry  # driving to the same destination again is harmless
+  sense_object:
+    params: {robot: robot, obj: obj, location: discrete_location}
+    service: /armadillo/sense_object
+    type: armadillo_skills/sense_object
+    request: {robot: "{robot}", obj: "{obj}", discrete_location: "{location}"}
+    response:
+      field: result
+      values: {failed: failure, not_seen: observed_false, seen: observed_true, invalid: invalid}
+    timeout: 40          # 2 x max(normal 8 s + 3 sd, uniform 0..20 s)
+    on_interrupt: retry  # looking again changes nothing
+  pick_unknown:
+    params: {robot: robot, obj: obj, location: discrete_location}
+    service: /armadillo/pick_unknown
+    type: armadillo_skills/pick_unknown
+    request: {robot: "{robot}", obj: "{obj}", discrete_location: "{location}"}
+    response: {field: result, values: {success: success, failure: failure, invalid: invalid}}
+    timeout: 14
+  place_unknown:
+    params: {robot: robot, obj1: obj, obj2: obj, location: discrete_location}
+    service: /armadillo/place_unknown
+    type: armadillo_skills/place_unknown
+    request: {robot: "{robot}", obj: "{obj1}", obj_on: "{obj2}", discrete_location: "{location}"}
+    response: {field: result, values: {success: success, failure: failure, invalid: invalid}}
+    timeout: 20
+  push_button:
+    params: {robot: robot, near_elevator: discrete_location, button: outer_elv_button}
+    service: /armadillo/push_button
+    type: armadillo_skills/push_button
+    request: {robot: "{robot}", near_elevator: "{near_elevator}", button: "{button}"}
+    response: {field: result, values: {success: success, failure: failure, invalid: invalid}}
+    timeout: 16
