@@ -4,13 +4,13 @@ depletion, reinvigoration by history replay, summaries, determinism."""
 from __future__ import annotations
 
 import numpy as np
-import pomdp_toys as T
 import pytest
 from scipy import stats
 
 from rospomdp.belief import BeliefDepletedError, ParticleBelief
 from rospomdp.compile.rng import seed_stream
 from rospomdp.errors import RospomdpError
+from tests.solvers import pomdp_toys as T
 
 SENSE, PICK = T.FC_SENSE, T.FC_PICK
 ALPHA = 1e-3
