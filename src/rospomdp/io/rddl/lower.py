@@ -94,9 +94,12 @@ class Lowerer:
         if kind == "arithmetic":
             xs = [self.lower(a) for a in args]
             if op == "-" and len(xs) == 1:
-                return Op("neg", (xs[0],))
+                x = xs[0]
+                if isinstance(x, Const) and not isinstance(x.value, bool):
+                    return Const(-x.value)
+                return Op("neg", (x,))
             if op in ("+", "*") and len(xs) >= 2:
-                return Op(op, tuple(xs))
+                return Op(op, tuple(_flat(op, xs)))
             if len(xs) != 2:
                 self.refuse(f"'{op}' with {len(xs)} operands", _re(op))
             return Op(ARITH[op], tuple(xs))
@@ -105,9 +108,9 @@ class Lowerer:
             if op == "~":
                 return Op("not", (xs[0],))
             if op in ("^", "&"):
-                return and_(*xs) if len(xs) > 1 else xs[0]
+                return and_(*_flat("and", xs)) if len(xs) > 1 else xs[0]
             if op == "|":
-                return or_(*xs) if len(xs) > 1 else xs[0]
+                return or_(*_flat("or", xs)) if len(xs) > 1 else xs[0]
             return Op(op, tuple(xs))
         if kind == "relational":
             xs = [self.lower(a) for a in args]
@@ -217,6 +220,17 @@ class Lowerer:
         self.refuse(f"the distribution '{op}'", r"\b" + _re(op) + r"\s*[\(_]",
                     "supported: Bernoulli, Discrete, UnnormDiscrete, KronDelta, DiracDelta, "
                     "Normal, Uniform")
+
+
+def _flat(op: str, xs: list[Expr]) -> list[Expr]:
+    """Operands of a left-nested chain ``(a op b) op c`` as one list."""
+    out: list[Expr] = []
+    for x in xs:
+        if isinstance(x, Op) and x.op == op:
+            out.extend(x.args)
+        else:
+            out.append(x)
+    return out
 
 
 def _re(s: str) -> str:

@@ -10,6 +10,9 @@ pyRDDLGym (and any RDDL tool) skips them as comments. Statements end with ``;``:
     //@   0.4 : object_at(can, lab) = true, near(robot, lab) = false;
     //@ };
     //@ bernoulli 0.5 : object_at(can2, warehouse);
+    //@ goal = 400;                  (last termination = goal, last reward term pays it)
+    //@ noop = wait;                 (the name of the all-false action)
+    //@ copy at-now = at;            (interm at-now(?x) = at(?x) stands for at(?x))
 
 The initial belief is the instance's ``init-state`` (facts), then each ``choice`` (exactly one
 option's assignments apply, with its weight), then each ``bernoulli`` fact (true with p).
@@ -86,7 +89,7 @@ def parse_all(files: list) -> list[Stmt]:  # list[RddlFile]
         if cur:
             raise ModelError("pragma statement does not end with ';'",
                              SourceRef(f.path, cur[0].line, "//@ " + " ".join(t.text for t in cur)))
-    known = {"invalid-penalty", "bounds", "observes", "choice", "bernoulli", "noop"}
+    known = {"invalid-penalty", "bounds", "observes", "choice", "bernoulli", "noop", "copy", "goal"}
     for s in stmts:
         if s.head not in known:
             raise ModelError(f"unknown pragma '{s.head}'", s.ref(),
@@ -116,12 +119,31 @@ def invalid_penalty(stmts: list[Stmt]) -> float | None:
     return None
 
 
+def goal_reward(stmts: list[Stmt]) -> float | None:
+    for s in stmts:
+        if s.head == "goal":
+            i = _expect(s, 1, "=")
+            v, _ = _number(s, i)
+            return v
+    return None
+
+
 def noop_name(stmts: list[Stmt]) -> str | None:
     for s in stmts:
         if s.head == "noop":
             _expect(s, 1, "=")
             return s.toks[2].text
     return None
+
+
+def copies(stmts: list[Stmt]) -> dict[str, str]:
+    """Interm fluents that only copy a state fluent's current value: copy -> state fluent."""
+    out: dict[str, str] = {}
+    for s in stmts:
+        if s.head == "copy":
+            _expect(s, 2, "=")
+            out[s.toks[1].text] = s.toks[3].text
+    return out
 
 
 def bounds(stmts: list[Stmt], fluent: str) -> tuple[int, int] | None:

@@ -26,6 +26,8 @@ from rospomdp.io.rddl.actions import (
     mentions_action,
     mentions_state,
     one_point,
+    rebuild,
+    substitute,
 )
 from rospomdp.io.rddl.lower import Lowerer
 from rospomdp.io.rddl.source import (
@@ -36,12 +38,27 @@ from rospomdp.io.rddl.source import (
     load_file,
     strip_dollar_objects,
 )
-from rospomdp.model.expr import FALSE, TRUE, Expr, Fluent, Var, and_, or_, to_text
+from rospomdp.model.expr import (
+    FALSE,
+    TRUE,
+    Action,
+    Agg,
+    Const,
+    Expr,
+    Fluent,
+    If,
+    Op,
+    Var,
+    and_,
+    or_,
+    to_text,
+)
 from rospomdp.model.pomdp import (
     CPF,
     ActionDef,
     Assignment,
     FluentDef,
+    Goal,
     InitialBelief,
     Model,
     TypeDef,
@@ -51,6 +68,8 @@ from rospomdp.model.simplify import partial_eval
 
 log = logging.getLogger(__name__)
 
+#: ``ActionDef.meta`` of the no-op (every action fluent false) read from RDDL.
+NOOP_META = ("rddl", "noop")
 KINDS = {"state-fluent": "state", "non-fluent": "nonfluent", "interm-fluent": "interm",
          "derived-fluent": "interm", "observ-fluent": "observ"}
 CONCURRENCY = ("one", "refuse")
@@ -328,11 +347,16 @@ class _Reader:
                               or self.src.domain.ref()).lower(r.reward)
         terms = [self.lowerer(self.locate(r"\btermination\s*\{", self.dom_blocks)
                               or self.src.domain.ref()).lower(t) for t in r.terminations]
+        goal = self.read_goal(terms, reward)
+        if goal is not None:
+            terms = terms[:-1]
+            reward = reward.args[0] if len(reward.args) == 2 else \
+                Op("+", reward.args[:-1])  # type: ignore[attr-defined]
         terminal = or_(*terms) if terms else None
         base = Model(
             name=self.src.instance.name, types=self.types, fluents=fluents, actions={},
             reward=reward, initial=InitialBelief(), nonfluent_values=nf_values,
-            terminal=terminal, horizon=int(r.horizon), discount=float(r.discount),
+            terminal=terminal, goal=goal, horizon=int(r.horizon), discount=float(r.discount),
             sources=tuple(f.path for f in self.src.files), src=self.src.domain.ref(),
         )
         self.check_concurrency()
@@ -343,7 +367,23 @@ class _Reader:
         model = replace(base, actions=actions, initial=self.read_initial(base),
                         invalid_penalty=base.invalid_penalty if penalty is None else penalty)
         self.check_invariants(model)
-        return model
+        return _drop_copies(model, prag.copies(self.pragmas))
+
+    def read_goal(self, terms: list[Expr], reward: Expr) -> Goal | None:
+        """The ``//@ goal = G`` pragma: last termination + last reward term ``if (goal') ...``."""
+        g = prag.goal_reward(self.pragmas)
+        if g is None:
+            return None
+        ref = next(s.ref() for s in self.pragmas if s.head == "goal")
+        if not terms:
+            raise ModelError("pragma goal: the domain has no termination block", ref)
+        cond = terms[-1]
+        last = reward.args[-1] if isinstance(reward, Op) and reward.op == "+" else None
+        want = If(_primed(self.r, cond), Const(float(g)), Const(0.0))
+        if last is None or _canon(last) != _canon(want):
+            raise ModelError("pragma goal: the reward must end with "
+                             f"+ {to_text(want)}", ref)
+        return Goal(cond, float(g), ref)
 
     def read_types(self) -> dict[str, TypeDef]:
         r = self.r
@@ -440,15 +480,22 @@ class _Reader:
         for name in names:
             types = tuple(r.variable_params[name])
             used = {n.name for e, _ in cons for n in e.walk() if isinstance(n, Var)}
-            params: list[tuple[str, str]] = []
-            for t in types:
-                v, k = f"?{t}", 2
-                while v in used or any(v == p for p, _ in params):
-                    v, k = f"?{t}{k}", k + 1
-                params.append((v, t))
-            pv = tuple(Var(v) for v, _ in params)
-            pre = and_(*(one_point(fix_action(c, name, pv)) for c, _ in cons))
+            named = _forall_names(cons, name, len(types))
+            fresh = tuple(Var(f"?__p{i}") for i in range(len(types)))
+            pre = and_(*(one_point(fix_action(c, name, fresh)) for c, _ in cons))
             pre = partial_eval(pre, base, {})
+            bound = {v for n in pre.walk() if isinstance(n, Agg) for v, _ in n.vars}
+            if named is None or bound & set(named):
+                used = {n.name for e, _ in cons for n in e.walk() if isinstance(n, Var)}
+                named = []
+                for t in types:
+                    v, k = f"?{t}", 2
+                    while v in used or v in bound or v in named:
+                        v, k = f"?{t}{k}", k + 1
+                    named.append(v)
+            for fv, v in zip(fresh, named, strict=True):
+                pre = substitute(pre, fv.name, Var(v))
+            params = list(zip(named, types, strict=True))
             actions[name] = ActionDef(name, tuple(params), pre, observes.get(name),
                                       src=self.decl(name))
         noop = and_(*(fix_action(c, None, ()) for c, _ in cons))
@@ -458,7 +505,7 @@ class _Reader:
             while nname in actions or nname in base.fluents:
                 nname += "_"
             actions[nname] = ActionDef(nname, (), noop, observes.get(nname),
-                                       src=self.src.domain.ref("the no-op (all action fluents "
+                                       meta=(NOOP_META,), src=self.src.domain.ref("the no-op (all action fluents "
                                                                "false)"))
         return actions
 
@@ -486,6 +533,60 @@ class _Reader:
             facts.append(Assignment(name, args, self.value(f.range, value, ref), ref))
         choices, bern = prag.initial_belief(self.pragmas, base)
         return InitialBelief(tuple(facts), choices, bern)
+
+
+def _primed(r: Any, e: Expr) -> Expr:
+    """``e`` with its state fluents primed (a condition on s' as RDDL writes it)."""
+    if isinstance(e, Fluent) and not e.primed and r.variable_types.get(e.name) == "state-fluent":
+        return Fluent(e.name, tuple(_primed(r, a) for a in e.args), True)
+    return rebuild(e, lambda c: _primed(r, c))
+
+
+def _canon(e: Expr) -> Expr:
+    """Numbers as floats, so ``10`` and ``10.0`` compare equal."""
+    if isinstance(e, Const) and not isinstance(e.value, bool):
+        return Const(float(e.value))
+    return rebuild(e, _canon)
+
+
+def _forall_names(cons: list[tuple[Expr, SourceRef]], action: str, n: int) -> list[str] | None:
+    """Parameter names of ``forall_{?a, ?b} [action(?a, ?b) => ...]`` if a constraint has it."""
+    for e, _ in cons:
+        if isinstance(e, Agg) and e.op == "forall" and isinstance(e.body, Op) \
+                and e.body.op == "=>":
+            head = e.body.args[0]
+            names = [v for v, _ in e.vars]
+            if isinstance(head, Action) and head.name == action and len(names) == n and \
+                    head.args == tuple(Var(v) for v in names):
+                return names
+    return None
+
+
+def _drop_copies(model: Model, copies: dict[str, str]) -> Model:
+    """Replace each ``//@ copy`` interm by the state fluent it copies, and drop it."""
+    if not copies:
+        return model
+    for c, sf in copies.items():
+        f, g = model.fluents.get(c), model.fluents.get(sf)
+        if f is None or g is None or f.kind != "interm" or g.kind != "state":
+            raise ModelError(f"pragma copy {c} = {sf}: needs an interm and a state fluent",
+                             model.src)
+
+    def sub(e: Expr) -> Expr:
+        if isinstance(e, Fluent) and e.name in copies:
+            return Fluent(copies[e.name], tuple(sub(a) for a in e.args), False, e.src)
+        return rebuild(e, sub)
+
+    fluents = {}
+    for n, f in model.fluents.items():
+        if n in copies:
+            continue
+        if f.cpf is not None:
+            f = replace(f, cpf=replace(f.cpf, expr=sub(f.cpf.expr)))
+        fluents[n] = f
+    actions = {n: replace(a, precondition=sub(a.precondition)) for n, a in model.actions.items()}
+    return replace(model, fluents=fluents, actions=actions, reward=sub(model.reward),
+                   terminal=None if model.terminal is None else sub(model.terminal))
 
 
 def read_rddl(path: str | Path, instance: str | int | None = None, *,

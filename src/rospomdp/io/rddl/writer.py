@@ -1,0 +1,416 @@
+"""``write_rddl``: any model as an RDDL domain + instance that pyRDDLGym parses.
+
+The rendering is lifted (schemas stay schemas). Model semantics are kept exactly:
+
+* each action schema is a bool action fluent, one true per step (``max-nondef-actions = 1``);
+  a precondition becomes ``forall_{params} [a(params) => pre]`` in ``action-preconditions``;
+  a model without a no-op forbids "no action" with ``exists a1 | exists a2 | ...``;
+* the goal pays once and ends the episode: ``reward = R + if (goal') then G else 0`` and
+  ``termination { goal; }`` (pyRDDLGym checks termination on the new state);
+* observation CPFs that read the current state (RDDL allows only next-state reads) read an
+  interm copy ``f-now``, declared with a ``//@ copy`` pragma so reading back restores ``f``;
+* what plain RDDL cannot hold (invalid-action penalty, int bounds, the probabilistic initial
+  belief, per-action observation sets) goes into ``//@`` pragmas (see ``pragmas``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+from rospomdp.errors import ModelError
+from rospomdp.model.expr import (
+    FALSE,
+    TRUE,
+    Action,
+    Agg,
+    Bernoulli,
+    Const,
+    Discrete,
+    Expr,
+    Fluent,
+    If,
+    Normal,
+    Obj,
+    Op,
+    Uniform,
+    Var,
+    or_,
+    to_text,
+)
+from rospomdp.model.pomdp import Assignment, FluentDef, Model, Value
+
+NOOP_META = ("rddl", "noop")
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+RESERVED = {"true", "false", "if", "then", "else", "switch", "case", "default", "otherwise",
+            "forall", "exists", "sum", "prod", "min", "max", "avg", "object", "int", "real",
+            "bool", "domain", "instance", "types", "pvariables", "cpfs", "reward", "horizon",
+            "discount", "objects", "level", "KronDelta", "DiracDelta", "Bernoulli",
+            "Discrete", "Normal", "Uniform", "pos-inf", "neg-inf", "terminate-when",
+            "termination", "requirements", "non-fluents", "init-state"}
+INFIX = {"=>": "=>", "<=>": "<=>", "==": "==", "!=": "~=", "<": "<", "<=": "<=", ">": ">",
+         ">=": ">=", "-": "-", "/": "/"}
+NARY = {"and": " ^ ", "or": " | ", "+": " + ", "*": " * "}
+FUNC = ("min", "max", "abs", "sgn", "floor", "ceil", "round", "exp", "ln", "sqrt", "pow",
+        "mod", "div")
+
+
+def _ident(name: str, what: str) -> str:
+    if not _IDENT.match(name) or name in RESERVED:
+        raise ModelError(f"{what} '{name}' is not a valid RDDL identifier",
+                         hint="RDDL names are letters, digits, '_' and '-', starting with a "
+                              "letter or '_', and not a keyword")
+    return name
+
+
+def _num(v: Value) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v) if v >= 0 else f"({v})"
+    if math.isnan(v) or math.isinf(v):
+        raise ModelError(f"the value {v} cannot be written in RDDL")
+    s = repr(float(v))
+    if "e" in s or "E" in s:
+        s = f"{v:.25f}".rstrip("0")
+        s = s + "0" if s.endswith(".") else s
+    return s if v >= 0 else f"({s})"
+
+
+class _Renderer:
+    def __init__(self, model: Model):
+        self.m = model
+
+    def obj(self, e: Obj) -> str:
+        t = self.m.types.get(e.type)
+        return ("@" + e.name) if t is not None and t.enum else e.name
+
+    def value(self, f: FluentDef, v: Value) -> str:
+        if f.range in self.m.types:
+            t = self.m.types[f.range]
+            name = t.objects[int(v)]
+            return "@" + name if t.enum else name
+        return _num(v)
+
+    def __call__(self, e: Expr) -> str:
+        r = self
+        if isinstance(e, Const):
+            return _num(e.value)
+        if isinstance(e, Var):
+            return e.name if e.name.startswith("?") else "?" + e.name
+        if isinstance(e, Obj):
+            return r.obj(e)
+        if isinstance(e, Fluent | Action):
+            name = e.name + ("'" if isinstance(e, Fluent) and e.primed else "")
+            return f"{name}({', '.join(r(a) for a in e.args)})" if e.args else name
+        if isinstance(e, Op):
+            if e.op == "not":
+                return f"~({r(e.args[0])})"
+            if e.op == "neg":
+                return f"-({r(e.args[0])})"
+            if e.op in NARY:
+                return "(" + NARY[e.op].join(r(a) for a in e.args) + ")"
+            if e.op in INFIX:
+                return f"({r(e.args[0])} {INFIX[e.op]} {r(e.args[1])})"
+            if e.op in FUNC:
+                return f"{e.op}[{', '.join(r(a) for a in e.args)}]"
+            raise ModelError(f"operator '{e.op}' has no RDDL form", getattr(e, "src", None))
+        if isinstance(e, If):
+            return f"(if ({r(e.cond)}) then ({r(e.then)}) else ({r(e.else_)}))"
+        if isinstance(e, Agg):
+            if not e.vars:
+                return r(e.body)
+            vs = ", ".join(f"{r(Var(v))} : {t}" for v, t in e.vars)
+            return f"({e.op}_{{{vs}}} [{r(e.body)}])"
+        if isinstance(e, Bernoulli):
+            return f"Bernoulli({r(e.p)})"
+        if isinstance(e, Discrete):
+            vals = [v for v, _ in e.outcomes]
+            if all(isinstance(v, Obj) for v in vals):
+                t = vals[0].type  # type: ignore[union-attr]
+                cases = ", ".join(f"{r(v)} : {r(p)}" for v, p in e.outcomes)
+                return f"Discrete({t}, {cases})"
+            if all(isinstance(v, Const) and isinstance(v.value, bool) for v in vals):
+                p_true = [p for v, p in e.outcomes if v == TRUE]
+                p = p_true[0] if len(p_true) == 1 else \
+                    Op("+", tuple(p_true)) if p_true else Const(0.0)
+                return f"Bernoulli({r(p)})"
+            raise ModelError(f"Discrete over non-enum values has no RDDL form: {to_text(e)}",
+                             e.src, "use an enum type for the values")
+        if isinstance(e, Normal):
+            return f"Normal({r(e.mean)}, {r(e.var)})"
+        if isinstance(e, Uniform):
+            return f"Uniform({r(e.low)}, {r(e.high)})"
+        raise ModelError(f"cannot write {type(e).__name__} as RDDL", getattr(e, "src", None))
+
+
+def _rewrite(e: Expr, f) -> Expr:  # type: ignore[no-untyped-def]
+    from rospomdp.io.rddl.actions import rebuild
+
+    out = f(e)
+    if out is not None:
+        return out
+    return rebuild(e, lambda c: _rewrite(c, f))
+
+
+def _prime(model: Model, e: Expr) -> Expr:
+    """A condition on s' written with next-state fluents (state fluents primed)."""
+    def f(x: Expr) -> Expr | None:
+        if isinstance(x, Fluent) and not x.primed:
+            d = model.fluents.get(x.name)
+            if d is not None and d.kind == "state":
+                return Fluent(x.name, tuple(_prime(model, a) for a in x.args), True, x.src)
+            if d is not None and d.kind in ("interm", "observ"):
+                raise ModelError(f"a goal or terminal condition reading {d.kind} fluent "
+                                 f"'{x.name}' cannot be written as RDDL", x.src)
+        return None
+
+    return _rewrite(e, f)
+
+
+def _check_kinds(model: Model, e: Expr, allowed: set[str], what: str) -> None:
+    for n in e.walk():
+        if isinstance(n, Fluent):
+            d = model.fluents.get(n.name)
+            kind = "next-state" if d is not None and d.kind == "state" and n.primed else \
+                d.kind if d is not None else "?"
+            if kind not in allowed:
+                raise ModelError(f"{what} reads {kind} fluent '{n.name}', which RDDL does not "
+                                 "allow there", getattr(n, "src", None))
+
+
+def render(model: Model) -> tuple[str, str]:
+    """The domain text and the instance text (non-fluents block included)."""
+    m = model
+    r = _Renderer(m)
+    name = re.sub(r"[^A-Za-z0-9_]", "_", m.name) or "model"
+    if not name[0].isalpha():
+        name = "m_" + name
+    for t in m.types:
+        _ident(t, "type")
+    for t in m.types.values():
+        for o in t.objects:
+            _ident(o, f"object of '{t.name}'")
+    for f in m.fluents:
+        _ident(f, "fluent")
+    noop = [a for a in m.actions.values() if NOOP_META in a.meta]
+    acts = [a for a in m.actions.values() if NOOP_META not in a.meta]
+    for a in acts:
+        _ident(a.name, "action")
+        if a.name in m.fluents:
+            raise ModelError(f"action '{a.name}' has the name of a fluent; RDDL needs distinct "
+                             "names", a.src)
+
+    # observation CPFs may read s only through interm copies
+    copies: dict[str, str] = {}  # state fluent -> interm copy
+    taken = set(m.fluents) | set(m.actions)
+
+    def now(x: Expr) -> Expr | None:
+        if isinstance(x, Fluent) and not x.primed:
+            d = m.fluents.get(x.name)
+            if d is not None and d.kind == "state":
+                if x.name not in copies:
+                    c = x.name + "-now"
+                    while c in taken:
+                        c += "_"
+                    copies[x.name] = c
+                    taken.add(c)
+                return Fluent(copies[x.name], tuple(_rewrite(a, now) for a in x.args))
+        return None
+
+    obs_cpfs = {}
+    for f in m.fluents_of("observ"):
+        assert f.cpf is not None
+        obs_cpfs[f.name] = _rewrite(f.cpf.expr, now)
+    for f in m.fluents_of("interm"):
+        if f.cpf is not None:
+            _check_kinds(m, f.cpf.expr, {"state", "interm", "nonfluent"}, f"interm '{f.name}'")
+    _check_kinds(m, m.reward, {"state", "next-state", "interm", "nonfluent"}, "the reward")
+
+    DL: list[str] = [f"// RDDL written by rospomdp from model '{m.name}' "
+                    f"(content {m.content_hash})", f"domain {name} {{"]
+    reqs = ["reward-deterministic"] if not _stochastic(m.reward) else []
+    if m.fluents_of("observ"):
+        reqs.append("partially-observed")
+    if m.fluents_of("interm"):
+        reqs.append("intermediate-nodes")
+    if reqs:
+        DL.append(f"  requirements = {{ {', '.join(reqs)} }};")
+    DL.append("  types {")
+    for t in m.types.values():
+        if t.enum:
+            DL.append(f"    {t.name} : {{{', '.join('@' + o for o in t.objects)}}};")
+        else:
+            DL.append(f"    {t.name} : object;")
+    DL.append("  };")
+    DL.append("  pvariables {")
+
+    def sig(fname: str, params: tuple[str, ...]) -> str:
+        return f"{fname}({', '.join(params)})" if params else fname
+
+    kind_word = {"state": "state-fluent", "nonfluent": "non-fluent", "interm": "interm-fluent",
+                 "observ": "observ-fluent"}
+    for f in m.fluents.values():
+        if f.kind in ("state", "nonfluent"):
+            DL.append(f"    {sig(f.name, f.params)} : {{ {kind_word[f.kind]}, {f.range}, "
+                     f"default = {r.value(f, f.default)} }};")
+        elif f.kind == "interm":
+            DL.append(f"    {sig(f.name, f.params)} : {{ interm-fluent, {f.range}, "
+                     f"level = {max(1, f.level)} }};")
+        else:
+            DL.append(f"    {sig(f.name, f.params)} : {{ observ-fluent, {f.range} }};")
+    for sf, c in copies.items():
+        d = m.fluents[sf]
+        DL.append(f"    {sig(c, d.params)} : {{ interm-fluent, {d.range}, level = 1 }};")
+    for a in acts:
+        DL.append(f"    {sig(a.name, tuple(t for _, t in a.params))} : "
+                 "{ action-fluent, bool, default = false };")
+    DL.append("  };")
+    DL.append("  cpfs {")
+
+    def lhs(fname: str, vars_: tuple[str, ...], primed: bool) -> str:
+        n = fname + ("'" if primed else "")
+        return f"{n}({', '.join(r(Var(v)) for v in vars_)})" if vars_ else n
+
+    for f in m.fluents.values():
+        if f.kind == "nonfluent":
+            continue
+        if f.kind == "state":
+            if f.cpf is None:
+                vs = tuple(f"?x{i + 1}" for i in range(len(f.params)))
+                DL.append(f"    {lhs(f.name, vs, True)} = "
+                         f"{r(Fluent(f.name, tuple(Var(v) for v in vs)))};")
+            else:
+                DL.append(f"    {lhs(f.name, f.cpf.vars, True)} = {r(f.cpf.expr)};")
+        elif f.kind == "interm":
+            assert f.cpf is not None
+            DL.append(f"    {lhs(f.name, f.cpf.vars, False)} = {r(f.cpf.expr)};")
+        else:
+            assert f.cpf is not None
+            DL.append(f"    {lhs(f.name, f.cpf.vars, False)} = {r(obs_cpfs[f.name])};")
+    for sf, c in copies.items():
+        vs = tuple(f"?x{i + 1}" for i in range(len(m.fluents[sf].params)))
+        DL.append(f"    {lhs(c, vs, False)} = {r(Fluent(sf, tuple(Var(v) for v in vs)))};")
+    DL.append("  };")
+    reward = m.reward
+    if m.goal is not None:
+        reward = Op("+", (reward, If(_prime(m, m.goal.condition), Const(float(m.goal.reward)),
+                                     Const(0.0))))
+    DL.append(f"  reward = {r(reward)};")
+    terms = [e for e in (m.terminal, m.goal.condition if m.goal else None) if e is not None]
+    if terms:
+        _prime(m, or_(*terms))  # refuses interm/observ reads
+        DL.append("  termination {")
+        DL.extend(f"    {r(t)};" for t in terms)
+        DL.append("  };")
+    pres: list[str] = []
+    for a in acts:
+        if a.precondition == TRUE:
+            continue
+        call = r(Action(a.name, tuple(Var(v) for v, _ in a.params)))
+        body = f"({call} => {r(a.precondition)})"
+        if a.params:
+            vs = ", ".join(f"{r(Var(v))} : {t}" for v, t in a.params)
+            body = f"forall_{{{vs}}} [{body}]"
+        pres.append(body)
+    some_action = [
+        f"(exists_{{{', '.join(f'{r(Var(v))} : {t}' for v, t in a.params)}}} "
+        f"[{r(Action(a.name, tuple(Var(v) for v, _ in a.params)))}])"
+        if a.params else a.name for a in acts]
+    if not noop:
+        if not acts:
+            raise ModelError("the model has no action", m.src)
+        pres.append("(" + " | ".join(some_action) + ")")
+    elif noop[0].precondition != TRUE:
+        if noop[0].precondition == FALSE:
+            pres.append("(" + " | ".join(some_action) + ")")
+        else:
+            pres.append("(" + " | ".join(some_action + [r(noop[0].precondition)]) + ")")
+    if pres:
+        DL.append("  action-preconditions {")
+        DL.extend(f"    {p};" for p in pres)
+        DL.append("  };")
+    DL.append("}")
+
+    # ---- instance -------------------------------------------------------------------------
+    inst = name + "_inst"
+    nf = name + "_nf"
+    IL: list[str] = [f"non-fluents {nf} {{", f"  domain = {name};"]
+    obj_types = [t for t in m.types.values() if not t.enum and t.objects]
+    if obj_types:
+        IL.append("  objects {")
+        IL.extend(f"    {t.name} : {{{', '.join(t.objects)}}};" for t in obj_types)
+        IL.append("  };")
+    nfv = sorted(m.nonfluent_values.items())
+    if nfv:
+        IL.append("  non-fluents {")
+        for (fname, args), v in nfv:
+            f = m.fluents[fname]
+            names = [m.types[t].objects[i] for t, i in zip(f.params, args, strict=True)]
+            IL.append(f"    {sig(fname, tuple(names))} = {r.value(f, v)};")
+        IL.append("  };")
+    IL.append("}")
+    IL.append("")
+    IL.append(f"instance {inst} {{")
+    IL.append(f"  domain = {name};")
+    IL.append(f"  non-fluents = {nf};")
+    if m.initial.facts:
+        IL.append("  init-state {")
+        for a in m.initial.facts:
+            IL.append(f"    {_assign(m, r, a)};")
+        IL.append("  };")
+    IL.append("  max-nondef-actions = 1;")
+    IL.append(f"  horizon = {m.horizon};")
+    IL.append(f"  discount = {_num(float(m.discount))};")
+    IL.append("}")
+    P: list[str] = [f"invalid-penalty = {_num(float(m.invalid_penalty)).strip('()')};"]
+    if m.goal is not None:  # the last termination and the last reward term are the goal
+        P.append(f"goal = {_num(float(m.goal.reward)).strip('()')};")
+    if noop and noop[0].name != "noop":
+        P.append(f"noop = {noop[0].name};")
+    for f in m.fluents.values():
+        if f.bounds is not None:
+            P.append(f"bounds {f.name} = {f.bounds[0]} .. {f.bounds[1]};")
+    for sf, c in copies.items():
+        P.append(f"copy {c} = {sf};")
+    for a in m.actions.values():
+        if a.observes is not None:
+            P.append(f"observes {a.name} = {', '.join(a.observes)};")
+    for ch in m.initial.choices:
+        P.append("choice {")
+        for opt in ch.options:
+            label = f' "{opt.label}"' if opt.label and '"' not in opt.label else ""
+            body = ", ".join(_assign(m, r, a) for a in opt.assignments)
+            P.append(f"  {_num(float(opt.weight))}{label} : {body};")
+        P.append("};")
+    for b in m.initial.bernoulli:
+        g = f"{b.fluent}({', '.join(b.args)})" if b.args else b.fluent
+        P.append(f"bernoulli {_num(float(b.p))} : {g};")
+    IL.append("")
+    IL.append("// rospomdp pragmas (read by rospomdp, comments to every other RDDL tool)")
+    IL.extend("//@ " + p for p in P)
+    return "\n".join(DL) + "\n", "\n".join(IL) + "\n"
+
+
+def _assign(m: Model, r: _Renderer, a: Assignment) -> str:
+    f = m.fluents[a.fluent]
+    g = f"{a.fluent}({', '.join(a.args)})" if a.args else a.fluent
+    return f"{g} = {r.value(f, a.value)}"
+
+
+def _stochastic(e: Expr) -> bool:
+    from rospomdp.model.expr import is_stochastic
+
+    return is_stochastic(e)
+
+
+def write_rddl(model: Model, outdir: str | Path) -> tuple[Path, Path]:
+    """Write ``domain.rddl`` and ``instance.rddl`` into ``outdir``; return their paths."""
+    dom, inst = render(model)
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    dp, ip = out / "domain.rddl", out / "instance.rddl"
+    dp.write_text(dom, encoding="utf-8")
+    ip.write_text(inst, encoding="utf-8")
+    return dp, ip
