@@ -844,7 +844,13 @@ def _assign(n: XNode) -> ValueAssign:
                 did_you_mean(c.tag, ["param"]),
             )
         args.append(_req(c, "name"))
-    return ValueAssign(_req(sv, "type"), tuple(args), _text(val), p, n.src(_construct(sv)))
+    return ValueAssign(
+        _req(sv, "type"),
+        tuple(args),
+        _text(val),
+        p,
+        sv.src(f'<state_variable type="{sv.attrs.get("type", "")}">'),
+    )
 
 
 def _decl(n: XNode, intermediate: bool = False) -> StateVarDecl:

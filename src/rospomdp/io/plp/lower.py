@@ -856,10 +856,12 @@ class Lowerer:
             gate = [Fluent(f"success_{r.action}")]
         elif r.upon == "failure":
             gate = [not_(Fluent(f"success_{r.action}"))]
-        body = and_(Action(r.action, tuple(Var(n) for n, _ in params)), *eqs, *gate, r.cond)
+        body = and_(Action(r.action, tuple(Var(n) for n, _ in params)), *eqs, r.cond)
         body = subst(body, sigma)
         rest = [(n, t) for n, t in tuple(params) + r.qvars if n not in sigma]
-        return exists(rest, body)
+        # the gate first: success_<action> is false unless that action runs, so evaluators
+        # that short-circuit skip the quantifier for every other action
+        return and_(*gate, exists(rest, body))
 
 
 # ----------------------------------------------------------------------------- folders
