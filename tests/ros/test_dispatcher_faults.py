@@ -27,6 +27,14 @@ SYMBOLS = {
 }  # fmt: skip
 
 
+@pytest.fixture(autouse=True)
+def _hang_until_test_ends(services):
+    """/t/hang blocks until the end of the test that called it."""
+    services.release.clear()
+    yield
+    services.release.set()
+
+
 def executor(url: str, **kw) -> DispatcherExecutor:
     kw.setdefault("model_name", "faults")
     kw.setdefault("observations", SYMBOLS)
@@ -89,7 +97,6 @@ def test_handler_hangs_past_its_timeout(dispatcher, services):
         assert took < 4.0
         # the hung call does not block the next one
         assert ex.execute(ActionCall("ok", ("apple",)), timeout=5).observation == "success"
-    services.release.set()
 
 
 def test_unknown_observation_is_an_error_not_a_crash(dispatcher, services):
@@ -300,3 +307,37 @@ def test_dispatcher_runs_under_system_python_only(ros_master):
     r = subprocess.run([SYSTEM_PYTHON, "-c", code], env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert str(SRC) in env["PYTHONPATH"]
+
+
+def test_mapping_timeout_applies_when_the_planner_gives_none(dispatcher, services):
+    d = dispatcher()
+    with executor(d.info["url"]) as ex:
+        t0 = time.monotonic()
+        o = ex.execute(ActionCall("hangs", ("pear",)))  # mapping: timeout 1, wait 1
+        assert o.status == "timeout" and "within 1 s" in o.detail
+        assert time.monotonic() - t0 < 4.0
+        assert ex.welcome["limits"]["hangs"] == [1.0, 1.0]
+
+
+def test_request_ids_follow_the_episode_step(dispatcher, services):
+    d = dispatcher()
+    with executor(d.info["url"], episode="ep42") as ex:
+        ex.set_step(7)
+        o = ex.execute(ActionCall("ok", ("apple",)))
+        assert o.extra["request_id"] == "ep42-t7-0" and not o.extra.get("replayed")
+    n = services.calls["ok"]
+    # a resumed planner (a new executor, same episode) re-asks step 7: the recorded result
+    with executor(d.info["url"], episode="ep42") as ex:
+        ex.set_step(7)
+        o = ex.execute(ActionCall("ok", ("apple",)))
+        assert o.observation == "success" and o.extra["replayed"] is True
+    assert services.calls["ok"] == n
+
+
+def test_unreachable_request_keeps_its_id_for_the_retry():
+    ex = executor(f"tcp://127.0.0.1:{free_port()}", retries=0)
+    a = ex.execute(ActionCall("ok", ("apple",)), timeout=1)
+    b = ex.execute(ActionCall("ok", ("apple",)), timeout=1)
+    c = ex.execute(ActionCall("ok", ("pear",)), timeout=1)
+    assert a.status == b.status == "unavailable"
+    assert a.extra["request_id"] == b.extra["request_id"] != c.extra["request_id"]

@@ -111,18 +111,43 @@ class DispatcherExecutor:
         self._reader: FrameReader | None = None
         self.welcome: dict[str, Any] | None = None
         self.reconnects = 0
+        self._unsettled: tuple[ActionCall, str] | None = None
+        self._step: int | None = None
+        self._tries = 0
 
     # ---- Executor ------------------------------------------------------------------------
     def execute(
         self, call: ActionCall, timeout: float | None = None, request_id: str | None = None
     ) -> Outcome:
         """Run ``call`` on the robot; never raises for robot or network faults (see status)."""
-        rid = request_id or f"{self.episode}-{self.seq}"
-        self.seq += 1
-        t = timeout if timeout is not None else self.default_timeout
+        rid = request_id or self._next_id(call)
         if self.endpoint.mode == "legacy":
-            return self._execute_legacy(call, t, rid)
-        return self._execute_v1(call, t, rid)
+            t = timeout if timeout is not None else self.default_timeout
+            out = self._execute_legacy(call, t, rid)
+        else:
+            out = self._execute_v1(call, timeout, rid)
+        # the dispatcher could not be reached: whether it ran the request is unknown, so the
+        # next execute of the same call reuses the id (the dispatcher replays if it did run)
+        self._unsettled = (call, rid) if out.status == "unavailable" else None
+        return out
+
+    def set_step(self, t: int) -> None:
+        """Tie request ids to the episode step (``<episode>-t<t>-<k>``, k = tries of that
+        step), so a planner resumed from its log asks for step ``t`` under the same id and gets
+        the dispatcher's recorded result instead of a second execution."""
+        self._step = t
+        self._tries = 0
+
+    def _next_id(self, call: ActionCall) -> str:
+        if self._unsettled is not None and self._unsettled[0] == call:
+            return self._unsettled[1]
+        if self._step is not None:
+            rid = f"{self.episode}-t{self._step}-{self._tries}"
+            self._tries += 1
+            return rid
+        rid = f"{self.episode}-{self.seq}"
+        self.seq += 1
+        return rid
 
     def close(self) -> None:
         self._disconnect()
@@ -176,18 +201,28 @@ class DispatcherExecutor:
                 pass
         self._sock = self._reader = None
 
-    def _execute_v1(self, call: ActionCall, timeout: float, rid: str) -> Outcome:
+    def _limit(self, call: ActionCall, timeout: float | None) -> float:
+        """How long the dispatcher may take: the given timeout, else the mapping's limit for
+        the action (from the handshake), else ``default_timeout``; plus its service wait."""
+        limits = (self.welcome or {}).get("limits", {}).get(call.schema)
+        if isinstance(limits, list) and len(limits) == 2:
+            t, wait = float(limits[0]), float(limits[1])
+            return (timeout if timeout is not None else t) + wait
+        return timeout if timeout is not None else self.default_timeout
+
+    def _execute_v1(self, call: ActionCall, timeout: float | None, rid: str) -> Outcome:
         t0 = time.monotonic()
-        # the dispatcher enforces `timeout` itself (plus its wait for the service); the local
-        # deadline only guards against a dispatcher that never answers
-        deadline = t0 + timeout + self.slack
-        request = {
+        # the dispatcher enforces the timeout itself; the local deadline only guards against
+        # a dispatcher that never answers (and is recomputed once the handshake names limits)
+        deadline = t0 + self._limit(call, timeout) + self.slack
+        request: dict[str, Any] = {
             "type": "execute",
             "id": rid,
             "action": call.schema,
             "args": list(call.args),
-            "timeout": timeout,
         }
+        if timeout is not None:
+            request["timeout"] = timeout
         failures = 0
         last_error = ""
         while True:
@@ -200,7 +235,7 @@ class DispatcherExecutor:
                     None,
                     t0,
                     (
-                        f"no result within {timeout:g} s + {self.slack:g} s slack"
+                        f"no result within {self._limit(call, timeout):g} s + {self.slack:g} s slack"
                         + (f" (last error: {last_error})" if last_error else "")
                     ),
                     failures,
@@ -208,6 +243,7 @@ class DispatcherExecutor:
             try:
                 if self._sock is None:
                     self._connect()
+                    deadline = max(deadline, t0 + self._limit(call, timeout) + self.slack)
                     if failures:
                         self.reconnects += 1
                 assert self._sock is not None and self._reader is not None

@@ -320,6 +320,7 @@ class DispatcherServer:
                 "session": uuid.uuid4().hex,
                 "max_frame": self.max_frame,
                 "actions": {a.name: [list(p) for p in a.params] for a in m.actions.values()},
+                "limits": {a.name: [a.timeout, a.wait] for a in m.actions.values()},
             }
         )
         log.info("%s: planner for model %s (%s) connected", peer, msg["model"], msg["model_hash"])
