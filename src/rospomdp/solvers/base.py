@@ -25,6 +25,9 @@ ROLLOUTS: dict[str, int] = {"random": 0, "random-legal": 1}
 #: original ROS-POMDP behaviour; blind to hidden-state illegality); "all": every action.
 CANDIDATES: dict[str, int] = {"union": 0, "state": 1, "all": 2}
 
+#: search time per move when the config sets no budget
+DEFAULT_SECONDS = 1.0
+
 
 class SolverError(RospomdpError):
     """A planner could not be built or could not choose an action."""
@@ -56,8 +59,8 @@ class CompiledLike(Protocol):
 class SolverConfig:
     """Planner settings; every field maps one for one onto a CLI flag.
 
-    * ``ucb_c``: UCB1 exploration constant on the return scale. ``None`` (default) is
-      scale-aware: ``ucb_c_scale * (Rmax - Rmin)``, with Rmin/Rmax the smallest and largest
+    * ``ucb_c`` / ``ucb_c_scale``: UCB1 exploration constant on the return scale. ``None``
+      (default) is scale-aware: ``ucb_c_scale * (Rmax - Rmin)``, with Rmin/Rmax the smallest and largest
       one-step rewards seen so far in simulation (so ARMadillo's -3400..+1300 gives c ~ 4700, a
       unit-reward model c ~ 1), which makes one default fit models of any reward scale.
     * ``max_depth``: search depth (tree + rollout) in steps; ``None`` = the model's horizon.
@@ -67,12 +70,15 @@ class SolverConfig:
       ``4 * max_nodes``). A full tree keeps searching with rollouts from its frontier.
     * ``particles``: belief size the execution loop keeps (used by ``ParticleBelief``).
     * ``time_per_move`` / ``sims_per_move``: the default budget; when both are set the first
-      reached stops the search. ``sims_per_move`` alone makes plans fully deterministic.
+      reached stops the search; when neither is, 1 s. ``sims_per_move`` alone makes plans
+      fully deterministic.
     * ``reuse_tree``: keep the subtree under the executed (action, observation) child.
     * ``fallback``: ``"raise"`` (``PlanningError``) or the name of a safe action to return
       when no root action was simulated.
     * ``legal_tries``: rejection tries for a uniform legal rollout action before the exact
       enumeration (cached per state) takes over; the result is exactly uniform either way.
+      ``None`` (default) picks by the legal fraction of sampled initial states: 0 tries when
+      few actions are legal (ARMadillo: 5 of 307), up to 4 when most are (RockSample).
     * ``legal_cache``: distinct states whose legal-action sets are cached (power of two).
     * ``seed``: the planner's random stream (``rospomdp.compile.rng.seed_stream``).
     """
@@ -85,11 +91,11 @@ class SolverConfig:
     max_nodes: int = 1 << 19
     max_edges: int | None = None
     particles: int = 80
-    time_per_move: float | None = 1.0
+    time_per_move: float | None = None
     sims_per_move: int | None = None
     reuse_tree: bool = True
     fallback: str = "raise"
-    legal_tries: int = 4
+    legal_tries: int | None = None
     legal_cache: int = 1 << 16
     seed: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
@@ -121,8 +127,8 @@ class SolverConfig:
             raise bad("time_per_move", "seconds > 0 or None")
         if self.sims_per_move is not None and self.sims_per_move < 1:
             raise bad("sims_per_move", "an int >= 1 or None")
-        if self.legal_tries < 0:
-            raise bad("legal_tries", "an int >= 0")
+        if self.legal_tries is not None and self.legal_tries < 0:
+            raise bad("legal_tries", "an int >= 0 or None (automatic)")
         if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):
             raise bad("legal_cache", "a power of two >= 16")
 
@@ -149,7 +155,7 @@ class Budget:
             return budget
         if budget is None:
             if config.sims_per_move is None and config.time_per_move is None:
-                raise SolverConfigError("solver config: set time_per_move or sims_per_move")
+                return cls(seconds=DEFAULT_SECONDS)
             return cls(config.sims_per_move, config.time_per_move)
         if isinstance(budget, bool):
             raise SolverConfigError(f"budget: {budget!r} is neither simulations nor seconds")

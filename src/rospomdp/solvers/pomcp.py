@@ -117,11 +117,27 @@ class POMCP:
         self.fp[K.F_GAMMA] = float(compiled.discount)
         self.ip[K.I_ROLLOUT] = ROLLOUTS[config.rollout]
         self.ip[K.I_NACT] = self.n_actions
-        self.ip[K.I_TRIES] = config.legal_tries
+        tries = config.legal_tries
+        self.ip[K.I_TRIES] = self._auto_tries() if tries is None else tries
         self.ip[K.I_CAND] = CANDIDATES[config.candidates]
         self.rng = seed_stream(config.seed)
         self._reused = False
         self.reset()
+
+    def _auto_tries(self, n_states: int = 8, n_probe: int = 64) -> int:
+        """Rejection tries worth making: expected cost 1/f legal calls for legal fraction f,
+        against one state hash for the cached enumeration."""
+        rng = seed_stream(0x1E6A1)
+        s = np.empty(self.compiled.state_size, np.int64)
+        gen = np.random.default_rng(0x1E6A1)
+        hits = total = 0
+        for _ in range(n_states):
+            self.compiled.init(s, rng)
+            acts = gen.integers(0, self.n_actions, min(n_probe, self.n_actions))
+            hits += sum(bool(self.compiled.legal(s, int(a))) for a in acts)
+            total += len(acts)
+        frac = hits / max(total, 1)
+        return 0 if frac < 0.25 else 2 if frac < 0.75 else 4
 
     # ---- Planner protocol --------------------------------------------------------------
     def reset(self) -> None:

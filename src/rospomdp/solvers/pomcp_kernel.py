@@ -47,14 +47,32 @@ _ONE = np.uint64(1)
 _NEG_INF = -np.inf
 
 
+def _hash_table(n: int) -> np.ndarray:
+    """Fixed odd pseudo-random int64 multipliers (SplitMix64 of the slot index)."""
+    x = np.arange(1, n + 1, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    x ^= x >> np.uint64(31)
+    return (x | np.uint64(1)).view(np.int64)
+
+
+_HASH_N = 4096
+_HASH_R = _hash_table(_HASH_N)  # a global array: frozen into the compiled code as a constant
+
+
 @njit(inline="always")
 def _hash_state(s):  # pragma: no cover - compiled
-    h = np.int64(1469598103934665603)
-    for i in range(s.shape[0]):
-        h = (h ^ s[i]) * np.int64(1099511628211)
-    h ^= h >> np.int64(29)
+    """64-bit hash of a state row: sum of slot * random multiplier (independent products, so
+    it pipelines: ~0.3 ns a slot against ~3.5 for a serial FNV chain), then a final mix."""
+    h = np.int64(0x2545F4914F6CDD1D)
+    n = s.shape[0]
+    for i in range(min(n, _HASH_N)):
+        h += s[i] * _HASH_R[i]
+    for i in range(_HASH_N, n):  # very long states: reuse multipliers, salted by the block
+        h += (s[i] ^ (i >> 12)) * _HASH_R[i & (_HASH_N - 1)]
+    h ^= h >> np.int64(31)
     h *= np.int64(0x3C79AC492BA7B653)
-    h ^= h >> np.int64(32)
+    h ^= h >> np.int64(29)
     return h
 
 
