@@ -576,6 +576,14 @@ class Lowerer:
                     if a.startswith("?"):
                         a = sc.sub.get(a, a)
                         if a in pnames:
+                            if dict(params)[a] != t:
+                                raise ModelError(
+                                    f"argument {i + 1} of the action-named condition "
+                                    f"'{x.name}' is {a}, a '{dict(params)[a]}', but parameter "
+                                    f"{i + 1} of '{p.name}' ({target}) is a '{t}'",
+                                    x.src,
+                                    "list the arguments in the order of the execution parameters",
+                                )
                             if a != target:
                                 constraints.append(Op("==", (Var(target), Var(a))))
                         else:
