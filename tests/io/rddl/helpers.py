@@ -31,7 +31,7 @@ DOMAIN = """domain tiny {
     lvl' = if (exists_{?b : box} [open'(?b)]) then @high else lvl;
     seen(?b) = open'(?b) ^ Bernoulli(0.9);
   };
-  reward = sum_{?b : box} [open(?b)] - 0.5 * sum_{?b : box} [poke(?b)];
+  reward = (sum_{?b : box} [open(?b)]) - 0.5 * (sum_{?b : box} [poke(?b)]);
   action-preconditions {
     forall_{?b : box} [poke(?b) => ~open(?b)];
   };
