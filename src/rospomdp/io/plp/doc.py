@@ -997,7 +997,7 @@ def read_document(path: str | Path) -> Document:
             did_you_mean(root.tag, ROOTS),
         )
     validate(root)
-    return build(root, p)  # type: ignore[operator]
+    return build(root, p)  # type: ignore[operator,no-any-return,return-value]
 
 
 def read_plp_file(path: str | Path) -> PLPDoc:

@@ -18,6 +18,7 @@ Semantics (NOTES.md §3.5, upstream bugs fixed per §6; see ``io/plp/README.md``
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -76,9 +77,11 @@ from rospomdp.model.pomdp import (
     ChoiceOption,
     FluentDef,
     Goal,
+    GroundKey,
     InitialBelief,
     Model,
     TypeDef,
+    Value,
 )
 
 log = logging.getLogger(__name__)
@@ -162,7 +165,7 @@ class Scope:
 
 
 class Lowerer:
-    def __init__(self, env: EnvDoc, plps: list[PLPDoc]):
+    def __init__(self, env: EnvDoc, plps: Sequence[PLPDoc]):
         self.env = env
         self.plps = plps
         self.types: dict[str, TypeDef] = {}
@@ -270,8 +273,8 @@ class Lowerer:
             )
         return f
 
-    def lower_constants(self) -> dict[tuple[str, tuple[int, ...]], bool]:
-        out: dict[tuple[str, tuple[int, ...]], bool] = {}
+    def lower_constants(self) -> dict[GroundKey, Value]:
+        out: dict[GroundKey, Value] = {}
         for a in self.env.constants:
             f = self._fluent(a.var, a.src)
             if f.kind != "nonfluent":
@@ -322,9 +325,9 @@ class Lowerer:
                     )
                 choices.append(Choice(tuple(opts), item.src))
             elif item.bernoulli_p is not None:
-                a = self._assignment(item, "<initial_state>")
-                p = item.bernoulli_p if a.value else 1.0 - item.bernoulli_p
-                bern.append(BernoulliFact(a.fluent, a.args, p, item.src))
+                fact = self._assignment(item, "<initial_state>")
+                p = item.bernoulli_p if fact.value else 1.0 - item.bernoulli_p
+                bern.append(BernoulliFact(fact.fluent, fact.args, p, item.src))
             else:
                 facts.append(self._assignment(item, "<initial_state>"))
         return InitialBelief(tuple(facts), tuple(choices), tuple(bern))
@@ -748,7 +751,7 @@ class Lowerer:
                         (),
                         "observ",
                         tname,
-                        "failure",
+                        0,  # "failure"
                         cpf=CPF((), expr, p.src),
                         src=p.src,
                     )
@@ -777,7 +780,7 @@ class Lowerer:
                 )
                 extra_types[tname] = TypeDef(tname, OBSERVE_OBS, enum=True, src=p.src)
                 extra_fluents[obs_name] = FluentDef(
-                    obs_name, (), "observ", tname, "failure", cpf=CPF((), expr, p.src), src=p.src
+                    obs_name, (), "observ", tname, 0, cpf=CPF((), expr, p.src), src=p.src
                 )
                 observes = (obs_name,)
             self.effects(
