@@ -18,6 +18,9 @@ sys.path.insert(0, str(BENCH))
 
 from quality_lib import domains as D  # noqa: E402
 
+# pyRDDLGym's action-bound analysis notes that "exactly one action" is not a box constraint
+pytestmark = pytest.mark.filterwarnings("ignore:Action precondition")
+
 P_MIN = 1e-3  # chi-square p-value floor; seeds are fixed, so a pass is reproducible
 
 
@@ -57,13 +60,12 @@ def chisquare_p(counts: Counter, probs: dict) -> float:
 def test_committed_files_are_generated_and_parse(tmp_path: Path) -> None:
     D.write_committed(tmp_path)
     for name, folder in D.committed_models().items():
-        for rel in ("domain.rddl", "instance.rddl", "init/domain.rddl", "init/instance.rddl"):
+        for rel in ("domain.rddl", "instance.rddl"):
             assert (folder / rel).read_text() == (tmp_path / name / rel).read_text(), (
                 f"{folder / rel} is stale: run benchmarks/quality_lib/domains.py"
             )
-        for sub in (folder, folder / "init"):
-            env = pyRDDLGym.make(str(sub / "domain.rddl"), str(sub / "instance.rddl"))
-            env.reset(seed=0)
+        env = pyRDDLGym.make(str(folder / "domain.rddl"), str(folder / "instance.rddl"))
+        env.reset(seed=0)
 
 
 def test_layouts_match_the_published_ones() -> None:
@@ -170,30 +172,30 @@ def test_rocksample_random_episodes(tmp_path: Path) -> None:
     assert ends > 0
 
 
-def test_rocksample_initial_state_prior(tmp_path: Path) -> None:
-    """One step of init/ gives k independent fair coins and the start cell."""
-    spec = D.ROCKSAMPLE_7_8
-    env = make_env(tmp_path, D.rocksample_init_domain(), D.rocksample_init_instance(spec), 6)
-    totals: Counter = Counter()
-    per_rock = np.zeros(spec.k)
-    n = 1000
-    for _ in range(n):
-        env.reset()
-        env.step({"act": True})
-        s = env.state
-        assert (s["x"], s["y"]) == spec.start and not s["exited"]
-        g = [bool(s[f"good___r{i}"]) for i in range(spec.k)]
-        per_rock += g
-        totals[sum(g)] += 1
-    binom = {c: stats.binom.pmf(c, spec.k, 0.5) for c in range(spec.k + 1)}
-    # merge the thin tails (expected counts < 5) into their neighbours
-    merged: Counter = Counter()
-    for c, v in totals.items():
-        merged[min(max(c, 1), 7)] += v
-    mprobs = {c: sum(p for cc, p in binom.items() if min(max(cc, 1), 7) == c) for c in range(1, 8)}
-    assert chisquare_p(merged, mprobs) > P_MIN
-    for i in range(spec.k):  # each rock's marginal, Bonferroni over the k rocks
-        assert stats.binomtest(int(per_rock[i]), n, 0.5).pvalue > P_MIN / spec.k
+def test_rocksample_initial_belief_as_read() -> None:
+    """rospomdp's reader sees the prior of the pragmas: the start cell and k fair coins; the
+    int ranges; the five moves and k checks, all always legal, and no no-op."""
+    from rospomdp.io.rddl import read_rddl
+
+    for spec, name in (
+        (D.ROCKSAMPLE_7_8, "rocksample_7_8"),
+        (D.ROCKSAMPLE_11_11, "rocksample_11_11"),
+    ):
+        m = read_rddl(D.committed_models()[name])
+        facts = {(a.fluent, a.args): a.value for a in m.initial.facts}
+        assert facts == {("x", ()): spec.start[0], ("y", ()): spec.start[1]}
+        assert not m.initial.choices
+        assert sorted((b.fluent, b.args, b.p) for b in m.initial.bernoulli) == sorted(
+            ("good", (f"r{i}",), 0.5) for i in range(spec.k)
+        )
+        assert m.fluents["x"].bounds == (0, spec.n - 1) == m.fluents["y"].bounds
+        names = [a.name for a in m.grounding.actions]
+        assert names == ["north", "south", "east", "west", "sample"] + [
+            f"check(r{i})" for i in range(spec.k)
+        ]
+        assert all(
+            str(a.precondition) == str(m.actions["north"].precondition) for a in m.actions.values()
+        )
 
 
 def test_rocksample_15_15_layouts(tmp_path: Path) -> None:
@@ -298,18 +300,21 @@ def test_tag_sees_opponent_in_its_cell(tmp_path: Path) -> None:
     assert obs["seen_opponent"] and not any(seen)
 
 
-def test_tag_initial_state_prior(tmp_path: Path) -> None:
-    """One step of init/ puts the robot and the opponent uniformly on the 29 cells."""
-    env = make_env(tmp_path, D.tag_init_domain(), D.tag_init_instance(), 9)
-    robot: Counter = Counter()
-    opp: Counter = Counter()
-    n = 1450
-    for _ in range(n):
-        env.reset()
-        env.step({"act": True})
-        s = env.state
-        robot[(int(s["rx"]), int(s["ry"]))] += 1
-        opp[(int(s["ox"]), int(s["oy"]))] += 1
-    uniform = {c: 1 / 29 for c in D.TAG_CELLS}
-    assert chisquare_p(robot, uniform) > P_MIN
-    assert chisquare_p(opp, uniform) > P_MIN
+def test_tag_initial_belief_as_read() -> None:
+    """rospomdp's reader sees two independent uniform choices over the 29 cells (robot,
+    opponent), the int ranges of states and observations, and the five actions."""
+    from rospomdp.io.rddl import read_rddl
+
+    m = read_rddl(D.committed_models()["tag"])
+    assert not m.initial.facts and not m.initial.bernoulli
+    assert len(m.initial.choices) == 2
+    for choice, (fx, fy) in zip(m.initial.choices, (("rx", "ry"), ("ox", "oy")), strict=True):
+        cells = []
+        for opt in choice.options:
+            assert opt.weight == pytest.approx(1 / 29)
+            vals = {a.fluent: a.value for a in opt.assignments}
+            cells.append((vals[fx], vals[fy]))
+        assert sorted(cells) == sorted(D.TAG_CELLS)
+    for f, hi in (("rx", 9), ("ox", 9), ("seen_x", 9), ("ry", 4), ("oy", 4), ("seen_y", 4)):
+        assert m.fluents[f].bounds == (0, hi)
+    assert [a.name for a in m.grounding.actions] == ["north", "south", "east", "west", "tag"]
