@@ -215,7 +215,8 @@ class Lowerer:
                     others = [q for _, q in outs if q is not None]
                     s = Op("+", tuple(others)) if len(others) > 1 else others[0]
                     p = Op("-", (Const(1.0), s))
-                filled.append((v, p))
+                if not (isinstance(p, Const) and p.value == 0):  # listed with probability 0
+                    filled.append((v, p))
             return Discrete(tuple(filled))
         self.refuse(f"the distribution '{op}'", r"\b" + _re(op) + r"\s*[\(_]",
                     "supported: Bernoulli, Discrete, UnnormDiscrete, KronDelta, DiracDelta, "

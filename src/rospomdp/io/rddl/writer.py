@@ -91,7 +91,7 @@ class _Renderer:
             t = self.m.types[f.range]
             name = t.objects[int(v)]
             return "@" + name if t.enum else name
-        return _num(v)
+        return _num(v).strip("()")  # a literal in a declaration: no parentheses
 
     def __call__(self, e: Expr) -> str:
         r = self
@@ -129,7 +129,11 @@ class _Renderer:
             vals = [v for v, _ in e.outcomes]
             if all(isinstance(v, Obj) for v in vals):
                 t = vals[0].type  # type: ignore[union-attr]
-                cases = ", ".join(f"{r(v)} : {r(p)}" for v, p in e.outcomes)
+                # pyRDDLGym wants every value of the enum listed: the others get 0
+                have = {v.name for v in vals}  # type: ignore[union-attr]
+                extra = [(Obj(t, o), Const(0.0)) for o in self.m.types[t].objects
+                         if o not in have]
+                cases = ", ".join(f"{r(v)} : {r(p)}" for v, p in (*e.outcomes, *extra))
                 return f"Discrete({t}, {cases})"
             if all(isinstance(v, Const) and isinstance(v.value, bool) for v in vals):
                 p_true = [p for v, p in e.outcomes if v == TRUE]
