@@ -102,7 +102,7 @@ def test_dispatcher_killed_mid_episode_and_restarted(ros_master, tmp_path, compi
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="POMCP does not reach the ARMadillo goal yet at 20000 "
-                   "simulations per move (06:30 UTC); remove this mark when it does")  # fmt: skip
+                   "simulations per move (checked 06:10 UTC); remove this mark when it does")  # fmt: skip
 @pytest.mark.parametrize("world", [1, 2])
 def test_planner_reaches_the_goal_through_ros(ros_master, tmp_path, compiled, world):
     trace = tmp_path / "trace.jsonl"
