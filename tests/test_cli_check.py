@@ -130,3 +130,33 @@ def test_console_script_runs():
     )
     assert r.returncode == 0, r.stderr
     assert "model OK" in r.stdout
+
+
+BAD_RDDL = """
+domain bad {
+  pvariables {
+    p : { state-fluent, bool, default = false };
+    a : { action-fluent, bool, default = false };
+  };
+  cpfs {
+    p' = Bernoulli(1.5);
+  };
+  reward = if (p) then 1 else 0;
+}
+non-fluents nf_bad { domain = bad; }
+instance bad_inst {
+  domain = bad;
+  non-fluents = nf_bad;
+  max-nondef-actions = 1;
+  horizon = 5;
+  discount = 0.9;
+}
+"""
+
+
+def test_model_check_failure_exits_1(capsys, tmp_path):
+    (tmp_path / "bad.rddl").write_text(BAD_RDDL)
+    code, out, err = run(capsys, "check", str(tmp_path))
+    assert code == 1 and out == ""
+    assert err.startswith("error: the model has 1 fault(s):")
+    assert "bad.rddl:8:" in err and "probability 1.5 outside [0, 1]" in err

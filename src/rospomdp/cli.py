@@ -2,7 +2,8 @@
 
 Each subcommand is two small functions: ``_add_<name>(subparsers)`` declares its arguments and
 ``cmd_<name>(args) -> int`` runs it. Exit codes: 0 success, 1 the model check failed, 2 bad
-input or usage (a ``RospomdpError`` is shown as one ``error: ...`` line, no traceback).
+input or usage (a ``RospomdpError`` is shown as one ``error: ...`` line, no traceback), 3 an
+internal error (a bug; ``-vv`` shows its traceback).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from rospomdp.errors import ModelCheckError, RospomdpError
 EXIT_OK = 0
 EXIT_CHECK_FAILED = 1
 EXIT_ERROR = 2
+EXIT_INTERNAL = 3
 
 
 # ----------------------------------------------------------------------------- shared
@@ -128,6 +130,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except Exception as e:  # a bug, not bad input: say so; -vv shows the traceback
+        if args.verbose >= 2:
+            raise
+        print(
+            f"internal error: {type(e).__name__}: {_one_line(e)} (a bug in rospomdp; "
+            "rerun with -vv for the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":
