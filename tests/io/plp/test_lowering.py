@@ -13,6 +13,7 @@ from scipy.stats import chisquare
 from rospomdp.errors import ModelError
 from rospomdp.io.plp import read_plp_folder
 from rospomdp.model.check import find_faults
+from rospomdp.model.expr import to_text
 from rospomdp.model.interpreter import initial_worlds, sample_initial_state, step
 from tests.io.plp.conftest import Folder
 
@@ -206,4 +207,30 @@ def test_bernoulli_condition_refused_in_precondition(ours: Folder):
         "</bernoulli_sample_condition>",
     )
     with pytest.raises(ModelError, match="only allowed in effect conditions"):
+        read_plp_folder(ours.path)
+
+
+def test_general_failure_probability(ours: Folder):
+    ours.edit(
+        "push_button.xml",
+        '<success_probability><probability value="0.93"/></success_probability>',
+        "",
+    )
+    ours.edit(
+        "push_button.xml",
+        "<failure_modes/>",
+        '<general_failure_probability><probability value="0.25"/></general_failure_probability>',
+    )
+    m = read_plp_folder(ours.path)
+    cpf = m.fluents["success_push_button"].cpf
+    assert cpf is not None and "Bernoulli(0.75)" in to_text(cpf.expr)
+
+
+def test_missing_success_probability(ours: Folder):
+    ours.edit(
+        "push_button.xml",
+        '<success_probability><probability value="0.93"/></success_probability>',
+        "",
+    )
+    with pytest.raises(ModelError, match="achieve PLP 'push_button' has no <success_probability>"):
         read_plp_folder(ours.path)

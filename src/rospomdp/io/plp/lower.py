@@ -718,7 +718,17 @@ class Lowerer:
             cost = p.action_cost
             reward_terms.append(If(runs, Const(-cost), Const(0.0)))
             succ = f"success_{p.name}"
-            if isinstance(p, AchieveDoc):
+            if isinstance(p, AchieveDoc) and (
+                p.success_probability is None and p.general_failure_probability is not None
+            ):  # the XSD allows success = 1 - general failure
+                p_succ = self.prob(
+                    p.general_failure_probability,
+                    p,
+                    params,
+                    "general_failure_probability",
+                    complement=True,
+                )
+            elif isinstance(p, AchieveDoc):
                 p_succ = self.prob(p.success_probability, p, params, "success_probability")
             else:
                 assert isinstance(p, ObserveDoc)
