@@ -213,7 +213,7 @@ def rocksample_instance(
 
 def write_rocksample(spec: RockSampleSpec, out_dir: str | Path) -> Path:
     """Write ``domain.rddl`` and ``instance.rddl`` for ``spec`` into ``out_dir``."""
-    return _write_model(Path(out_dir), rocksample_domain(), rocksample_instance(spec))
+    return write_model(Path(out_dir), rocksample_domain(), rocksample_instance(spec))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -404,7 +404,7 @@ def tag_instance(
 
 def write_tag(out_dir: str | Path) -> Path:
     """Write ``domain.rddl`` and ``instance.rddl`` for Tag into ``out_dir``."""
-    return _write_model(Path(out_dir), tag_domain(), tag_instance())
+    return write_model(Path(out_dir), tag_domain(), tag_instance())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -451,7 +451,8 @@ def _instance_text(
     return "\n".join(lines)
 
 
-def _write_model(out: Path, domain: str, instance: str) -> Path:
+def write_model(out: Path, domain: str, instance: str) -> Path:
+    """Write a domain + instance into folder ``out`` (files are rewritten only if changed)."""
     out.mkdir(parents=True, exist_ok=True)
     for path, text in ((out / "domain.rddl", domain), (out / "instance.rddl", instance)):
         if not path.exists() or path.read_text() != text:

@@ -1,0 +1,546 @@
+"""Decision quality at a fixed thinking time: RockSample and Tag, side by side with pomdp_py.
+
+For each domain this runs N seeded episodes: seeds S .. S + N - 1, each with a per-move
+budget (default 1 s), each on one core, spread over the machine's cores. It reports the mean
+discounted return ± standard error, the mean steps, and simulations per move and per second.
+Every episode goes through rospomdp's own loop: read the RDDL, compile, plan with the chosen
+planner on a particle belief, act in a simulated world.
+On RockSample(7, 8) it then runs pomdp_py's POMCP on pomdp_py's own RockSample example. The
+budget is the same, and so are the seeds and true rock qualities. It runs in the separate venv
+of ``benchmarks/pomdp_py_env.sh``. Both returns and the ratio of simulations per second are
+printed in the same run.
+
+    .venv/bin/python benchmarks/quality.py --domain rocksample_7_8 --episodes 100
+    .venv/bin/python benchmarks/quality.py --domain tag --episodes 200 --time 1.0
+    .venv/bin/python benchmarks/quality.py --domain all --episodes 4 --time 0.2   # smoke run
+    .venv/bin/python benchmarks/quality.py --help        # every planner config field as a flag
+
+Planner settings: every ``SolverConfig`` field is a flag, ``--solver-<field>``, e.g.
+``--solver-ucb-c 10 --solver-rollout random``. The episode settings are ``--time``/``--sims``,
+``--particles`` and ``--horizon``.
+Results go to stdout. Progress goes to stderr. ``--json FILE`` writes every episode and the
+summary rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+import typing
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+from quality_lib import domains as D  # noqa: E402
+from quality_lib.stats import (  # noqa: E402
+    EpisodeRecord,
+    Summary,
+    format_table,
+    group,
+    speed_ratio,
+    summarize_records,
+)
+
+DOMAINS = ("rocksample_7_8", "rocksample_11_11", "rocksample_15_15", "tag")
+POMDP_PY_DOMAIN = "rocksample_7_8"
+POMDP_PY_VENV = HERE / ".venv-pomdp-py"
+POMDP_PY_SCRIPT = HERE / "pomdp_py_rocksample.py"
+
+#: Published figures (issue 6): mean discounted return at 1 s per move, discount 0.95.
+PUBLISHED = {
+    "rocksample_7_8": "POMCP ≈ 20.71 ± 0.21, SARSOP ≈ 21.39; goal ≥ 21.0",
+    "rocksample_11_11": "POMCP ≈ 20.01 ± 0.23, AR-DESPOT ≈ 21.75, SARSOP ≈ 21.56; goal ≥ 21.5",
+    "rocksample_15_15": "POMCP 12.23 ± 0.32 (≈ 15.32 with preferred actions), "
+    "AR-DESPOT 18.57 ± 0.30; goal ≥ 18.6",
+    "tag": "POMCP −7.14 ± 0.28, AR-DESPOT −6.26 ± 0.28, SARSOP ≈ −6.03; goal ≥ −6.3",
+}
+
+#: SolverConfig fields the runner sets itself (per episode or from its own flags).
+_OWN_FIELDS = {"seed", "extra", "time_per_move", "sims_per_move", "particles"}
+
+log = logging.getLogger("quality")
+
+
+# ---- what one episode needs ----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    """Everything a worker process needs for one episode (picklable)."""
+
+    domain: str
+    seed: int
+    planner: str
+    solver: dict[str, Any]
+    time_per_move: float | None
+    sims_per_move: int | None
+    particles: int
+    horizon: int
+    workdir: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def model_folder(domain: str, seed: int, workdir: str | Path, horizon: int) -> Path:
+    """The RDDL folder of ``domain`` for the episode with ``seed``.
+
+    RockSample(15, 15) gets a new layout per seed, written under ``workdir``. Every domain is
+    rewritten when ``horizon`` is not the default.
+    """
+    if domain == "rocksample_15_15":
+        spec = D.rocksample_15_15(seed)
+        out = Path(workdir) / "models" / f"rocksample_15_15_seed{seed}_h{horizon}"
+        return D.write_model(
+            out, D.rocksample_domain(), D.rocksample_instance(spec, horizon=horizon)
+        )
+    if domain not in DOMAINS:
+        raise ValueError(f"unknown domain {domain!r}; expected one of {DOMAINS}")
+    if horizon == D.HORIZON:
+        return D.committed_models()[domain]
+    out = Path(workdir) / "models" / f"{domain}_h{horizon}"
+    if domain == "tag":
+        return D.write_model(out, D.tag_domain(), D.tag_instance(horizon=horizon))
+    spec = {"rocksample_7_8": D.ROCKSAMPLE_7_8, "rocksample_11_11": D.ROCKSAMPLE_11_11}[domain]
+    return D.write_model(out, D.rocksample_domain(), D.rocksample_instance(spec, horizon=horizon))
+
+
+_COMPILED: dict[str, Any] = {}
+
+
+def compiled_model(folder: Path, cache_dir: str | None = None) -> Any:
+    """Read + compile ``folder`` once per process (the machine code comes from numba's cache)."""
+    key = str(folder)
+    if key not in _COMPILED:
+        from rospomdp.compile import compile_model
+        from rospomdp.io.rddl import read_rddl
+
+        _COMPILED[key] = compile_model(read_rddl(folder), cache_dir=cache_dir)
+    return _COMPILED[key]
+
+
+def _cache_dir(domain: str, workdir: str) -> str | None:
+    # one model per RockSample(15, 15) episode: keep their compiled code with the run, not in
+    # the user's cache
+    return str(Path(workdir) / "numba-cache") if domain == "rocksample_15_15" else None
+
+
+def run_episode(job: EpisodeJob) -> EpisodeRecord:
+    """One episode with rospomdp's loop (``execution.session.run_one``); runs in a worker."""
+    from rospomdp.execution.loop import EpisodeConfig
+    from rospomdp.execution.session import run_one
+    from rospomdp.solvers.base import SolverConfig
+
+    t0 = time.perf_counter()
+    folder = model_folder(job.domain, job.seed, job.workdir, job.horizon)
+    compiled = compiled_model(folder, _cache_dir(job.domain, job.workdir))
+    t_model = time.perf_counter() - t0
+    scfg = SolverConfig(
+        **job.solver,
+        seed=job.seed,
+        particles=job.particles,
+        time_per_move=job.time_per_move,
+        sims_per_move=job.sims_per_move,
+    )
+    ecfg = EpisodeConfig(
+        seed=job.seed,
+        particles=job.particles,
+        max_steps=job.horizon,
+        goal_belief=None,
+        depth_to_go=True,
+    )
+    t1 = time.perf_counter()
+    res = run_one(compiled, job.planner, scfg, ecfg)
+    sims = tuple(int(r.planning.get("simulations", 0)) for r in res.records)
+    secs = tuple(float(r.planning.get("wall_time", 0.0)) for r in res.records)
+    return EpisodeRecord(
+        domain=job.domain,
+        planner="rospomdp",
+        seed=job.seed,
+        discounted=float(res.discounted_return),
+        undiscounted=float(res.total_reward),
+        steps=int(res.steps),
+        sims=sims,
+        plan_seconds=secs,
+        terminated=bool(res.reached_goal),
+        lost=False,
+        extra={
+            "reason": res.reason,
+            "model_seconds": round(t_model, 3),
+            "episode_seconds": round(time.perf_counter() - t1, 3),
+            "actions": [r.action for r in res.records],
+            "cpu": _CPU.get("cpu"),
+        },
+    )
+
+
+# ---- worker processes ----------------------------------------------------------------------
+
+_CPU: dict[str, Any] = {}
+
+
+def _init_worker(counter: Any, cpus: Sequence[int]) -> None:
+    """Pin this worker to one core (round robin over ``cpus``): one core per episode."""
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    with counter.get_lock():
+        i = counter.value
+        counter.value += 1
+    if cpus and hasattr(os, "sched_setaffinity"):
+        cpu = cpus[i % len(cpus)]
+        try:
+            os.sched_setaffinity(0, {cpu})
+            _CPU["cpu"] = cpu
+        except OSError:
+            pass
+
+
+def available_cpus() -> list[int]:
+    if hasattr(os, "sched_getaffinity"):
+        return sorted(os.sched_getaffinity(0))
+    return list(range(os.cpu_count() or 1))
+
+
+def run_ours(
+    jobs: Sequence[EpisodeJob],
+    workers: int,
+    progress: bool = True,
+) -> list[EpisodeRecord]:
+    """Run ``jobs`` in ``workers`` spawned processes, one core each."""
+    import multiprocessing as mp
+
+    if not jobs:
+        return []
+    # compile each distinct committed model once here, so that workers load it from the cache
+    for job in jobs:
+        if job.domain != "rocksample_15_15":
+            compiled_model(model_folder(job.domain, job.seed, job.workdir, job.horizon))
+    ctx = mp.get_context("spawn")
+    counter = ctx.Value("i", 0)
+    cpus = available_cpus()
+    out: list[EpisodeRecord] = []
+    workers = max(1, min(workers, len(jobs)))
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(counter, cpus)) as pool:
+        for rec in pool.imap_unordered(run_episode, jobs):
+            out.append(rec)
+            if progress:
+                _progress(rec, len(out), len(jobs))
+    return sorted(out, key=lambda r: (r.domain, r.seed))
+
+
+def _progress(rec: EpisodeRecord, done: int, total: int) -> None:
+    spm = sum(rec.sims) / len(rec.sims) if rec.sims else 0.0
+    print(
+        f"[{rec.domain} {rec.planner}] {done}/{total} seed {rec.seed}: return "
+        f"{rec.discounted:.2f} in {rec.steps} steps, {spm:.0f} sims/move"
+        + (" (lost)" if rec.lost else ""),
+        file=sys.stderr,
+        flush=True,
+    )
+
+
+# ---- pomdp_py side by side ------------------------------------------------------------------
+
+
+def true_rock_qualities(compiled: Any, seed: int) -> list[bool]:
+    """The rock qualities of the true world of episode ``seed`` (as run_one samples it)."""
+    from rospomdp.execution.world import SimulatedWorld
+
+    world = SimulatedWorld(compiled, seed=seed)
+    state = compiled.state_to_dict(world.state)
+    k = len(compiled.model.types["rock"].objects)
+    return [bool(state[("good", (i,))]) for i in range(k)]
+
+
+def run_pomdp_py(
+    seeds: Sequence[int],
+    time_per_move: float,
+    horizon: int,
+    particles: int,
+    max_depth: int,
+    workers: int,
+    workdir: str,
+    python: Path | None = None,
+    extra_args: Sequence[str] = (),
+    progress: bool = True,
+) -> list[EpisodeRecord]:
+    """pomdp_py's POMCP on pomdp_py's RockSample(7, 8), with the same seeds and true worlds."""
+    python = python or (POMDP_PY_VENV / "bin" / "python")
+    if not python.exists():
+        raise FileNotFoundError(
+            f"{python} does not exist: run `bash benchmarks/pomdp_py_env.sh` to create the "
+            "pomdp_py venv (or pass --pomdp-py-episodes 0 to skip pomdp_py)"
+        )
+    folder = model_folder(POMDP_PY_DOMAIN, 0, workdir, horizon)
+    compiled = compiled_model(folder)
+    spec = D.ROCKSAMPLE_7_8
+    goods = [true_rock_qualities(compiled, s) for s in seeds]
+    layout = {"n": spec.n, "start": list(spec.start), "rocks": [list(r) for r in spec.rocks]}
+    cmd = [
+        str(python),
+        str(POMDP_PY_SCRIPT),
+        "--layout", json.dumps(layout),
+        "--seeds", ",".join(str(s) for s in seeds),
+        "--good", json.dumps(goods),
+        "--time", str(time_per_move),
+        "--horizon", str(horizon),
+        "--discount", str(D.DISCOUNT),
+        "--max-depth", str(max_depth),
+        "--particles", str(particles),
+        "--workers", str(max(1, min(workers, len(seeds)))),
+        *extra_args,
+    ]  # fmt: skip
+    out: list[EpisodeRecord] = []
+    with subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, cwd=str(HERE)) as proc:
+        assert proc.stdout is not None
+        for line in proc.stdout:
+            if not line.startswith("RESULT "):
+                continue
+            d = json.loads(line[len("RESULT ") :])
+            rec = EpisodeRecord(
+                domain=POMDP_PY_DOMAIN,
+                planner="pomdp_py",
+                seed=int(d["seed"]),
+                discounted=float(d["discounted"]),
+                undiscounted=float(d["undiscounted"]),
+                steps=int(d["steps"]),
+                sims=tuple(int(x) for x in d["sims"]),
+                plan_seconds=tuple(float(x) for x in d["plan_seconds"]),
+                terminated=bool(d["exited"]),
+                lost=bool(d.get("lost", False)),
+                extra={"deprived": d.get("deprived", 0), "wall": d.get("wall")},
+            )
+            out.append(rec)
+            if progress:
+                _progress(rec, len(out), len(seeds))
+        rc = proc.wait()
+    if rc != 0:
+        raise RuntimeError(f"pomdp_py run failed with exit code {rc}: {' '.join(cmd[:2])} ...")
+    return sorted(out, key=lambda r: r.seed)
+
+
+# ---- command line ---------------------------------------------------------------------------
+
+
+def _solver_fields() -> list[tuple[dataclasses.Field[Any], Any]]:
+    from rospomdp.solvers.base import SolverConfig
+
+    hints = typing.get_type_hints(SolverConfig)
+    return [
+        (f, hints[f.name]) for f in dataclasses.fields(SolverConfig) if f.name not in _OWN_FIELDS
+    ]
+
+
+def _converter(tp: Any) -> Any:
+    """An argparse type for a SolverConfig annotation (``none`` means None where allowed)."""
+    args = typing.get_args(tp)
+    optional = type(None) in args
+    base = next((a for a in args if a is not type(None)), tp) if args else tp
+
+    def conv(text: str) -> Any:
+        if optional and text.lower() in ("none", "null", ""):
+            return None
+        if base is bool:
+            if text.lower() in ("1", "true", "yes", "on"):
+                return True
+            if text.lower() in ("0", "false", "no", "off"):
+                return False
+            raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+        if base is int:
+            return int(float(text)) if "e" in text.lower() else int(text)
+        if base is float:
+            return float(text)
+        return text
+
+    conv.__name__ = getattr(base, "__name__", "value")
+    return conv
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="benchmarks/quality.py",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    ap.add_argument(
+        "--domain",
+        nargs="+",
+        default=["all"],
+        help=f"domains to run: {', '.join(DOMAINS)} or all (default all)",
+    )
+    ap.add_argument("--episodes", type=int, default=100, help="episodes per domain (100)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the first episode (0)")
+    ap.add_argument(
+        "--time",
+        type=float,
+        default=1.0,
+        help="planning seconds per move (1.0); 0 with --sims for a sims budget",
+    )
+    ap.add_argument(
+        "--sims",
+        type=int,
+        default=None,
+        help="simulations per move (deterministic); with --time the first reached",
+    )
+    ap.add_argument("--particles", type=int, default=1000, help="belief particles (1000)")
+    ap.add_argument(
+        "--horizon",
+        type=int,
+        default=D.HORIZON,
+        help=f"step cap per episode = planning horizon ({D.HORIZON})",
+    )
+    ap.add_argument("--planner", default="pomcp", help="registered planner name (pomcp)")
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=len(available_cpus()),
+        help="episodes at once, one core each (default: the usable cores)",
+    )
+    ap.add_argument(
+        "--pomdp-py-episodes",
+        type=int,
+        default=10,
+        help="pomdp_py episodes on rocksample_7_8 (10; 0 skips pomdp_py)",
+    )
+    ap.add_argument(
+        "--pomdp-py-max-depth",
+        type=int,
+        default=None,
+        help="pomdp_py's POMCP depth (default: the horizon, like ours)",
+    )
+    ap.add_argument(
+        "--pomdp-py-python",
+        type=Path,
+        default=None,
+        help="python of the pomdp_py venv (default benchmarks/.venv-pomdp-py)",
+    )
+    ap.add_argument(
+        "--workdir",
+        type=Path,
+        default=None,
+        help="where generated models and compiled RockSample(15,15) code go "
+        "(default: a temporary folder)",
+    )
+    ap.add_argument("--json", type=Path, default=None, help="write every episode + summary")
+    ap.add_argument("--quiet", action="store_true", help="no per-episode progress on stderr")
+    g = ap.add_argument_group("planner config (rospomdp.solvers.SolverConfig, one flag a field)")
+    from rospomdp.solvers.base import SolverConfig
+
+    defaults = SolverConfig()
+    for f, tp in _solver_fields():
+        g.add_argument(
+            f"--solver-{f.name.replace('_', '-')}",
+            dest=f"solver__{f.name}",
+            type=_converter(tp),
+            default=None,
+            metavar=str(tp).replace("typing.", ""),
+            help=f"{f.name} (default {getattr(defaults, f.name)!r})",
+        )
+    return ap
+
+
+def solver_overrides(ns: argparse.Namespace) -> dict[str, Any]:
+    """The SolverConfig fields given on the command line."""
+    out = {}
+    for f, _ in _solver_fields():
+        v = getattr(ns, f"solver__{f.name}", None)
+        if v is not None:
+            out[f.name] = v
+    return out
+
+
+def make_jobs(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> list[EpisodeJob]:
+    t = ns.time if ns.time and ns.time > 0 else None
+    if t is None and ns.sims is None:
+        raise SystemExit("quality.py: give --time > 0 or --sims")
+    solver = solver_overrides(ns)
+    return [
+        EpisodeJob(domain=d, seed=ns.seed + i, planner=ns.planner, solver=solver,
+                   time_per_move=t, sims_per_move=ns.sims, particles=ns.particles,
+                   horizon=ns.horizon, workdir=workdir)
+        for d in domains for i in range(ns.episodes)
+    ]  # fmt: skip
+
+
+def report(rows: Sequence[Summary]) -> str:
+    """The result table, then the pomdp_py speed ratio where both ran."""
+    text = format_table(rows, PUBLISHED)
+    by = {(s.domain, s.planner): s for s in rows}
+    ours, theirs = by.get((POMDP_PY_DOMAIN, "rospomdp")), by.get((POMDP_PY_DOMAIN, "pomdp_py"))
+    if ours is not None and theirs is not None:
+        r = speed_ratio(ours, theirs)
+        text += (
+            f"\n{POMDP_PY_DOMAIN}: simulations per second, rospomdp / pomdp_py = "
+            f"{ours.sims_per_second:.0f} / {theirs.sims_per_second:.0f} = {r:.1f}x"
+            f"\n{POMDP_PY_DOMAIN}: discounted return, rospomdp {ours.mean:.2f} ± "
+            f"{ours.stderr:.2f} ({ours.episodes} episodes) vs pomdp_py {theirs.mean:.2f} ± "
+            f"{theirs.stderr:.2f} ({theirs.episodes} episodes)"
+        )
+    return text
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ns = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    domains = list(DOMAINS) if "all" in ns.domain else list(dict.fromkeys(ns.domain))
+    for d in domains:
+        if d not in DOMAINS:
+            raise SystemExit(f"quality.py: unknown domain {d!r}; expected one of {DOMAINS}")
+    tmp = None
+    if ns.workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="rospomdp-quality-")
+        workdir = tmp.name
+    else:
+        ns.workdir.mkdir(parents=True, exist_ok=True)
+        workdir = str(ns.workdir.resolve())
+    try:
+        t0 = time.perf_counter()
+        records = run_ours(make_jobs(ns, domains, workdir), ns.workers, not ns.quiet)
+        if POMDP_PY_DOMAIN in domains and ns.pomdp_py_episodes > 0:
+            if ns.time is None or ns.time <= 0:
+                raise SystemExit("quality.py: pomdp_py runs on a time budget; give --time")
+            seeds = [ns.seed + i for i in range(ns.pomdp_py_episodes)]
+            records += run_pomdp_py(
+                seeds, ns.time, ns.horizon, ns.particles,
+                ns.pomdp_py_max_depth or ns.horizon, ns.workers, workdir,
+                ns.pomdp_py_python, progress=not ns.quiet,
+            )  # fmt: skip
+        rows = [summarize_records(rs) for rs in group(records).values()]
+        print(report(rows))
+        print(
+            f"\n{len(records)} episodes in {time.perf_counter() - t0:.0f} s; "
+            f"{ns.workers} worker(s); {ns.time or '-'} s / {ns.sims or '-'} sims per move; "
+            f"{ns.particles} particles; horizon {ns.horizon}; planner {ns.planner} "
+            f"{solver_overrides(ns) or '(defaults)'}"
+        )
+        if ns.json is not None:
+            ns.json.write_text(json.dumps({
+                "argv": list(argv) if argv is not None else sys.argv[1:],
+                "summaries": [s.as_dict() for s in rows],
+                "episodes": [r.as_dict() for r in records],
+            }, indent=1, default=_json_default))  # fmt: skip
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    return 0
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, float) and math.isnan(o):
+        return None
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    return str(o)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
