@@ -6,12 +6,35 @@ from dataclasses import replace
 
 from rospomdp.errors import SourceRef
 from rospomdp.model.expr import (
-    TRUE, Action, Agg, Bernoulli, Const, Discrete, Fluent, If, Normal, Obj, Op, Uniform, Var,
-    and_, not_, or_,
+    TRUE,
+    Action,
+    Agg,
+    Bernoulli,
+    Const,
+    Discrete,
+    Fluent,
+    If,
+    Normal,
+    Obj,
+    Op,
+    Uniform,
+    Var,
+    and_,
+    not_,
+    or_,
 )
 from rospomdp.model.pomdp import (
-    CPF, ActionDef, Assignment, BernoulliFact, Choice, ChoiceOption, FluentDef, Goal,
-    InitialBelief, Model, TypeDef,
+    CPF,
+    ActionDef,
+    Assignment,
+    BernoulliFact,
+    Choice,
+    ChoiceOption,
+    FluentDef,
+    Goal,
+    InitialBelief,
+    Model,
+    TypeDef,
 )
 
 

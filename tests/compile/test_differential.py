@@ -5,7 +5,11 @@ import pytest
 
 from rospomdp.compile import compile_model
 from tests.compile.harness import (
-    check_legal, compare_init, compare_pair, differential, reachable_states,
+    check_legal,
+    compare_init,
+    compare_pair,
+    differential,
+    reachable_states,
 )
 from tests.compile.models import sink_model
 from tests.model.toy import toy_model

@@ -63,7 +63,6 @@ _HASH_SOURCES = ("codegen.py", "lower.py", "rng.py", "api.py")
 
 #: Observation ids are mixed radix while the product of radices stays below this.
 RADIX_LIMIT = 1 << 62
-MASK63 = (1 << 63) - 1
 _FNV_PRIME = 0x100000001B3
 _FNV_OFFSET = 0x4BF29CE484222325  # < 2**63 (numba: uint64 literals turn float)
 
@@ -85,7 +84,7 @@ def obs_hash(values: list[int]) -> int:
     h = _FNV_OFFSET
     for v in values:
         h = ((h ^ (int(v) & 0xFFFFFFFFFFFFFFFF)) * _FNV_PRIME) & 0xFFFFFFFFFFFFFFFF
-    return h & MASK63
+    return h >> 1
 
 
 # --------------------------------------------------------------------------------------------
@@ -749,8 +748,8 @@ class Codegen:
     def gen_obs(self, coding: ObsCoding, obs: list[tuple[FluentDef, Expr | None]], base: Ctx,
                 blk: Block, ind: int, a: ActionDef) -> None:
         """``oid`` = mixed radix (or hash) over the observed ground fluents in layout order."""
-        if coding.hashed:
-            blk.emit(f"oid = np.int64({_FNV_OFFSET})", ind)
+        if coding.hashed:  # unsigned arithmetic: signed overflow is undefined for LLVM
+            blk.emit(f"hsh = np.uint64({_FNV_OFFSET})", ind)
         k = 0
         for f, e in obs:
             if e is None or f.cpf is None:
@@ -765,12 +764,12 @@ class Codegen:
             code = _cast(self.gen(e, ctx, b), self.etype(e), "int")
             blk.splice(b, i2)
             if coding.hashed:
-                blk.emit(f"oid = _mix(oid, {code})", i2)
+                blk.emit(f"hsh = _mix(hsh, {code})", i2)
             else:
                 d = code if low == 0 else f"({code} - {low})"
                 blk.emit(f"oid = oid * {radix} + {d}", i2)
         if coding.hashed:
-            blk.emit(f"oid = oid & np.int64({MASK63})", ind)
+            blk.emit("oid = np.int64(hsh >> np.uint64(1))", ind)
 
     # ---- legality --------------------------------------------------------------------------
     def literal_tables(self) -> tuple[list[int], list[int], list[int], list[int]]:
@@ -1048,7 +1047,7 @@ def _randn(rng):
 
 @njit(cache=True)
 def _mix(h, v):
-    return (h ^ v) * np.int64({_FNV_PRIME})
+    return (h ^ np.uint64(v)) * np.uint64({_FNV_PRIME})
 '''
 
 _INIT_BODY = """    for i in range(N_STATE):
