@@ -49,7 +49,14 @@ class FaultServices:
     """The services the fault mapping calls, served by the pytest process's node."""
 
     def __init__(self, rospy, tmp: Path):
-        from std_srvs.srv import Trigger, TriggerResponse
+        from std_srvs.srv import (
+            Empty,
+            EmptyResponse,
+            SetBool,
+            SetBoolResponse,
+            Trigger,
+            TriggerResponse,
+        )
 
         from rospomdp.ros.srvgen import generate_srv_modules
 
@@ -96,7 +103,17 @@ class FaultServices:
             count("trigger")
             return TriggerResponse(self.trigger_value, "done")
 
+        def empty(req):
+            count("empty")
+            return EmptyResponse()
+
+        def setbool(req):
+            count("setbool")
+            return SetBoolResponse(bool(req.data), "echo")
+
         self.services = [
+            rospy.Service("/t/empty", Empty, empty),
+            rospy.Service("/t/setbool", SetBool, setbool),
             rospy.Service("/t/ok", Skill, ok),
             rospy.Service("/t/named_pear", Skill, named),
             rospy.Service("/t/raise", Skill, boom),

@@ -82,3 +82,14 @@ actions:
     service: /t/trigger
     type: std_srvs/Trigger
     response: {field: success, values: {true: success, false: failure}}
+  empty:                         # std_srvs/Empty: nothing to read, a constant symbol
+    params: {}
+    service: /t/empty
+    type: std_srvs/Empty
+    response: {constant: success}
+  setbool:                       # a constant request field
+    params: {}
+    service: /t/setbool
+    type: std_srvs/SetBool
+    request: {data: true}
+    response: {field: success, values: {true: success, false: failure}}
