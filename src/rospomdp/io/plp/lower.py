@@ -904,7 +904,7 @@ def read_documents(path: str | Path) -> tuple[EnvDoc | None, list[Document], lis
     docs: list[Document] = []
     notes: list[str] = []
     for f in sorted(folder.iterdir()):
-        if not f.is_file() or f.suffix.lower() != ".xml":
+        if not f.is_file() or f.suffix.lower() != ".xml" or f.name.startswith("."):
             continue
         d = read_document(f)
         docs.append(d)
