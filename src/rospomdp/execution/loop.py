@@ -181,7 +181,7 @@ class Episode:
     def _obs_id(self, a: int, outcome: Outcome) -> tuple[int | None, str]:
         try:
             return int(self.c.obs_id(a, outcome.observation)), ""
-        except (KeyError, ValueError) as e:
+        except (KeyError, ValueError, RospomdpError) as e:
             allowed = ", ".join(self.c.observation_symbols(a))
             return None, f"unknown observation {outcome.observation!r} (expected one of {allowed}): {e}"
 
