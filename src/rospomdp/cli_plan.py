@@ -232,3 +232,32 @@ def _progress(total: int, quiet: bool) -> tuple[Any, Any]:
         prog.update(task, completed=done, description=f"episodes (goal {ok[0]}/{done})")
 
     return cb, prog.stop
+
+
+# ---- convert --------------------------------------------------------------------------------
+def add_convert(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("convert", help="write a model in another format (RDDL)",
+                       description="Write any model (PLP-built ones included) as an RDDL domain "
+                       "and instance that pyRDDLGym parses and rospomdp reads back to the same "
+                       "ground model.")
+    p.add_argument("path", metavar="MODEL", help="a PLP folder or RDDL model")
+    p.add_argument("--to", choices=["rddl"], default="rddl", help="output format (rddl)")
+    p.add_argument("outdir", metavar="OUTDIR", help="folder to write into (created)")
+    p.add_argument("--invalid-penalty", type=float, metavar="X", default=None,
+                   help="reward of an invalid action (overrides the model's)")
+    p.set_defaults(func=cmd_convert)
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    from rospomdp.io.loader import load_model
+    from rospomdp.io.rddl import convert_to_rddl
+    from rospomdp.model.check import check_model
+
+    options: dict[str, object] = {}
+    if args.invalid_penalty is not None:
+        options["invalid_penalty"] = args.invalid_penalty
+    model = load_model(args.path, **options)
+    check_model(model)
+    for path in convert_to_rddl(model, args.outdir):
+        print(f"wrote {path}")
+    return EXIT_OK

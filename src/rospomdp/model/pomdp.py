@@ -180,6 +180,8 @@ class Model:
     discount: float = 0.95
     invalid_penalty: float = -400.0
     sources: tuple[str, ...] = ()
+    #: what the reader wants the user to know (documentation-only parts, readings of quirks)
+    notes: tuple[str, ...] = field(default=(), compare=False)
     src: SourceRef | None = field(default=None, compare=False, repr=False)
 
     # ---- ground view -------------------------------------------------------------------
