@@ -19,7 +19,11 @@ Planner settings: every ``SolverConfig`` field is a flag, ``--solver-<field>``, 
 ``--solver-ucb-c 10 --solver-rollout random``. The episode settings are ``--time``/``--sims``,
 ``--particles`` and ``--horizon``.
 Results go to stdout. Progress goes to stderr. ``--json FILE`` writes every episode and the
-summary rows.
+summary rows. Episode logs (rospomdp's JSON lines) go to ``--workdir``/logs.
+In the table, "ended" counts the episodes that reached a terminal state (RockSample: exited
+east; Tag: tagged) before the step cap. "lost" counts the episodes whose belief could not
+explain an observation. For rospomdp that means the loop re-seeded the belief from the prior;
+for pomdp_py it means no particle could be refilled.
 """
 
 from __future__ import annotations
@@ -160,7 +164,9 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
         depth_to_go=True,
     )
     t1 = time.perf_counter()
-    res = run_one(compiled, job.planner, scfg, ecfg)
+    log_path = Path(job.workdir) / "logs" / f"{job.domain}-{job.planner}-{job.seed}.jsonl"
+    res = run_one(compiled, job.planner, scfg, ecfg, log_path=log_path)
+    reseeded = _count_events(log_path, "belief_reseeded")
     sims = tuple(int(r.planning.get("simulations", 0)) for r in res.records)
     secs = tuple(float(r.planning.get("wall_time", 0.0)) for r in res.records)
     return EpisodeRecord(
@@ -173,15 +179,28 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
         sims=sims,
         plan_seconds=secs,
         terminated=bool(res.reached_goal),
-        lost=False,
+        lost=reseeded > 0,
         extra={
             "reason": res.reason,
+            "belief_reseeded": reseeded,
+            "log": str(log_path),
             "model_seconds": round(t_model, 3),
             "episode_seconds": round(time.perf_counter() - t1, 3),
             "actions": [r.action for r in res.records],
             "cpu": _CPU.get("cpu"),
         },
     )
+
+
+def _count_events(path: Path, event: str) -> int:
+    """How many ``event`` records the episode log holds."""
+    n = 0
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            if f'"{event}"' in line:
+                rec = json.loads(line)
+                n += rec.get("type") == "event" and rec.get("event") == event
+    return n
 
 
 # ---- worker processes ----------------------------------------------------------------------
