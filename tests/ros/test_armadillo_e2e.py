@@ -133,3 +133,45 @@ def test_scaffolded_mapping_runs_unchanged(ros_master, tmp_path, model):
     finally:
         disp.stop()
         robot.stop()
+
+
+def test_robot_sense_outcomes_follow_the_model(ros_master, tmp_path, model):
+    """Chi-square (fixed seed): sense_object at the can's location, through the whole chain,
+    reports failure / observed_false / observed_true with p = 0.01, 0.99*0.2, 0.99*0.8."""
+    from scipy.stats import chisquare
+
+    robot, disp, _ = _stack(ros_master, tmp_path, world=1, seed=123)
+    try:
+        with DispatcherExecutor(disp.info["url"], model_name=model.name,
+                                observations=model_observations(model)) as ex:  # fmt: skip
+            assert (
+                ex.execute(
+                    ActionCall("robot_navigation", (R, "near_elevator1", "corridor"))
+                ).observation
+                == "success"
+            )  # seed 123: the first navigation succeeds
+            n = 200
+            counts = {"failure": 0, "observed_false": 0, "observed_true": 0}
+            for _ in range(n):
+                o = ex.execute(ActionCall("sense_object", (R, "can", "corridor")))
+                counts[o.observation] += 1
+        p = [0.01, 0.99 * 0.2, 0.99 * 0.8]
+        obs = [counts["failure"], counts["observed_false"], counts["observed_true"]]
+        # pool the rare 'failure' cell with 'observed_false' so every expected count is >= 5
+        stat = chisquare([obs[0] + obs[1], obs[2]], [n * (p[0] + p[1]), n * p[2]])
+        assert stat.pvalue > 0.001, (obs, stat)
+    finally:
+        disp.stop()
+        robot.stop()
+
+
+def test_launch_armadillo_starts_and_stops_everything(model):
+    from rospomdp.ros.launch import launch_armadillo
+
+    with launch_armadillo(ARMADILLO, world=2, seed=1) as stack:
+        assert stack.master.child.alive() and stack.robot.alive() and stack.dispatcher.alive()
+        with DispatcherExecutor(stack.url, model_name=model.name,
+                                observations=model_observations(model)) as ex:  # fmt: skip
+            o = ex.execute(ActionCall("pick_unknown", (R, "can", "corridor")))
+            assert (o.status, o.observation) == ("ok", "invalid")  # not near it, not there
+    assert not (stack.master.child.alive() or stack.robot.alive() or stack.dispatcher.alive())

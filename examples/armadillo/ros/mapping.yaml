@@ -26,7 +26,8 @@ actions:
     request: {robot: "{robot}", location: "{location1}", destination: "{location2}"}
     response: {field: result, values: {success: success, failure: failure, invalid: invalid}}
     timeout: 40          # 2 x the PLP's runtime (uniform 20..20 s)
-    on_interrupt: retry  # driving to the same destination again is harmless
+    # on_interrupt: report (the default). Not retry: if the cut-off run arrived, the robot is
+    # no longer near location1 and a second run would be invalid.
   sense_object:
     params: {robot: robot, obj: obj, location: discrete_location}
     service: /armadillo/sense_object
@@ -36,7 +37,7 @@ actions:
       field: result
       values: {failed: failure, not_seen: observed_false, seen: observed_true, invalid: invalid}
     timeout: 40          # 2 x max(normal 8 s + 3 sd, uniform 0..20 s)
-    on_interrupt: retry  # looking again changes nothing
+    on_interrupt: retry  # sensing has no effects: running it again is safe
   pick_unknown:
     params: {robot: robot, obj: obj, location: discrete_location}
     service: /armadillo/pick_unknown

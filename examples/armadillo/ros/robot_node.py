@@ -17,6 +17,7 @@ import argparse
 import itertools
 import json
 import logging
+import os
 import re
 import sys
 import threading
@@ -34,7 +35,15 @@ _ANY = re.compile(r"\{([^{}]+)\}")
 class SimRobot:
     """The true world behind the services: a state dict stepped by ``interpreter.step``."""
 
-    def __init__(self, model, world: int | None, seed: int, trace: Path | None, delay: float):
+    def __init__(
+        self,
+        model,
+        world: int | None,
+        seed: int,
+        trace: Path | None,
+        delay: float,
+        faults: dict[int, str] | None = None,
+    ):
         from rospomdp.execution.world import world_model
         from rospomdp.model.interpreter import sample_initial_state
 
@@ -49,6 +58,8 @@ class SimRobot:
         self.done = False
         self.steps = 0
         self.total_reward = 0.0
+        self.calls = 0
+        self.faults = faults or {}
 
     def symbol(self, schema: str, obs) -> str:
         from rospomdp.model.pomdp import INVALID
@@ -69,9 +80,14 @@ class SimRobot:
         from rospomdp.model.interpreter import step
         from rospomdp.model.pomdp import INVALID
 
+        name = f"{schema}({','.join(args)})" if args else schema
+        with self.lock:
+            self.calls += 1
+            fault = self.faults.get(self.calls)
+        if fault is not None:
+            return self._fault(fault, name)
         if self.delay:
             time.sleep(self.delay)
-        name = f"{schema}({','.join(args)})" if args else schema
         with self.lock:
             ga = self.ground.get(name)
             if ga is None:  # pruned at build time: false on constants, so never legal
@@ -91,6 +107,17 @@ class SimRobot:
         if done:
             print("goal reached", flush=True)
         return sym
+
+    def _fault(self, kind: str, name: str) -> str:
+        """An injected misbehaviour instead of the skill (the true state does not change)."""
+        log.warning("injected fault '%s' on call %d (%s)", kind, self.calls, name)
+        if kind == "raise":
+            raise RuntimeError(f"injected fault on call {self.calls}")
+        if kind == "hang":
+            time.sleep(3600)
+        if kind == "crash":
+            os._exit(17)
+        return "banana"  # 'garbage': a value the mapping does not know
 
 
 def serve(robot: SimRobot, mapping, rospy) -> list:
@@ -144,6 +171,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trace", default=None, help="append each step as a JSON line to this file")
     p.add_argument("--delay", type=float, default=0.0, help="seconds each skill takes")
     p.add_argument("--node-name", default="armadillo_sim")
+    p.add_argument("--fault", action="append", default=[], metavar="N:KIND",
+                   help="misbehave on the N-th service call: raise, hang, crash (exit at once) "
+                        "or garbage (answer a value the mapping does not know); repeatable")  # fmt: skip
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(name)s: %(message)s")  # fmt: skip
@@ -155,11 +185,17 @@ def main(argv: list[str] | None = None) -> int:
     from rospomdp.ros.mapping import load_mapping
     from rospomdp.ros.srvgen import generate_srv_modules
 
+    faults = {}
+    for f in args.fault:
+        n, _, kind = f.partition(":")
+        if not n.isdigit() or kind not in ("raise", "hang", "crash", "garbage"):
+            p.error(f"--fault {f!r}: expected N:raise|hang|crash|garbage")
+        faults[int(n)] = kind
     model = load_model(args.model)
     mapping = load_mapping(args.mapping)
     generate_srv_modules(mapping.srv_files)
-    robot = SimRobot(model, args.world, args.seed, Path(args.trace) if args.trace else None,
-                     args.delay)  # fmt: skip
+    trace = Path(args.trace) if args.trace else None
+    robot = SimRobot(model, args.world, args.seed, trace, args.delay, faults)
     deadline = time.monotonic() + 15
     while not rosgraph.is_master_online():
         if time.monotonic() > deadline:
