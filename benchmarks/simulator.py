@@ -167,50 +167,50 @@ def make_arm_step(KIND, ARGS, ELEV):
             rew = -120.0
         elif k == 4:  # sense_object(r, o, l)
             o = ARGS[a, 1]
-            l = ARGS[a, 2]
-            if s[NEAR + r0 * N_LOC + l] == 0 or s[POSS + o * N_LOC + l] == 0 or s[PICKABLE + o] == 0:
+            loc = ARGS[a, 2]
+            if s[NEAR + r0 * N_LOC + loc] == 0 or s[POSS + o * N_LOC + loc] == 0 or s[PICKABLE + o] == 0:
                 return -1, -3400.0, False
             if not rand01(rng) < 0.99:
                 obs = 0
-            elif s[AT + o * N_LOC + l] != 0:
+            elif s[AT + o * N_LOC + loc] != 0:
                 obs = 2 if rand01(rng) < 0.8 else 1
             else:
                 obs = 2 if rand01(rng) < 0.2 else 1
             rew = -120.0
         elif k == 0:  # pick_unknown(r, o, l)
             o = ARGS[a, 1]
-            l = ARGS[a, 2]
-            if (s[HAND + r0] == 0 or s[AT + o * N_LOC + l] == 0 or s[NEAR + r0 * N_LOC + l] == 0
+            loc = ARGS[a, 2]
+            if (s[HAND + r0] == 0 or s[AT + o * N_LOC + loc] == 0 or s[NEAR + r0 * N_LOC + loc] == 0
                     or s[PICKABLE + o] == 0):
                 return -1, -3400.0, False
             ok = rand01(rng) < 0.93
             if ok:
-                out[AT + o * N_LOC + l] = 0
+                out[AT + o * N_LOC + loc] = 0
                 out[HAND + r0] = 0
                 out[HOLD + r0 * N_OBJ + o] = 1
             obs = 1 if ok else 0
             rew = -100.0
-        elif k == 1:  # place_unknown(r, o1, o2, l)
+        elif k == 1:  # place_unknown(r, o1, o2, loc)
             o1 = ARGS[a, 1]
             o2 = ARGS[a, 2]
-            l = ARGS[a, 3]
-            if (s[HOLD + r0 * N_OBJ + o1] == 0 or s[AT + o2 * N_LOC + l] == 0
-                    or s[NEAR + r0 * N_LOC + l] == 0):
+            loc = ARGS[a, 3]
+            if (s[HOLD + r0 * N_OBJ + o1] == 0 or s[AT + o2 * N_LOC + loc] == 0
+                    or s[NEAR + r0 * N_LOC + loc] == 0):
                 return -1, -3400.0, False
             ok = rand01(rng) < 0.93
             if ok:
-                out[AT + o1 * N_LOC + l] = 1
+                out[AT + o1 * N_LOC + loc] = 1
                 out[HAND + r0] = 1
                 out[HOLD + r0 * N_OBJ + o1] = 0
             obs = 1 if ok else 0
             rew = -100.0
         else:  # push_button(r, l, b): button association folded at grounding
-            l = ARGS[a, 1]
-            if s[NEAR + r0 * N_LOC + l] == 0 or s[HAND + r0] == 0:
+            loc = ARGS[a, 1]
+            if s[NEAR + r0 * N_LOC + loc] == 0 or s[HAND + r0] == 0:
                 return -1, -3400.0, False
             ok = rand01(rng) < 0.93
             if ok:
-                out[DOOR + l] = 1
+                out[DOOR + loc] = 1
             obs = 1 if ok else 0
             rew = -160.0
         done = out[AT + CAN * N_LOC + AUDITORIUM] != 0 and out[NEAR + NEAR_ELEV] != 0
