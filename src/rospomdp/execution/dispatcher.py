@@ -337,7 +337,9 @@ class DispatcherExecutor:
         status = msg["status"]
         obs = msg.get("observation")
         detail = msg.get("detail", "")
-        extra = {k: msg[k] for k in ("replayed", "raw", "refused", "interrupted") if k in msg}
+        extra: dict[str, Any] = {
+            k: msg[k] for k in ("replayed", "raw", "refused", "interrupted") if k in msg
+        }
         if status == "ok":
             return self._outcome(call, rid, "ok", obs, t0, detail, failures, msg["duration"], extra)
         return self._outcome(call, rid, status, None, t0, detail, failures, msg["duration"], extra)

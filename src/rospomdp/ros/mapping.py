@@ -13,7 +13,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from rospomdp.errors import ModelError, SourceRef, did_you_mean
 from rospomdp.protocol.wire import ARG_RE, NAME_RE
@@ -180,28 +180,28 @@ def load_mapping(path: str | Path) -> Mapping:
 def parse_mapping(doc: Any, path: Path) -> Mapping:
     """Check a parsed mapping document; relative ``.srv`` paths are resolved from ``path``'s folder."""
     ctx = _Ctx(str(path))
-    root = ctx.dict(doc, "")
+    root = ctx.mapping_of(doc, "")
     ctx.keys(root, "", {"version", "model", "model_hash", "defaults", "objects", "srv", "actions"})
     version = root.get("version", MAPPING_VERSION)
     if version != MAPPING_VERSION:
         ctx.fail(
             "version", f"mapping version {version!r} is not supported (expected {MAPPING_VERSION})"
         )
-    defaults = ctx.dict(root.get("defaults", {}), "defaults")
+    defaults = ctx.mapping_of(root.get("defaults", {}), "defaults")
     ctx.keys(defaults, "defaults", {"timeout", "wait"})
     d_timeout = ctx.seconds(defaults.get("timeout", DEFAULT_TIMEOUT), "defaults.timeout")
     d_wait = ctx.seconds(defaults.get("wait", DEFAULT_WAIT), "defaults.wait")
 
     objects: dict[str, tuple[str, ...]] = {}
-    for t, objs in ctx.dict(root.get("objects", {}), "objects").items():
-        lst = ctx.list(objs, f"objects.{t}")
+    for t, objs in ctx.mapping_of(root.get("objects", {}), "objects").items():
+        lst = ctx.list_of(objs, f"objects.{t}")
         for i, o in enumerate(lst):
             if not isinstance(o, str) or not ARG_RE.match(o):
                 ctx.fail(f"objects.{t}[{i}]", f"object {o!r} is not a plain name")
         objects[str(t)] = tuple(lst)
 
     srv_files: dict[str, str] = {}
-    for t, f in ctx.dict(root.get("srv", {}), "srv").items():
+    for t, f in ctx.mapping_of(root.get("srv", {}), "srv").items():
         if not _SRV_TYPE.match(str(t)):
             ctx.fail(f"srv.{t}", "a service type is written 'package/Name'")
         if not isinstance(f, str):
@@ -212,7 +212,7 @@ def parse_mapping(doc: Any, path: Path) -> Mapping:
         srv_files[str(t)] = str(fp)
 
     actions: dict[str, ActionSpec] = {}
-    for name, body in ctx.dict(root.get("actions"), "actions").items():
+    for name, body in ctx.mapping_of(root.get("actions"), "actions").items():
         actions[str(name)] = _parse_action(ctx, str(name), body, d_timeout, d_wait)
     if not actions:
         ctx.fail("actions", "the mapping names no action")
@@ -234,7 +234,7 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
     at = f"actions.{name}"
     if not NAME_RE.match(name):
         ctx.fail(at, f"action name {name!r} is not a plain identifier")
-    b = ctx.dict(body, at)
+    b = ctx.mapping_of(body, at)
     ctx.keys(b, at, _ACTION_KEYS)
     params_doc = b.get("params", {})
     if isinstance(params_doc, list):  # [{robot: robot}, ...] or ["robot:robot", ...]
@@ -247,7 +247,7 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
             else:
                 ctx.fail(f"{at}.params[{i}]", "expected 'name: type'")
     else:
-        items = list(ctx.dict(params_doc, f"{at}.params").items())
+        items = list(ctx.mapping_of(params_doc, f"{at}.params").items())
     params = tuple((str(p), str(t)) for p, t in items)
     pnames = [p for p, _ in params]
     if len(set(pnames)) != len(pnames):
@@ -271,14 +271,14 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
     if not isinstance(srv_type, str) or not _SRV_TYPE.match(srv_type):
         ctx.fail(f"{at}.type", "expected a service type 'package/Name', e.g. std_srvs/Trigger")
     request = []
-    for f, v in ctx.dict(b.get("request", {}), f"{at}.request").items():
+    for f, v in ctx.mapping_of(b.get("request", {}), f"{at}.request").items():
         if isinstance(v, str):
             v = template(v, f"{at}.request.{f}")
         elif not isinstance(v, bool | int | float):
             ctx.fail(f"{at}.request.{f}", "expected a template string or a constant")
         request.append((str(f), v))
 
-    resp = ctx.dict(b.get("response", {}), f"{at}.response")
+    resp = ctx.mapping_of(b.get("response", {}), f"{at}.response")
     ctx.keys(resp, f"{at}.response", {"field", "values", "constant"})
     rfield = resp.get("field")
     constant = resp.get("constant")
@@ -290,7 +290,7 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
         ctx.fail(f"{at}.response.constant", "expected an observation symbol")
     values = None
     if "values" in resp:
-        vd = ctx.dict(resp["values"], f"{at}.response.values")
+        vd = ctx.mapping_of(resp["values"], f"{at}.response.values")
         out = []
         for k, v in vd.items():
             if not isinstance(v, str):
@@ -329,21 +329,21 @@ class _Ctx:
     def __init__(self, file: str):
         self.file = file
 
-    def fail(self, where: str, msg: str, hint: str | None = None) -> None:
+    def fail(self, where: str, msg: str, hint: str | None = None) -> NoReturn:
         construct = where or "(top level)"
         raise MappingError(msg, SourceRef(self.file, None, construct), hint)
 
-    def dict(self, v: Any, where: str) -> dict:
+    def mapping_of(self, v: Any, where: str) -> dict[Any, Any]:
         if not isinstance(v, dict):
             self.fail(where, f"expected a mapping, got {type(v).__name__}")
         return v
 
-    def list(self, v: Any, where: str) -> list:
+    def list_of(self, v: Any, where: str) -> list[Any]:
         if not isinstance(v, list):
             self.fail(where, f"expected a list, got {type(v).__name__}")
         return v
 
-    def keys(self, d: dict, where: str, allowed: set[str]) -> None:
+    def keys(self, d: dict[Any, Any], where: str, allowed: set[str]) -> None:
         for k in d:
             if k not in allowed:
                 self.fail(

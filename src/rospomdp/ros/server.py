@@ -57,7 +57,7 @@ def is_loopback(host: str) -> bool:
         infos = socket.getaddrinfo(host, None)
     except socket.gaierror:
         return False
-    addrs = {i[4][0] for i in infos}
+    addrs = {str(i[4][0]) for i in infos}
     return bool(addrs) and all(ipaddress.ip_address(a.split("%")[0]).is_loopback for a in addrs)
 
 
@@ -369,9 +369,9 @@ class DispatcherServer:
             )
             return
         if known is not None and known.interrupted and spec.on_interrupt == "report":
-            e, _ = self.journal.start(rid, action, args)
+            cut, _ = self.journal.start(rid, action, args)
             self.journal.finish(
-                e,
+                cut,
                 result_msg(
                     rid,
                     "error",
