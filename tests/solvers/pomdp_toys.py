@@ -108,11 +108,21 @@ def stuck_init(out, rng):  # pragma: no cover - compiled
 
 
 # ---- Sparse: 8 actions, legal ones depend on the state (rollout sampler test) --------------
+# state [mode, last action]; the step records the action it was given.
 @njit(LEGAL_SIG, cache=True)
 def sparse_legal(s, a):  # pragma: no cover - compiled
     if s[0] == 0:
         return a == 1 or a == 4 or a == 6
     return a != 3
+
+
+@njit(STEP_SIG, cache=True)
+def sparse_step(s, a, out, rng):  # pragma: no cover - compiled
+    out[0] = s[0]
+    out[1] = a
+    if not sparse_legal(s, a):
+        return -1, -1.0, False
+    return 0, 0.0, False
 
 
 @dataclass

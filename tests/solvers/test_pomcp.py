@@ -281,16 +281,19 @@ def test_config_errors():
 @pytest.mark.parametrize("tries", [0, 2, 50])
 @pytest.mark.parametrize("state", [0, 1])
 def test_random_legal_rollout_policy_is_uniform_over_legal_actions(tries, state):
-    """chi-square of the rollout sampler against uniform on the legal set, whether the draw
-    comes from rejection or from the cached enumeration."""
-    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree  # any tree: we only need the cache
+    """chi-square of the real rollout code's first action against uniform on the legal set,
+    whether the draw comes from rejection or from the cached enumeration."""
+    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree  # a fresh legal-action cache
     n_act = 8
-    legal = [a for a in range(n_act) if T.sparse_legal(np.array([state]), a)]
-    out = np.empty(40_000, np.int64)
-    K.sample_legal_actions(
+    s0 = np.array([state, -1], np.int64)
+    legal = [a for a in range(n_act) if T.sparse_legal(s0, a)]
+    out = np.empty((40_000, 2), np.int64)
+    K.rollout_successors(
+        T.sparse_step,
         T.sparse_legal,
-        np.array([state], np.int64),
+        s0,
         n_act,
+        1,
         tries,
         seed_stream(tries * 10 + state),
         t.lkey,
@@ -301,7 +304,29 @@ def test_random_legal_rollout_policy_is_uniform_over_legal_actions(tries, state)
         t.cnt,
         out,
     )
-    counts = np.bincount(out, minlength=n_act)
+    counts = np.bincount(out[:, 1], minlength=n_act)
     assert set(np.flatnonzero(counts)) == set(legal)
-    pv = stats.chisquare(counts[legal]).pvalue
-    assert pv > 1e-3
+    assert stats.chisquare(counts[legal]).pvalue > 1e-3
+
+
+def test_random_rollout_policy_is_uniform_over_all_actions():
+    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree
+    out = np.empty((40_000, 2), np.int64)
+    K.rollout_successors(
+        T.sparse_step,
+        T.sparse_legal,
+        np.array([0, -1], np.int64),
+        8,
+        0,
+        0,
+        seed_stream(1),
+        t.lkey,
+        t.lidx,
+        t.lmask,
+        t.loff,
+        t.lpool,
+        t.cnt,
+        out,
+    )
+    counts = np.bincount(out[:, 1], minlength=8)
+    assert stats.chisquare(counts).pvalue > 1e-3

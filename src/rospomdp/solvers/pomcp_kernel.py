@@ -85,7 +85,7 @@ def _ht_slot(e, obs, mask):  # pragma: no cover - compiled
     return h & mask
 
 
-@njit
+@njit(inline="always")
 def ht_find(ht, e, obs):  # pragma: no cover - compiled
     """The child under (edge, obs), or -1."""
     mask = ht.shape[0] - 1
@@ -110,21 +110,30 @@ def _ht_insert(ht, e, obs, child):  # pragma: no cover - compiled
     ht[i, 2] = child
 
 
-@njit
-def _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt):  # pragma: no cover
-    """The cache entry holding ``s``'s legal actions (computed with ``n_act`` legal calls on a
-    miss). When the cache is full the last row is a scratch entry recomputed on every call."""
+@njit(inline="always")
+def _legal_probe(s, lkey, lidx):  # pragma: no cover - compiled
+    """The cache entry of ``s``, or -1."""
     h = _hash_state(s)
-    cap = lkey.shape[0]
-    m = cap - 1
+    m = lkey.shape[0] - 1
     i = h & m
     while True:
         ent = lidx[i]
         if ent == -1:
-            break
+            return -1
         if lkey[i] == h:
             return ent
         i = (i + 1) & m
+
+
+@njit
+def _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt):  # pragma: no cover
+    """Compute ``s``'s legal set with ``n_act`` legal calls and cache it if there is room.
+    When the cache is full the last row is a scratch entry recomputed on every call."""
+    h = _hash_state(s)
+    cap = lkey.shape[0]
+    i = h & (cap - 1)
+    while lidx[i] != -1:
+        i = (i + 1) & (cap - 1)
     n_ent = cnt[C_LCE]
     scratch = lmask.shape[0] - 1
     pool_used = cnt[C_LCP]
@@ -167,15 +176,8 @@ def _add_edge(node, a, nd, nmask, ed, eq, cnt):  # pragma: no cover - compiled
 
 
 @njit
-def _merge(node, ent, nd, nmask, ed, eq, cnt, lmask, loff, lpool):  # pragma: no cover
+def _merge_add(node, ent, nd, nmask, ed, eq, cnt, loff, lpool):  # pragma: no cover
     """Add an edge for each action of cache entry ``ent`` the node does not have yet."""
-    fresh = False
-    for w in range(nmask.shape[1]):
-        if lmask[ent, w] & ~nmask[node, w]:
-            fresh = True
-            break
-    if not fresh:
-        return
     off = loff[ent, 0]
     for j in range(loff[ent, 1]):
         a = lpool[off + j]
@@ -193,7 +195,7 @@ def _add_all(node, n_act, nd, nmask, ed, eq, cnt):  # pragma: no cover - compile
             return
 
 
-@njit
+@njit(inline="always")
 def _eligible(e, ed, only_state, ent, lmask):  # pragma: no cover - compiled
     if not only_state:
         return True
@@ -201,7 +203,7 @@ def _eligible(e, ed, only_state, ent, lmask):  # pragma: no cover - compiled
     return (lmask[ent, a >> 6] >> np.uint64(a & 63)) & _ONE == _ONE
 
 
-@njit
+@njit(inline="always")
 def _select(node, nd, ed, eq, c, rng, only_state, ent, lmask):  # pragma: no cover
     """UCB1: an untried candidate first (uniformly), else argmax Q + c sqrt(ln N / n)."""
     n_unv = 0
@@ -238,7 +240,7 @@ def _select(node, nd, ed, eq, c, rng, only_state, ent, lmask):  # pragma: no cov
     return be
 
 
-@njit
+@njit(inline="always")
 def _seen(fp, r):  # pragma: no cover - compiled
     if r < fp[F_RMIN]:
         fp[F_RMIN] = r
@@ -246,49 +248,10 @@ def _seen(fp, r):  # pragma: no cover - compiled
         fp[F_RMAX] = r
 
 
-@njit
-def _pick_legal(
-    legal, s, n_act, tries, rng, lkey, lidx, lmask, loff, lpool, cnt
-):  # pragma: no cover
-    """A uniform legal action of ``s`` (-1 if none): ``tries`` rejection draws, then the exact
-    cached enumeration; a mixture of uniforms over the same set, so exactly uniform."""
-    for _ in range(tries):
-        b = randint(rng, n_act)
-        if legal(s, b):
-            return b
-    ent = _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
-    k = loff[ent, 1]
-    if k == 0:
-        return -1
-    return lpool[loff[ent, 0] + randint(rng, k)]
-
-
-@njit(
-    types.void(
-        LEGAL_FT,
-        I64_1D,
-        types.int64,
-        types.int64,
-        RNG,
-        I64_1D,
-        I64_1D,
-        U64_2D,
-        I64_2D,
-        I64_1D,
-        I64_1D,
-        I64_1D,
-    ),
-    cache=True,
-)
-def sample_legal_actions(
-    legal, s, n_act, tries, rng, lkey, lidx, lmask, loff, lpool, cnt, out
-):  # pragma: no cover - compiled
-    """Draw ``out.shape[0]`` rollout actions for ``s`` (the random-legal policy's sampler, for
-    its statistical test)."""
-    for i in range(out.shape[0]):
-        out[i] = _pick_legal(legal, s, n_act, tries, rng, lkey, lidx, lmask, loff, lpool, cnt)
-
-
+# Hot paths below are written flat, on purpose: any numba function boundary (even an inlined
+# one) around code that makes a call costs ~2 atomic refcount updates per array argument,
+# which measured 2.5-3x the cost of a cached legal-set lookup. Only call-free helpers are
+# inlined; calls (legal-set misses, new edges) sit on cold branches of the caller.
 @njit
 def _rollout(
     step,
@@ -310,19 +273,33 @@ def _rollout(
     cnt,
     fp,
 ):  # pragma: no cover - compiled
-    """Discounted return of the default policy from ``s`` until ``max_depth`` or done.
+    """Discounted return of the default policy from ``s`` until ``max_depth`` or done; the
+    final state is left in ``s2`` when an odd number of steps was taken, else in ``s``.
 
-    code 0 "random": uniform over all actions (illegal ones pay the penalty); code 1
-    "random-legal": uniform over the actions legal in the simulated state (``_pick_legal``)."""
+    code 0 "random": uniform over all actions (illegal ones pay the penalty). code 1
+    "random-legal": uniform over the actions legal in the simulated state: ``tries``
+    rejection draws, then the cached exact enumeration; a mixture of uniforms over the same
+    set, so exactly uniform. New policies: add a code here and in ``base.ROLLOUTS``."""
     g = 0.0
     disc = 1.0
     while depth < max_depth:
+        a = -1
         if code == 0:
             a = randint(rng, n_act)
         else:
-            a = _pick_legal(legal, s, n_act, tries, rng, lkey, lidx, lmask, loff, lpool, cnt)
+            for _ in range(tries):
+                b = randint(rng, n_act)
+                if legal(s, b):
+                    a = b
+                    break
             if a < 0:
-                break
+                ent = _legal_probe(s, lkey, lidx)
+                if ent < 0:
+                    ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+                k = loff[ent, 1]
+                if k == 0:
+                    break  # nothing legal: the rollout ends here
+                a = lpool[loff[ent, 0] + randint(rng, k)]
         obs, r, done = step(s, a, s2, rng)
         s, s2 = s2, s
         _seen(fp, r)
@@ -332,6 +309,61 @@ def _rollout(
         if done:
             break
     return g
+
+
+@njit(
+    types.void(
+        STEP_FT,
+        LEGAL_FT,
+        I64_1D,
+        types.int64,
+        types.int64,
+        types.int64,
+        RNG,
+        I64_1D,
+        I64_1D,
+        U64_2D,
+        I64_2D,
+        I64_1D,
+        I64_1D,
+        I64_2D,
+    ),
+    cache=True,
+)
+def rollout_successors(
+    step, legal, s0, n_act, code, tries, rng, lkey, lidx, lmask, loff, lpool, cnt, out
+):  # pragma: no cover - compiled
+    """``out.shape[0]`` one-step rollouts from ``s0``, successor states in ``out`` (drives the
+    real rollout code, for the policy's statistical test)."""
+    fp = np.zeros(N_FP, np.float64)
+    s = np.empty(s0.shape[0], np.int64)
+    s2 = np.empty(s0.shape[0], np.int64)
+    for i in range(out.shape[0]):
+        for j in range(s0.shape[0]):
+            s[j] = s0[j]
+            s2[j] = s0[j]
+        _rollout(
+            step,
+            legal,
+            s,
+            s2,
+            0,
+            1,
+            code,
+            tries,
+            rng,
+            n_act,
+            1.0,
+            lkey,
+            lidx,
+            lmask,
+            loff,
+            lpool,
+            cnt,
+            fp,
+        )
+        for j in range(s0.shape[0]):
+            out[i, j] = s2[j]
 
 
 SEARCH_SIG = types.int64(
@@ -387,6 +419,7 @@ def search(
     tries = ip[I_TRIES]
     mode = ip[I_CAND]
     gamma = fp[F_GAMMA]
+    n_words = nmask.shape[1]
     s = np.empty(n_state, np.int64)
     s2 = np.empty(n_state, np.int64)
     path_e = np.empty(max_depth + 1, np.int64)
@@ -397,7 +430,7 @@ def search(
         nd[0, 0] = 0
         nd[0, 1] = -1
         nd[0, 2] = -1
-        for w in range(nmask.shape[1]):
+        for w in range(n_words):
             nmask[0, w] = np.uint64(0)
     root = cnt[C_ROOT]
     if ip[I_MERGE] == 1:  # root candidates: union over every particle of the belief
@@ -405,11 +438,13 @@ def search(
             for j in range(n_state):
                 s[j] = particles[p, j]
             if mode == 2:
-                _add_all(root, n_act, nd, nmask, ed, eq, cnt)
-            else:
-                ent = _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
-                if mode == 0:
-                    _merge(root, ent, nd, nmask, ed, eq, cnt, lmask, loff, lpool)
+                if nd[root, 1] == -1:
+                    _add_all(root, n_act, nd, nmask, ed, eq, cnt)
+            elif mode == 0:
+                ent = _legal_probe(s, lkey, lidx)
+                if ent < 0:
+                    ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+                _merge_add(root, ent, nd, nmask, ed, eq, cnt, loff, lpool)
         ip[I_MERGE] = 0
     for _ in range(n_sims):
         p = randint(rng, n_part)
@@ -418,13 +453,20 @@ def search(
         node = root
         depth = 0
         leaf = 0.0
+        roll = False
         while depth < max_depth:
             ent = -1
             if mode == 2:
-                _add_all(node, n_act, nd, nmask, ed, eq, cnt)
-            else:
-                ent = _legal_entry(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
-                _merge(node, ent, nd, nmask, ed, eq, cnt, lmask, loff, lpool)
+                if nd[node, 1] == -1:
+                    _add_all(node, n_act, nd, nmask, ed, eq, cnt)
+            else:  # this state's legal set, merged into the node's candidates
+                ent = _legal_probe(s, lkey, lidx)
+                if ent < 0:
+                    ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+                for w in range(n_words):
+                    if lmask[ent, w] & ~nmask[node, w]:
+                        _merge_add(node, ent, nd, nmask, ed, eq, cnt, loff, lpool)
+                        break
             if fp[F_C] >= 0.0:
                 c = fp[F_C]
             elif fp[F_RMAX] >= fp[F_RMIN]:
@@ -433,28 +475,9 @@ def search(
                 c = 0.0
             e = _select(node, nd, ed, eq, c, rng, mode == 1, ent, lmask)
             if e < 0:
-                if nd[node, 1] == -1 and cnt[C_EDGES] >= ed.shape[0]:  # no room: estimate
-                    leaf = _rollout(
-                        step,
-                        legal,
-                        s,
-                        s2,
-                        depth,
-                        max_depth,
-                        code,
-                        tries,
-                        rng,
-                        n_act,
-                        gamma,
-                        lkey,
-                        lidx,
-                        lmask,
-                        loff,
-                        lpool,
-                        cnt,
-                        fp,
-                    )
-                break  # else no action is legal here: a dead end worth 0
+                # no room for edges: estimate by a rollout; else nothing is legal: worth 0
+                roll = nd[node, 1] == -1 and cnt[C_EDGES] >= ed.shape[0]
+                break
             a = ed[e, 1]
             obs, r, done = step(s, a, s2, rng)
             s, s2 = s2, s
@@ -471,35 +494,37 @@ def search(
                     nd[n, 0] = 0
                     nd[n, 1] = -1
                     nd[n, 2] = e
-                    for w in range(nmask.shape[1]):
+                    for w in range(n_words):
                         nmask[n, w] = np.uint64(0)
                     _ht_insert(ht, e, obs, n)
                     cnt[C_NODES] = n + 1
                     cnt[C_HT] += 1
                 else:
                     cnt[C_FULL] += 1
-                leaf = _rollout(
-                    step,
-                    legal,
-                    s,
-                    s2,
-                    depth,
-                    max_depth,
-                    code,
-                    tries,
-                    rng,
-                    n_act,
-                    gamma,
-                    lkey,
-                    lidx,
-                    lmask,
-                    loff,
-                    lpool,
-                    cnt,
-                    fp,
-                )
+                roll = True
                 break
             node = child
+        if roll:
+            leaf = _rollout(
+                step,
+                legal,
+                s,
+                s2,
+                depth,
+                max_depth,
+                code,
+                tries,
+                rng,
+                n_act,
+                gamma,
+                lkey,
+                lidx,
+                lmask,
+                loff,
+                lpool,
+                cnt,
+                fp,
+            )
         if depth > cnt[C_DEPTH]:
             cnt[C_DEPTH] = depth
         g = leaf

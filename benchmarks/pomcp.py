@@ -1,0 +1,150 @@
+"""POMCP speed on a real model (default: the ARMadillo task), printed side by side.
+
+* simulations per second from the initial belief (80 particles, fresh tree, one core), for a
+  fixed number of simulations and for the 1 s budget the CLI uses;
+* time to the first decision in a new process, cold (empty numba and model caches) and warm
+  (the same caches, second process), split into imports, model load, compile, plan.
+
+Targets (issue 3): >= 100,000 simulations/s on ARMadillo; first decision warm <= 2 s.
+
+    .venv/bin/python benchmarks/pomcp.py [--model examples/armadillo] [--sims 200000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+T_START = time.perf_counter()
+ROOT = Path(__file__).resolve().parents[1]
+TARGET_SIMS = 100_000
+TARGET_WARM = 2.0
+
+
+def first_decision(model_path: str, sims: int) -> dict[str, float]:
+    """Everything a fresh `rospomdp run` does before its first action, timed by phase."""
+    t0 = time.perf_counter()
+    from rospomdp.belief import ParticleBelief
+    from rospomdp.compile import compile_model
+    from rospomdp.compile.rng import seed_stream
+    from rospomdp.io.loader import load_model
+    from rospomdp.solvers import SolverConfig, make_planner
+
+    t1 = time.perf_counter()
+    model = load_model(model_path)
+    t2 = time.perf_counter()
+    compiled = compile_model(model)
+    t3 = time.perf_counter()
+    belief = ParticleBelief.from_initial(compiled, 80, seed_stream(0))
+    planner = make_planner("pomcp", compiled, SolverConfig(seed=0))
+    a, info = planner.plan(belief, sims)
+    t4 = time.perf_counter()
+    return {
+        "python_start": t0 - 0.0,  # since this module began executing (interpreter not counted)
+        "imports": t1 - t0,
+        "load_model": t2 - t1,
+        "compile_model": t3 - t2,
+        "belief_and_plan": t4 - t3,
+        "plan_search": info.wall_time,
+        "total": t4 - T_START,
+        "action": info.action_name,
+    }
+
+
+def child_run(model_path: str, env: dict[str, str], sims: int) -> dict[str, float]:
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", "--model", model_path, "--child-sims", str(sims)],
+        env=env, capture_output=True, text=True, timeout=600, check=False,
+    )
+    wall = time.perf_counter() - t0
+    if out.returncode != 0:
+        raise SystemExit(f"child process failed:\n{out.stderr[-3000:]}")
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res["process_wall"] = wall
+    return res
+
+
+def sims_per_second(model_path: str, sims: int, repeats: int) -> tuple[list[float], dict]:
+    from rospomdp.belief import ParticleBelief
+    from rospomdp.compile import compile_model
+    from rospomdp.compile.rng import seed_stream
+    from rospomdp.io.loader import load_model
+    from rospomdp.solvers import SolverConfig, make_planner
+
+    compiled = compile_model(load_model(model_path))
+    belief = ParticleBelief.from_initial(compiled, 80, seed_stream(0))
+    planner = make_planner("pomcp", compiled, SolverConfig(seed=0))
+    planner.plan(belief, 1000)  # load the kernel, fill the legal-action cache
+    rates = []
+    for _ in range(repeats):
+        planner.reset()
+        _, info = planner.plan(belief, sims)
+        rates.append(info.simulations / info.wall_time)
+    planner.reset()
+    _, timed = planner.plan(belief, 1.0)
+    meta = {
+        "actions": compiled.n_actions,
+        "state_size": compiled.state_size,
+        "horizon": compiled.horizon,
+        "tree_nodes": info.tree_nodes,
+        "max_depth": info.max_depth,
+        "timed_sims": timed.simulations,
+        "timed_rate": timed.simulations / timed.wall_time,
+        "best_action": timed.action_name,
+    }
+    return rates, meta
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--model", default=str(ROOT / "examples" / "armadillo"))
+    ap.add_argument("--sims", type=int, default=200_000, help="simulations per timed search")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--child-sims", type=int, default=1000, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        print(json.dumps(first_decision(args.model, args.child_sims)))
+        return
+
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    load = os.getloadavg()[0]
+    print(f"model: {args.model}  (load average {load:.2f} on {os.cpu_count()} cores: numbers "
+          "are for a shared machine)")
+    rates, meta = sims_per_second(args.model, args.sims, args.repeats)
+    best, med = max(rates), statistics.median(rates)
+    print(f"  {meta['actions']} ground actions, state of {meta['state_size']} slots, "
+          f"horizon {meta['horizon']}")
+    print(f"POMCP, {args.sims} simulations from the initial belief (80 particles), one core:")
+    print(f"  simulations/s   best {best:>10,.0f}   median {med:>10,.0f}   "
+          f"target {TARGET_SIMS:,}   best/target {best / TARGET_SIMS:.2f}x")
+    print(f"  tree: {meta['tree_nodes']:,} nodes, max depth {meta['max_depth']}")
+    print(f"  1 s budget: {meta['timed_sims']:,} simulations ({meta['timed_rate']:,.0f}/s), "
+          f"chooses {meta['best_action']}")
+
+    with tempfile.TemporaryDirectory(prefix="rospomdp-bench-") as tmp:
+        env = dict(os.environ)
+        env["NUMBA_CACHE_DIR"] = str(Path(tmp) / "numba")
+        env["ROSPOMDP_CACHE"] = str(Path(tmp) / "compiled")
+        cold = child_run(args.model, env, 1000)
+        warm = child_run(args.model, env, 1000)
+    print("first decision in a new process (1000 simulations; phases in seconds):")
+    print(f"  {'':8} {'process':>8} {'imports':>8} {'load':>8} {'compile':>8} {'plan':>8}")
+    for name, r in (("cold", cold), ("warm", warm)):
+        print(f"  {name:8} {r['process_wall']:8.2f} {r['imports']:8.2f} {r['load_model']:8.2f} "
+              f"{r['compile_model']:8.2f} {r['belief_and_plan']:8.2f}")
+    print(f"  warm {warm['process_wall']:.2f} s  target {TARGET_WARM:.1f} s  "
+          f"warm/target {warm['process_wall'] / TARGET_WARM:.2f}x   "
+          f"cold/warm {cold['process_wall'] / warm['process_wall']:.1f}x")
+
+
+if __name__ == "__main__":
+    main()
