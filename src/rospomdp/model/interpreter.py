@@ -108,6 +108,10 @@ class _Step:
         if isinstance(e, If):
             return self.eval(e.then if self.eval(e.cond, env) else e.else_, env)
         if isinstance(e, Agg):
+            if e.op == "exists":
+                bound = self._one_point(e, env)
+                if bound is not None:  # the body can only hold for the executed action's args
+                    return bool(bound) and bool(self.eval(e.body, bound))
             values = []
             types = [t for _, t in e.vars]
             for combo in itertools.product(*(range(len(self.m.types[t].objects)) for t in types)):
@@ -150,6 +154,27 @@ class _Step:
         if isinstance(e, Uniform):
             return float(self.rng.uniform(self.eval(e.low, env), self.eval(e.high, env)))
         raise ModelError(f"cannot evaluate {to_text(e)}", getattr(e, "src", None))
+
+
+    def _one_point(self, e: Agg, env: dict[str, int]) -> dict[str, int] | bool | None:
+        """For ``exists_{vars} [... ^ Action(S, vars) ^ ...]``: the only binding that can
+        satisfy the body (the executed action's arguments), False if none can, None if the
+        shortcut does not apply (then every binding is tried)."""
+        body = e.body
+        conj = body.args if isinstance(body, Op) and body.op == "and" else (body,)
+        act = next((c for c in conj if isinstance(c, Action)), None)
+        if act is None:
+            return None
+        if self.action is None or act.name != self.action.schema:
+            return False
+        names = {v for v, _ in e.vars}
+        bound = {k: v for k, v in env.items() if k not in names}  # the quantifier shadows
+        for arg, val in zip(act.args, self.action.args, strict=True):
+            if isinstance(arg, Var) and arg.name in names:
+                if bound.get(arg.name, val) != val:
+                    return False
+                bound[arg.name] = val
+        return bound if names <= bound.keys() else None
 
 
 def holds(model: Model, e: Expr, state: Mapping[GroundKey, Value],
