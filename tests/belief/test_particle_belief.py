@@ -172,3 +172,15 @@ def test_summaries():
 def test_bad_particle_shape_is_refused():
     with pytest.raises(ValueError, match=r"\(n, 3\)"):
         ParticleBelief(T.findcan(), np.zeros((4, 2), np.int64))
+
+
+def test_uninformative_observation_does_not_drift_the_belief():
+    """A move always observes 0: the update must map the particle set one to one (the can's
+    marginal stays exactly 0.6), not resample it with replacement."""
+    m = T.findcan()
+    b = ParticleBelief(m, _findcan_exact_prior(80))
+    rng = seed_stream(4)
+    for a in (2, 1, 2, 1, 2, 1):
+        st = b.update(a, 0, rng)
+        assert st.survivors == 80 and st.tries == 80
+        assert (b.particles[:, 1] == 1).sum() == 48

@@ -53,15 +53,26 @@ class BeliefDepletedError(RospomdpError):
     cache=True,
 )
 def reject_update(step, particles, action, obs, out, n_target, max_tries, rng):  # pragma: no cover
-    """Fill ``out[:k]`` with successors whose observation is ``obs``; returns (k, tries)."""
+    """Fill ``out[:k]`` with successors whose observation is ``obs``; returns (k, tries).
+
+    Parents are taken in passes over a fresh random permutation of the particles (not drawn
+    with replacement): every particle is tried equally often, so each is kept in proportion
+    to P(obs | its successor) as Bayes requires, but an uninformative observation maps the set
+    one to one instead of resampling it (no drift of the belief while nothing is learnt)."""
     n, size = particles.shape
     s = np.empty(size, np.int64)
     s2 = np.empty(size, np.int64)
+    perm = np.arange(n)
     k = 0
     tries = 0
     while k < n_target and tries < max_tries:
+        pos = tries % n
+        if pos == 0:  # a new pass: Fisher-Yates shuffle
+            for i in range(n - 1, 0, -1):
+                j = randint(rng, i + 1)
+                perm[i], perm[j] = perm[j], perm[i]
         tries += 1
-        p = randint(rng, n)
+        p = perm[pos]
         for j in range(size):
             s[j] = particles[p, j]
         o, _r, _d = step(s, action, s2, rng)
