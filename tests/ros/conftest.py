@@ -131,12 +131,22 @@ def services(ros_node, tmp_path_factory):
     s.release.set()
 
 
+@pytest.fixture(scope="session")
+def shared_dispatcher(ros_master, services, tmp_path_factory):
+    """One dispatcher on the fault mapping for every test that does not stop or reconfigure it."""
+    child = start_dispatcher(ros_master, FAULTS, logdir=tmp_path_factory.mktemp("shared"))
+    yield child
+    child.stop()
+
+
 @pytest.fixture
-def dispatcher(ros_master, services, tmp_path):
+def dispatcher(ros_master, services, tmp_path, shared_dispatcher):
     """Start a dispatcher on the fault mapping (function-scoped); yields a factory."""
     started = []
 
     def start(**kw):
+        if not kw:
+            return shared_dispatcher
         kw.setdefault("logdir", tmp_path)
         child = start_dispatcher(ros_master, kw.pop("mapping", FAULTS), **kw)
         started.append(child)

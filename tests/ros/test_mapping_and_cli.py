@@ -156,3 +156,16 @@ def test_handshake_must_come_first(dispatcher):
     msg = FrameReader(s).read(5)
     assert msg["type"] == "error" and msg["code"] == "handshake"
     s.close()
+
+
+def test_dispatcher_whose_node_is_replaced_exits_with_the_reason(dispatcher):
+    """ROS shuts a node down when another registers under its name; the dispatcher must not
+    keep serving with a dead node (every call would be 'unavailable')."""
+    first = dispatcher(node_name="twin_dispatcher")
+    dispatcher(node_name="twin_dispatcher")
+    first.proc.wait(15)
+    assert first.proc.returncode == 5
+    deadline = time.monotonic() + 5
+    while "the ROS node was shut down" not in first.output() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert "new node registered with same name" in first.output()

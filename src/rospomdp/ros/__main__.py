@@ -1,7 +1,8 @@
 """``rospomdp-dispatcher`` / ``python3 -m rospomdp.ros``: the ROS dispatcher node.
 
 Runs under the robot's system Python with rospy and nothing else (standard library + rospy).
-Exit codes: 0 stopped by a signal, 2 bad arguments or mapping, 3 no ROS master, 4 cannot listen.
+Exit codes: 0 stopped by a signal, 2 bad arguments or mapping, 3 no ROS master, 4 cannot listen,
+5 the ROS node was shut down under it (e.g. another node took its name).
 """
 
 from __future__ import annotations
@@ -105,6 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 3
         time.sleep(0.05)
     rospy.init_node(args.node_name, disable_signals=True)
+    rospy.core.add_preshutdown_hook(_SHUTDOWN_REASONS.append)
 
     from rospomdp.ros.caller import RosCaller
     from rospomdp.ros.srvgen import ServiceTypeError
@@ -116,7 +118,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         rospy.signal_shutdown("bad mapping")
         return 2
     try:
-        server = DispatcherServer(mapping, caller.call, args.host, args.port, token, args.journal)
+        server = DispatcherServer(
+            mapping, caller.call, args.host, args.port, token, args.journal, health=_ros_health
+        )
     except (ListenRefused, OSError) as e:
         print(
             f"rospomdp-dispatcher: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr
@@ -141,7 +145,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         server.stop()
         rospy.signal_shutdown("dispatcher stopped")
+    if server.failure is not None:
+        print(f"rospomdp-dispatcher: {server.failure}", file=sys.stderr)
+        return 5
     return 0
+
+
+_SHUTDOWN_REASONS: list[str] = []
+
+
+def _ros_health() -> str | None:
+    """Why the dispatcher cannot go on, if the ROS node died under it (e.g. the master shut it
+    down because another node registered under the same name)."""
+    import rospy
+
+    if rospy.is_shutdown():
+        why = _SHUTDOWN_REASONS[0] if _SHUTDOWN_REASONS else "no reason given"
+        return f"the ROS node was shut down ({why})"
+    return None
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -198,9 +199,13 @@ def start_dispatcher(
     logdir: str | Path | None = None,
     timeout: float = 30.0,
     extra_args: list[str] | None = None,
+    node_name: str | None = None,
 ) -> Child:
     """``python -m rospomdp.ros --mapping ...`` with only ``src`` on PYTHONPATH (the robot's
-    system Python by default). ``child.info['url']`` is the ``tcp://`` URL once it listens."""
+    system Python by default). ``child.info['url']`` is the ``tcp://`` URL once it listens.
+
+    The node is named ``rospomdp_dispatcher_<port>`` unless told otherwise: ROS shuts down a
+    node when another registers under the same name."""
     port = free_port() if port is None else port
     cmd = [
         python,
@@ -213,6 +218,7 @@ def start_dispatcher(
         "--port",
         str(port),
     ]
+    cmd += ["--node-name", node_name or f"rospomdp_dispatcher_{port}"]
     if journal is not None:
         cmd += ["--journal", str(journal)]
     cmd += extra_args or []
@@ -243,6 +249,7 @@ def start_robot(
     model's skills as ROS services; it prints 'robot ready' once every service is advertised."""
     script = Path(model_dir) / "ros" / "robot_node.py"
     cmd = [python, str(script), "--model", str(model_dir), "--seed", str(seed)]
+    cmd += ["--node-name", f"armadillo_sim_{uuid.uuid4().hex[:8]}"]
     if world is not None:
         cmd += ["--world", str(world)]
     cmd += extra_args or []

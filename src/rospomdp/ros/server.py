@@ -165,6 +165,7 @@ class DispatcherServer:
         journal: str | Path | None = None,
         max_frame: int = wire.MAX_FRAME,
         idle_timeout: float = IDLE_TIMEOUT,
+        health: Callable[[], str | None] | None = None,
     ):
         if not is_loopback(host) and not token:
             raise ListenRefused(
@@ -177,6 +178,9 @@ class DispatcherServer:
         self.max_frame = max_frame
         self.idle_timeout = idle_timeout
         self.journal = Journal(journal)
+        self.health = health
+        #: why serve_forever returned on its own (None: stopped by stop())
+        self.failure: str | None = None
         self._stop = threading.Event()
         self._conns: set[socket.socket] = set()
         self._conn_lock = threading.Lock()
@@ -193,6 +197,10 @@ class DispatcherServer:
         """Accept connections until ``stop()``; each connection gets its own thread."""
         log.info("listening on %s:%d (%d actions)", *self.address, len(self.mapping.actions))
         while not self._stop.is_set():
+            if self.health is not None and (why := self.health()) is not None:
+                self.failure = why
+                log.error("stopping: %s", why)
+                break
             try:
                 conn, peer = self._sock.accept()
             except TimeoutError:
