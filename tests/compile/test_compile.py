@@ -156,6 +156,21 @@ def test_hashed_observation_ids(cache_dir):
         cm.obs_symbol(move, int(obs))
 
 
+def test_intermediate_fluents_in_dependency_order(cache_dir):
+    """``ok`` reads ``luck``, declared after it at the same level: computed first anyway."""
+    from rospomdp.model.expr import Bernoulli, and_
+    from tests.compile.harness import compare_pair
+
+    m = toy_model()
+    luck = FluentDef("luck", (), "interm", cpf=CPF((), Bernoulli(Const(0.5))))
+    ok = replace(m.fluents["ok"], cpf=CPF((), and_(Fluent("luck"), Bernoulli(Const(0.9)))))
+    m = with_fluent(with_fluent(m, ok), luck)
+    cm = compile_model(m, cache_dir=cache_dir)
+    s = cm.state_from_dict(interp.initial_worlds(m)[0][1])
+    rep = compare_pair(cm, s, cm.action_index("move(a)"), 2000, seed=3)
+    assert rep.pvalues and min(rep.pvalues.values()) > 1e-4
+
+
 def test_refuses_real_state_fluent():
     m = toy_model()
     bad = replace(m.fluents["holding"], range="real", default=0.0)

@@ -617,9 +617,7 @@ class Codegen:
                              + [reward], ims)
         interm_names: dict[str, str] = {}
         base_ctx = Ctx(vars_, dict(penv), interm=interm_names)
-        for f in self.interm_order():
-            if f.name not in live:
-                continue
+        for f in _topo(self.interm_order(), ims, live):
             if f.cpf is None:
                 raise ModelError(f"intermediate fluent '{f.name}' has no CPF", f.src)
             e = ims[f.name][1]
@@ -1028,6 +1026,31 @@ def _live_interms(exprs: list[Expr], ims: dict[str, tuple[FluentDef, Expr]]) -> 
                 live.add(x.name)
                 todo.append(ims[x.name][1])
     return live
+
+
+def _topo(order: list[FluentDef], ims: dict[str, tuple[FluentDef, Expr]], live: set[str]
+          ) -> list[FluentDef]:
+    """Live intermediates so that each comes after those its CPF reads (stable by level)."""
+    done: list[FluentDef] = []
+    state: dict[str, int] = {}
+
+    def visit(f: FluentDef) -> None:
+        if state.get(f.name) == 2:
+            return
+        if state.get(f.name) == 1:
+            raise ModelError(f"intermediate fluent '{f.name}' depends on itself", f.src)
+        state[f.name] = 1
+        if f.name in ims:
+            for x in ims[f.name][1].walk():
+                if isinstance(x, Fluent) and x.name in ims and x.name in live:
+                    visit(ims[x.name][0])
+        state[f.name] = 2
+        done.append(f)
+
+    for f in order:
+        if f.name in live:
+            visit(f)
+    return done
 
 
 def _ident(name: str) -> str:

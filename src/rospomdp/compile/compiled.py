@@ -19,6 +19,7 @@ from types import ModuleType
 from typing import Any
 
 import numpy as np
+from numba.core.errors import NumbaError
 
 from rospomdp.compile.api import INVALID_OBS
 from rospomdp.compile.cache import cache_root, import_module, module_path, write_if_absent
@@ -235,7 +236,12 @@ def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None
         text = generate(model)
         generated = write_if_absent(path, text)
         log.info("generated %s for model %s", path.name, model.name)
-    mod = import_module(path)
+    try:
+        mod = import_module(path)
+    except NumbaError as ex:  # generated code numba rejects: a compiler bug, not the user's
+        first = str(ex).strip().splitlines()[0] if str(ex).strip() else type(ex).__name__
+        raise ModelError(f"internal error: the code generated for model '{model.name}' does "
+                         f"not compile ({first}); please report it with {path}") from ex
     if getattr(mod, "MODEL_HASH", None) != model.content_hash:
         raise ModelError(f"compiled module {path} belongs to another model (hash collision?); "
                          "delete it")
