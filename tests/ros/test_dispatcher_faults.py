@@ -341,3 +341,19 @@ def test_unreachable_request_keeps_its_id_for_the_retry():
     c = ex.execute(ActionCall("ok", ("pear",)), timeout=1)
     assert a.status == b.status == "unavailable"
     assert a.extra["request_id"] == b.extra["request_id"] != c.extra["request_id"]
+
+
+def test_journal_replays_finished_requests_after_a_restart(dispatcher, services, tmp_path):
+    port = free_port()
+    journal = tmp_path / "journal.jsonl"
+    d = dispatcher(port=port, journal=journal)
+    with executor(d.info["url"]) as ex:
+        o = ex.execute(ActionCall("ok", ("pear",)), request_id="ep-j-0")
+        assert o.observation == "failure"
+    n = services.calls["ok"]
+    d.kill()
+    d2 = dispatcher(port=port, journal=journal)
+    with executor(d2.info["url"]) as ex:
+        o = ex.execute(ActionCall("ok", ("pear",)), request_id="ep-j-0")
+    assert o.observation == "failure" and o.extra["replayed"] is True
+    assert services.calls["ok"] == n  # the robot was not asked again
