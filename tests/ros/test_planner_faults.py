@@ -102,6 +102,7 @@ def test_garbage_response_stops_cleanly(ros_master, tmp_path, compiled):
 def test_robot_crash_mid_call_stops_cleanly(ros_master, tmp_path, compiled):
     r, records, robot_steps = _episode(ros_master, tmp_path, compiled, faults=["3:crash"])
     assert r.steps == 2 and r.reason.startswith("executor: error: service /armadillo/")
+    assert "transport error" in r.reason
     _ok_steps_match(records, robot_steps)
 
 
