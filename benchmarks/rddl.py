@@ -1,0 +1,125 @@
+"""Steps per second: our compiled simulator vs pyRDDLGym's, side by side (issue 4 item 4).
+
+On sysadmin_pomdp, elevators_pomdp, traffic_pomdp and crossing_traffic_pomdp, instances 1 and
+10. Both sides step the same (state, legal action) pairs, taken from random legal walks:
+* compiled: the numba ``step`` called through its function pointer from a numba loop (as
+  POMCP calls it), copying the pair's state in first;
+* pyRDDLGym: ``RDDLSimulator.step`` on its tensors (``keep_tensors=True``), the pair's state
+  written into ``subs`` first (``PyRDDLSim.set_state``; its cost is printed separately).
+Target: compiled >= 1,000 x pyRDDLGym on every instance.
+
+    .venv/bin/python benchmarks/rddl.py [--samples 1000000] [--pyrddl-steps 300]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit, types
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from rospomdp.compile import compile_model  # noqa: E402
+from rospomdp.compile.api import RNG, STATE, STEP_FT  # noqa: E402
+from rospomdp.compile.rng import seed_stream  # noqa: E402
+from rospomdp.io.rddl import read_rddl  # noqa: E402
+from rospomdp.io.rddl.corpus import problem  # noqa: E402
+from rospomdp.io.rddl.pyrddl import PyRDDLSim  # noqa: E402
+
+TARGET = 1000
+CASES = [("sysadmin", 1), ("sysadmin", 10), ("elevators", 1), ("elevators", 10),
+         ("traffic", 1), ("traffic", 10), ("crossing_traffic", 1), ("crossing_traffic", 10)]
+STATES2D = types.Array(types.int64, 2, "C")
+IDX = types.Array(types.int64, 1, "C")
+
+
+@njit(types.float64(STEP_FT, STATES2D, IDX, types.int64, STATE, STATE, RNG), cache=True)
+def loop_fp(step_fn, S, A, n, s, out, rng):  # pragma: no cover - compiled
+    acc = 0.0
+    k = A.shape[0]
+    m = S.shape[1]
+    for i in range(n):
+        j = i % k
+        for q in range(m):
+            s[q] = S[j, q]
+        obs, r, done = step_fn(s, A[j], out, rng)
+        acc += r + obs + done
+    return acc
+
+
+def pairs(c, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
+    """``n`` (state, legal action) pairs from random legal walks of the compiled model."""
+    rng = np.random.default_rng(seed)
+    stream = seed_stream(seed, 7)
+    s, out = c.new_state(), c.new_state()
+    c.init(s, stream)
+    S, A = [], []
+    t = 0
+    while len(S) < n:
+        legal = [a for a in range(c.n_actions) if c.legal(s, a)]
+        a = legal[rng.integers(len(legal))]
+        S.append(s.copy())
+        A.append(a)
+        _, _, done = c.step(s, a, out, stream)
+        s, out = out, s
+        t += 1
+        if done or t >= c.horizon:
+            c.init(s, stream)
+            t = 0
+    return np.ascontiguousarray(np.array(S, dtype=np.int64)), np.array(A, dtype=np.int64)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--samples", type=int, default=1_000_000)
+    ap.add_argument("--pyrddl-steps", type=int, default=300)
+    ap.add_argument("--pairs", type=int, default=256)
+    args = ap.parse_args()
+    logging.basicConfig(level=logging.ERROR)
+    print(f"{'instance':26} {'S':>4} {'A':>4} {'compiled steps/s':>17} "
+          f"{'pyRDDLGym steps/s':>18} {'(+set_state)':>13} {'ratio':>8}")
+    worst = None
+    for name, k in CASES:
+        p = problem(name)
+        m = read_rddl(p.folder, k)
+        c = compile_model(m)
+        S, A = pairs(c, args.pairs, seed=k)
+        s, out = c.new_state(), c.new_state()
+        rng = seed_stream(1, 2)
+        loop_fp(c.step, S, A, 1000, s, out, rng)  # warm up
+        t = time.perf_counter()
+        loop_fp(c.step, S, A, args.samples, s, out, rng)
+        ours = args.samples / (time.perf_counter() - t)
+
+        ref = PyRDDLSim(p.folder, k, seed=0)
+        states = [c.state_to_dict(S[j]) for j in range(len(A))]
+        acts = [ref.actions_for(c.ground_actions[A[j]]) for j in range(len(A))]
+        n = args.pyrddl_steps
+        t = time.perf_counter()
+        for i in range(n):
+            ref.set_state(states[i % len(A)])
+        t_set = time.perf_counter() - t
+        t = time.perf_counter()
+        for i in range(n):
+            ref.set_state(states[i % len(A)])
+            ref.sim.step(acts[i % len(A)])
+        t_all = time.perf_counter() - t
+        theirs = n / max(t_all - t_set, 1e-9)
+        theirs_set = n / t_all
+        ratio = ours / theirs_set
+        worst = ratio if worst is None else min(worst, ratio)
+        print(f"{m.name:26} {c.state_size:>4} {c.n_actions:>4} {ours:>17,.0f} {theirs:>18,.0f} "
+              f"{theirs_set:>13,.0f} {ratio:>7,.0f}x", flush=True)
+    print(f"\nworst ratio (compiled vs pyRDDLGym step incl. set_state): {worst:,.0f}x "
+          f"(target {TARGET:,}x) -> {'PASS' if worst and worst >= TARGET else 'FAIL'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
