@@ -169,3 +169,30 @@ def test_dispatcher_whose_node_is_replaced_exits_with_the_reason(dispatcher):
     while "the ROS node was shut down" not in first.output() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert "new node registered with same name" in first.output()
+
+
+def test_legacy_listener_serves_the_original_protocol(dispatcher, services):
+    """Our dispatcher with --legacy-port answers an original-protocol client: the bytes of the
+    original request format in, ``name:<raw service result>`` out, one connection each."""
+    import socket
+
+    from rospomdp.protocol import legacy
+
+    lport = free_port()
+    d = dispatcher(extra_args=["--legacy-port", str(lport)])
+    assert d.alive()
+    # the exact bytes the original Java client sent
+    with socket.create_connection(("127.0.0.1", lport), timeout=10) as s:
+        s.sendall(b"ok,apple\0")
+        answer = b""
+        while chunk := s.recv(100):
+            answer += chunk
+    assert answer == b"ok:success"
+    assert legacy.call("127.0.0.1", lport, "ok", ["pear"], 10) == "failure"
+    assert legacy.call("127.0.0.1", lport, "raises", ["pear"], 10) == "-1"  # no observation
+    assert legacy.call("127.0.0.1", lport, "rm_rf", ["pear"], 10) == "-1"  # not mapped
+    syms = {"ok": ("failure", "success")}
+    with DispatcherExecutor(f"legacy://127.0.0.1:{lport}", observations=syms) as ex:
+        assert ex.execute(ActionCall("ok", ("apple",))).observation == "success"
+        o = ex.execute(ActionCall("ok", ("banana",)))  # refused by the mapping's objects
+        assert o.status == "error" and "no observation" in o.detail

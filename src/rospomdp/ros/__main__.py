@@ -45,6 +45,13 @@ def _parser() -> argparse.ArgumentParser:
         help="append-only file of request ids and results; lets a restarted dispatcher "
         "replay results and detect actions cut off mid-way",
     )
+    p.add_argument(
+        "--legacy-port",
+        type=int,
+        default=None,
+        help="also serve the original ROS-POMDP protocol on this loopback port (the original "
+        "Solver used 1770); off by default",
+    )
     p.add_argument("--node-name", default="rospomdp_dispatcher", help="ROS node name")
     p.add_argument(
         "--master-wait",
@@ -128,6 +135,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         rospy.signal_shutdown("cannot listen")
         return 4
 
+    legacy_server = None
+    if args.legacy_port is not None:
+        from rospomdp.ros.legacy_server import LegacyServer
+
+        try:
+            legacy_server = LegacyServer(mapping, caller.call, port=args.legacy_port)
+        except (ListenRefused, OSError) as e:
+            print(f"rospomdp-dispatcher: cannot listen on legacy port {args.legacy_port}: {e}",
+                  file=sys.stderr)  # fmt: skip
+            server.stop()
+            rospy.signal_shutdown("cannot listen")
+            return 4
+        legacy_server.start()
+        print(f"rospomdp-dispatcher: legacy protocol on 127.0.0.1:{legacy_server.address[1]}",
+              flush=True)  # fmt: skip
+
     def _stop(signum: int, _frame: object) -> None:
         log.info("signal %d: stopping", signum)
         server.stop()
@@ -144,6 +167,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         server.serve_forever()
     finally:
         server.stop()
+        if legacy_server is not None:
+            legacy_server.stop()
         rospy.signal_shutdown("dispatcher stopped")
     if server.failure is not None:
         print(f"rospomdp-dispatcher: {server.failure}", file=sys.stderr)
