@@ -17,6 +17,7 @@ import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from rospomdp.compile.lower import (
     TypeEnv,
@@ -52,7 +53,7 @@ from rospomdp.model.expr import (
     to_text,
 )
 from rospomdp.model.ground import value_count
-from rospomdp.model.pomdp import ActionDef, FluentDef, GroundKey, Model
+from rospomdp.model.pomdp import ActionDef, Assignment, FluentDef, GroundKey, Model
 from rospomdp.model.simplify import partial_eval
 
 #: Bump when the generated code's meaning changes; the hashes of this package's sources are
@@ -115,14 +116,15 @@ def obs_coding(model: Model, a: ActionDef) -> ObsCoding:
     if a.observes is None:
         chosen = names
     else:
-        for n in a.observes:
-            if n not in names:
+        for nm in a.observes:
+            if nm not in names:
                 raise ModelError(
-                    f"action '{a.name}' observes '{n}', which is not an observation fluent",
-                    a.src, did_you_mean(n, names))
+                    f"action '{a.name}' observes '{nm}', which is not an observation fluent",
+                    a.src, did_you_mean(nm, names))
         chosen = [n for n in names if n in a.observes]
     keys = tuple(k for k in model.grounding.observ.keys if k[0] in chosen)
-    radix, low = [], []
+    radix: list[int] = []
+    low: list[int] = []
     hashed = False
     total = 1
     for k in keys:
@@ -540,7 +542,7 @@ class Codegen:
         if all(isinstance(p, Const) for p in probs):
             acc, cums = 0.0, []
             for p in probs:
-                acc += float(p.value)  # type: ignore[union-attr]
+                acc += float(p.value)  # type: ignore[attr-defined]
                 cums.append(_lit(acc))
         else:
             cums = []
@@ -772,7 +774,10 @@ class Codegen:
     # ---- legality --------------------------------------------------------------------------
     def literal_tables(self) -> tuple[list[int], list[int], list[int], list[int]]:
         """Per ground action: its precondition as (index, value) literals, or -1 (fallback)."""
-        start, count, idx, val = [], [], [], []
+        start: list[int] = []
+        count: list[int] = []
+        idx: list[int] = []
+        val: list[int] = []
         for ga in self.g.actions:
             a = self.m.actions[ga.schema]
             b = {v: i for (v, _), i in zip(a.params, ga.args, strict=True)}
@@ -822,7 +827,7 @@ class Codegen:
             return None
         if not all(isinstance(x, Const) for x in c.args):
             return None
-        return (c.name, tuple(int(x.value) for x in c.args))  # type: ignore[union-attr]
+        return (c.name, tuple(int(x.value) for x in c.args))  # type: ignore[attr-defined]
 
     # ---- module text -----------------------------------------------------------------------
     def module(self) -> str:
@@ -956,7 +961,9 @@ class Codegen:
             f = m.fluents[k[0]]
             default.append(self.value_int(f, f.default, f.src))
         facts = [self.assign(a) for a in m.initial.facts]
-        ch_start, opt_cum, opt_asg, asg = [0], [], [0], []
+        ch_start, opt_asg = [0], [0]
+        opt_cum: list[float] = []
+        asg: list[tuple[int, int]] = []
         for c in m.initial.choices:
             acc = 0.0
             for o in c.options:
@@ -980,31 +987,29 @@ class Codegen:
             "BER_P": "np.array([" + ", ".join(_lit(p) for _, p in ber) + "], dtype=np.float64)",
         }
 
-    def key_index(self, fluent: str, args: tuple[str, ...], src: object) -> int:
+    def key_index(self, fluent: str, args: tuple[str, ...], src: Any) -> int:
         f = self.m.fluents.get(fluent)
         if f is None or f.kind != "state":
             raise ModelError(f"initial belief assigns '{fluent}', which is not a state fluent",
                              src, did_you_mean(fluent, [x.name for x in self.m.fluents_of(
-                                 "state")]))  # type: ignore[arg-type]
+                                 "state")]))
         try:
             idx = tuple(self.m.types[t].index(o) for t, o in zip(f.params, args, strict=True))
         except (ValueError, KeyError) as ex:
             raise ModelError(f"initial belief: bad arguments {args} for '{fluent}'",
-                             src) from ex  # type: ignore[arg-type]
+                             src) from ex
         return self.g.state.index[(fluent, idx)]
 
-    def value_int(self, f: FluentDef, v: object, src: object) -> int:
+    def value_int(self, f: FluentDef, v: Any, src: Any) -> int:
         if isinstance(v, str):
             if f.range not in self.m.types:
-                raise ModelError(f"value '{v}' for '{f.name}' of range {f.range}", src)  # type: ignore[arg-type]
+                raise ModelError(f"value '{v}' for '{f.name}' of range {f.range}", src)
             return self.m.types[f.range].index(v.lstrip("@"))
-        return int(v)  # type: ignore[call-overload]
+        return int(v)
 
-    def assign(self, a: object) -> tuple[int, int]:
-        f = self.m.fluents.get(a.fluent)  # type: ignore[attr-defined]
-        i = self.key_index(a.fluent, a.args, a.src)  # type: ignore[attr-defined]
-        assert f is not None
-        return i, self.value_int(f, a.value, a.src)  # type: ignore[attr-defined]
+    def assign(self, a: Assignment) -> tuple[int, int]:
+        i = self.key_index(a.fluent, a.args, a.src)
+        return i, self.value_int(self.m.fluents[a.fluent], a.value, a.src)
 
 
 def _frame(f: FluentDef) -> Fluent:

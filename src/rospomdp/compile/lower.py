@@ -197,19 +197,19 @@ def simplify(e: Expr, model: Model, tenv: TypeEnv) -> Expr:
         if isinstance(x, Const | Var):
             return x
         if isinstance(x, Obj):
-            t = model.types.get(x.type)
-            if t is None or x.name not in t.objects:
+            td = model.types.get(x.type)
+            if td is None or x.name not in td.objects:
                 raise ModelError(f"unknown object {to_text(x)} of type '{x.type}'", x.src)
-            return Const(t.index(x.name))
+            return Const(td.index(x.name))
         if isinstance(x, Fluent):
-            args = tuple(s(a, te) for a in x.args)
-            f = model.fluents.get(x.name)
-            if f is None:
+            fargs = tuple(s(a, te) for a in x.args)
+            fd = model.fluents.get(x.name)
+            if fd is None:
                 raise ModelError(f"undefined fluent '{x.name}' in {to_text(x)}", x.src)
-            if f.kind == "nonfluent" and all(isinstance(a, Const) for a in args):
-                key = (x.name, tuple(int(a.value) for a in args))  # type: ignore[union-attr]
-                return Const(model.nonfluent_values.get(key, f.default))
-            return Fluent(x.name, args, x.primed, x.src)
+            if fd.kind == "nonfluent" and all(isinstance(a, Const) for a in fargs):
+                key = (x.name, tuple(int(a.value) for a in fargs))  # type: ignore[attr-defined]
+                return Const(model.nonfluent_values.get(key, fd.default))
+            return Fluent(x.name, fargs, x.primed, x.src)
         if isinstance(x, Action):
             raise ModelError(f"action fluent {to_text(x)} left after specialisation", x.src)
         if isinstance(x, Op):
