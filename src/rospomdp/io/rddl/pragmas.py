@@ -12,6 +12,9 @@ pyRDDLGym (and any RDDL tool) skips them as comments. Statements end with ``;``:
     //@ bernoulli 0.5 : object_at(can2, warehouse);
     //@ goal = 400;                  (last termination = goal, last reward term pays it)
     //@ noop = wait;                 (the name of the all-false action)
+    //@ values obs_pick = failure, success;  (enum value names; the file has obs_pick-failure)
+    //@ object-types loc;            (written as an enum for pyRDDLGym; an object type here)
+    //@ meta pick "cost" = "100";     (ActionDef.meta of a PLP action)
     //@ copy at-now = at;            (interm at-now(?x) = at(?x) stands for at(?x))
 
 The initial belief is the instance's ``init-state`` (facts), then each ``choice`` (exactly one
@@ -89,7 +92,8 @@ def parse_all(files: list) -> list[Stmt]:  # list[RddlFile]
         if cur:
             raise ModelError("pragma statement does not end with ';'",
                              SourceRef(f.path, cur[0].line, "//@ " + " ".join(t.text for t in cur)))
-    known = {"invalid-penalty", "bounds", "observes", "choice", "bernoulli", "noop", "copy", "goal"}
+    known = {"invalid-penalty", "bounds", "observes", "choice", "bernoulli", "noop", "copy", "goal",
+             "values", "object-types", "meta"}
     for s in stmts:
         if s.head not in known:
             raise ModelError(f"unknown pragma '{s.head}'", s.ref(),
@@ -144,6 +148,33 @@ def copies(stmts: list[Stmt]) -> dict[str, str]:
             _expect(s, 2, "=")
             out[s.toks[1].text] = s.toks[3].text
     return out
+
+
+def values(stmts: list[Stmt]) -> dict[str, tuple[str, ...]]:
+    """Enum value names as the model has them (the file spells them ``type-value``)."""
+    out: dict[str, tuple[str, ...]] = {}
+    for s in stmts:
+        if s.head == "values":
+            i = _expect(s, 2, "=")
+            out[s.toks[1].text] = tuple(t.text for t in s.toks[i:] if t.text != ",")
+    return out
+
+
+def object_types(stmts: list[Stmt]) -> set[str]:
+    """Object types the file declares as enums (so that pyRDDLGym accepts their literals)."""
+    return {t.text for s in stmts if s.head == "object-types" for t in s.toks[1:]
+            if t.text != ","}
+
+
+def meta(stmts: list[Stmt]) -> dict[str, tuple[tuple[str, str], ...]]:
+    """``meta ACTION "key" = "value";``: front-end facts kept on an action."""
+    out: dict[str, list[tuple[str, str]]] = {}
+    for s in stmts:
+        if s.head == "meta":
+            i = _expect(s, 3, "=")
+            out.setdefault(s.toks[1].text, []).append((s.toks[2].text.strip('"'),
+                                                       s.toks[i].text.strip('"')))
+    return {k: tuple(v) for k, v in out.items()}
 
 
 def bounds(stmts: list[Stmt], fluent: str) -> tuple[int, int] | None:

@@ -47,6 +47,7 @@ from rospomdp.model.expr import (
     Expr,
     Fluent,
     If,
+    Obj,
     Op,
     Var,
     and_,
@@ -367,6 +368,7 @@ class _Reader:
         model = replace(base, actions=actions, initial=self.read_initial(base),
                         invalid_penalty=base.invalid_penalty if penalty is None else penalty)
         self.check_invariants(model)
+        model = _rename_values(model, prag.values(self.pragmas), self.pragmas)
         return _drop_copies(model, prag.copies(self.pragmas))
 
     def read_goal(self, terms: list[Expr], reward: Expr) -> Goal | None:
@@ -398,6 +400,11 @@ class _Reader:
                                  "'object' and enums are supported", src)
             objs = tuple(r.type_to_objects.get(name, ()))
             types[name] = TypeDef(name, objs, name in r.enum_types, src)
+        for name in prag.object_types(self.pragmas):
+            if name not in types:
+                raise ModelError(f"pragma object-types: no type '{name}'", self.src.domain.ref(),
+                                 did_you_mean(name, types))
+            types[name] = replace(types[name], enum=False)
         return types
 
     def levels(self) -> dict[str, int]:
@@ -476,6 +483,7 @@ class _Reader:
             self.invariants.append((self.lowerer(ref).lower(e), ref))
         del nonfl
         observes = prag.observes(self.pragmas)
+        metas = prag.meta(self.pragmas)
         actions: dict[str, ActionDef] = {}
         for name in names:
             types = tuple(r.variable_params[name])
@@ -497,7 +505,7 @@ class _Reader:
                 pre = substitute(pre, fv.name, Var(v))
             params = list(zip(named, types, strict=True))
             actions[name] = ActionDef(name, tuple(params), pre, observes.get(name),
-                                      src=self.decl(name))
+                                      metas.get(name, ()), src=self.decl(name))
         noop = and_(*(fix_action(c, None, ()) for c, _ in cons))
         noop = partial_eval(noop, base, {})
         if noop != FALSE:
@@ -560,6 +568,34 @@ def _forall_names(cons: list[tuple[Expr, SourceRef]], action: str, n: int) -> li
                     head.args == tuple(Var(v) for v in names):
                 return names
     return None
+
+
+def _rename_values(model: Model, values: dict[str, tuple[str, ...]], stmts: list) -> Model:
+    """Apply ``//@ values T = a, b;``: enum T's values get these names (same order)."""
+    if not values:
+        return model
+    types = dict(model.types)
+    maps: dict[str, dict[str, str]] = {}
+    for t, names in values.items():
+        td = types.get(t)
+        ref = next((s.ref() for s in stmts if s.head == "values" and s.toks[1].text == t), None)
+        if td is None or len(names) != len(td.objects):
+            raise ModelError(f"pragma values {t}: needs a type with {len(names)} values",
+                             ref, did_you_mean(t, types) if td is None else None)
+        maps[t] = dict(zip(td.objects, names, strict=True))
+        types[t] = replace(td, objects=names)
+
+    def sub(e: Expr) -> Expr:
+        if isinstance(e, Obj) and e.type in maps:
+            return Obj(e.type, maps[e.type].get(e.name, e.name), e.src)
+        return rebuild(e, sub)
+
+    fluents = {n: (replace(f, cpf=replace(f.cpf, expr=sub(f.cpf.expr))) if f.cpf else f)
+               for n, f in model.fluents.items()}
+    actions = {n: replace(a, precondition=sub(a.precondition)) for n, a in model.actions.items()}
+    goal = None if model.goal is None else replace(model.goal, condition=sub(model.goal.condition))
+    return replace(model, types=types, fluents=fluents, actions=actions, reward=sub(model.reward),
+                   goal=goal, terminal=None if model.terminal is None else sub(model.terminal))
 
 
 def _drop_copies(model: Model, copies: dict[str, str]) -> Model:

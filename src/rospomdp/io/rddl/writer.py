@@ -42,7 +42,8 @@ from rospomdp.model.expr import (
 from rospomdp.model.pomdp import Assignment, FluentDef, Model, Value
 
 NOOP_META = ("rddl", "noop")
-_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+#: pyRDDLGym's identifier: a letter, then letters, digits, '-', '_', not ending in '-'/'_'
+_IDENT = re.compile(r"^[A-Za-z](?:[A-Za-z0-9_\-]*[A-Za-z0-9])?$")
 RESERVED = {"true", "false", "if", "then", "else", "switch", "case", "default", "otherwise",
             "forall", "exists", "sum", "prod", "min", "max", "avg", "object", "int", "real",
             "bool", "domain", "instance", "types", "pvariables", "cpfs", "reward", "horizon",
@@ -60,7 +61,7 @@ def _ident(name: str, what: str) -> str:
     if not _IDENT.match(name) or name in RESERVED:
         raise ModelError(f"{what} '{name}' is not a valid RDDL identifier",
                          hint="RDDL names are letters, digits, '_' and '-', starting with a "
-                              "letter or '_', and not a keyword")
+                              "letter, ending with a letter or digit, and not a keyword")
     return name
 
 
@@ -78,19 +79,61 @@ def _num(v: Value) -> str:
     return s if v >= 0 else f"({s})"
 
 
+def literal_types(model: Model) -> set[str]:
+    """Object types named by a literal somewhere (``near(r, $office)``): pyRDDLGym's simulator
+    accepts literals only of enum types, so these are written as enums."""
+    exprs = [model.reward, *(a.precondition for a in model.actions.values())]
+    exprs += [f.cpf.expr for f in model.fluents.values() if f.cpf is not None]
+    exprs += [e for e in (model.terminal, model.goal.condition if model.goal else None) if e]
+    return {n.type for e in exprs for n in e.walk()
+            if isinstance(n, Obj) and n.type in model.types and not model.types[n.type].enum}
+
+
+def enum_renames(model: Model, as_enum: set[str]) -> dict[str, dict[str, str]]:
+    """Enum values shared with another type, renamed ``type-value`` (pyRDDLGym needs every
+    object and enum value name to belong to one type): type -> {value: written name}."""
+    count: dict[str, int] = {}
+    for t in model.types.values():
+        for o in t.objects:
+            count[o] = count.get(o, 0) + 1
+    out: dict[str, dict[str, str]] = {}
+    for t in model.types.values():
+        if t.enum or t.name in as_enum:
+            ren = {o: f"{t.name}-{o}" for o in t.objects if count[o] > 1}
+            if ren:
+                out[t.name] = ren
+    return out
+
+
 class _Renderer:
     def __init__(self, model: Model):
         self.m = model
+        self.as_enum = literal_types(model)
+        self.renames = enum_renames(model, self.as_enum)
+
+    def is_enum(self, type_name: str) -> bool:
+        t = self.m.types.get(type_name)
+        return t is not None and (t.enum or type_name in self.as_enum)
+
+    def arg_names(self, types: tuple[str, ...], args: tuple) -> list[str]:  # type: ignore[type-arg]
+        """Object names of a ground fluent's arguments (indices or names) as written."""
+        out = []
+        for t, a in zip(types, args, strict=True):
+            name = self.m.types[t].objects[a] if isinstance(a, int) else a
+            out.append(self.enum_name(t, name))
+        return out
+
+    def enum_name(self, type_name: str, value: str) -> str:
+        return self.renames.get(type_name, {}).get(value, value)
 
     def obj(self, e: Obj) -> str:
-        t = self.m.types.get(e.type)
-        return ("@" + e.name) if t is not None and t.enum else e.name
+        return ("@" + self.enum_name(e.type, e.name)) if self.is_enum(e.type) else e.name
 
     def value(self, f: FluentDef, v: Value) -> str:
         if f.range in self.m.types:
             t = self.m.types[f.range]
             name = t.objects[int(v)]
-            return "@" + name if t.enum else name
+            return "@" + self.enum_name(t.name, name) if self.is_enum(t.name) else name
         return _num(v).strip("()")  # a literal in a declaration: no parentheses
 
     def __call__(self, e: Expr) -> str:
@@ -243,8 +286,9 @@ def render(model: Model) -> tuple[str, str]:
         DL.append(f"  requirements = {{ {', '.join(reqs)} }};")
     DL.append("  types {")
     for t in m.types.values():
-        if t.enum:
-            DL.append(f"    {t.name} : {{{', '.join('@' + o for o in t.objects)}}};")
+        if r.is_enum(t.name):
+            vals = ", ".join("@" + r.enum_name(t.name, o) for o in t.objects)
+            DL.append(f"    {t.name} : {{{vals}}};")
         else:
             DL.append(f"    {t.name} : object;")
     DL.append("  };")
@@ -341,7 +385,7 @@ def render(model: Model) -> tuple[str, str]:
     inst = name + "_inst"
     nf = name + "_nf"
     IL: list[str] = [f"non-fluents {nf} {{", f"  domain = {name};"]
-    obj_types = [t for t in m.types.values() if not t.enum and t.objects]
+    obj_types = [t for t in m.types.values() if not r.is_enum(t.name) and t.objects]
     if obj_types:
         IL.append("  objects {")
         IL.extend(f"    {t.name} : {{{', '.join(t.objects)}}};" for t in obj_types)
@@ -351,7 +395,7 @@ def render(model: Model) -> tuple[str, str]:
         IL.append("  non-fluents {")
         for (fname, args), v in nfv:
             f = m.fluents[fname]
-            names = [m.types[t].objects[i] for t, i in zip(f.params, args, strict=True)]
+            names = r.arg_names(f.params, args)
             IL.append(f"    {sig(fname, tuple(names))} = {r.value(f, v)};")
         IL.append("  };")
     IL.append("}")
@@ -378,6 +422,14 @@ def render(model: Model) -> tuple[str, str]:
             P.append(f"bounds {f.name} = {f.bounds[0]} .. {f.bounds[1]};")
     for sf, c in copies.items():
         P.append(f"copy {c} = {sf};")
+    for t in r.renames:
+        P.append(f"values {t} = {', '.join(m.types[t].objects)};")
+    if r.as_enum:
+        P.append(f"object-types {', '.join(sorted(r.as_enum))};")
+    for a in m.actions.values():
+        for k, v in a.meta:
+            if (k, v) != NOOP_META and '"' not in k + v:
+                P.append(f'meta {a.name} "{k}" = "{v}";')
     for a in m.actions.values():
         if a.observes is not None:
             P.append(f"observes {a.name} = {', '.join(a.observes)};")
@@ -389,7 +441,8 @@ def render(model: Model) -> tuple[str, str]:
             P.append(f"  {_num(float(opt.weight))}{label} : {body};")
         P.append("};")
     for b in m.initial.bernoulli:
-        g = f"{b.fluent}({', '.join(b.args)})" if b.args else b.fluent
+        params = m.fluents[b.fluent].params
+        g = f"{b.fluent}({', '.join(r.arg_names(params, b.args))})" if b.args else b.fluent
         P.append(f"bernoulli {_num(float(b.p))} : {g};")
     IL.append("")
     IL.append("// rospomdp pragmas (read by rospomdp, comments to every other RDDL tool)")
@@ -399,7 +452,7 @@ def render(model: Model) -> tuple[str, str]:
 
 def _assign(m: Model, r: _Renderer, a: Assignment) -> str:
     f = m.fluents[a.fluent]
-    g = f"{a.fluent}({', '.join(a.args)})" if a.args else a.fluent
+    g = f"{a.fluent}({', '.join(r.arg_names(f.params, a.args))})" if a.args else a.fluent
     return f"{g} = {r.value(f, a.value)}"
 
 
