@@ -192,3 +192,26 @@ def test_refuses_unknown_observes(tmp_path):
     bad = replace(m.actions["sense"], observes=("sen",))
     with pytest.raises(ModelError, match="did you mean 'seen'"):
         compile_model(replace(m, actions={**m.actions, "sense": bad}), cache_dir=tmp_path)
+
+
+def test_unusable_cache_dir_is_a_clear_error(tmp_path):
+    from rospomdp.compile.cache import cache_root
+    from rospomdp.errors import RospomdpError
+
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(RospomdpError, match="ROSPOMDP_CACHE"):
+        cache_root(tmp_path / "file" / "sub")
+
+
+def test_prune_cache_keeps_the_most_recent(tmp_path):
+    from rospomdp.compile import prune_cache
+
+    pyc = tmp_path / "__pycache__"
+    pyc.mkdir()
+    for k, name in enumerate(("rospomdp_old", "rospomdp_new")):
+        (tmp_path / f"{name}.py").write_text("")
+        (pyc / f"{name}.step-1.py311.nbi").write_text("")
+        os.utime(tmp_path / f"{name}.py", (1000 + k, 1000 + k))
+    assert prune_cache(tmp_path, keep=1) == 1
+    assert sorted(p.name for p in tmp_path.glob("*.py")) == ["rospomdp_new.py"]
+    assert [p.name for p in pyc.iterdir()] == ["rospomdp_new.step-1.py311.nbi"]

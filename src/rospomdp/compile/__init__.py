@@ -1,5 +1,21 @@
-"""rospomdp.compile: the model lowered to cached numba functions (see ``api`` for the contract)."""
+"""rospomdp.compile: the model lowered to disk-cached numba functions.
 
+``compile_model(model, cache_dir=None) -> CompiledModel`` generates Python source for
+``step``/``legal``/``init`` (signatures in ``compile.api``), writes it to a content-named module
+in the cache (``cache_dir``, ``$ROSPOMDP_CACHE`` or ``~/.cache/rospomdp/compiled``) and loads it;
+a second process with the same model loads numba's cached machine code without compiling.
+
+Observation ids: for ground action ``a``, the id is the mixed-radix number of the values of the
+observation fluents ``a``'s schema observes (``ActionDef.observes``; every observation fluent
+when None), in ``grounding.observ`` order, ``-1`` for an invalid action. For a PLP action that
+is just its ``obsrv_<name>`` enum index. Symbols: the value's name for a single observed ground
+fluent named by ``observes`` (``success``, ``observed_true``), else ``name(args)=value`` pairs
+joined by ``;``; ``invalid`` for -1; ``none`` for an action that observes nothing. When the
+radix product would not fit in 62 bits (or a fluent is unbounded) the id is a 63-bit hash of the
+values: ``obs_id(symbol)`` still works, ``obs_symbol(id)`` raises.
+"""
+
+from rospomdp.compile.cache import prune_cache
 from rospomdp.compile.compiled import CompiledModel, compile_model
 
-__all__ = ["CompiledModel", "compile_model"]
+__all__ = ["CompiledModel", "compile_model", "prune_cache"]

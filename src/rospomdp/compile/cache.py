@@ -15,6 +15,8 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
+from rospomdp.errors import RospomdpError
+
 log = logging.getLogger(__name__)
 
 ENV_VAR = "ROSPOMDP_CACHE"
@@ -26,8 +28,30 @@ def cache_root(cache_dir: str | os.PathLike[str] | None = None) -> Path:
     if cache_dir is None:
         cache_dir = os.environ.get(ENV_VAR) or Path.home() / ".cache" / "rospomdp" / "compiled"
     p = Path(cache_dir).expanduser().absolute()
-    p.mkdir(parents=True, exist_ok=True)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        if not os.access(p, os.W_OK):
+            raise PermissionError(f"not writable: {p}")
+    except OSError as ex:
+        raise RospomdpError(f"cannot use {p} as the compiled-model cache ({ex})"
+                            f"; set ${ENV_VAR} or pass cache_dir to a writable folder") from ex
     return p
+
+
+def prune_cache(cache_dir: str | os.PathLike[str] | None = None, keep: int = 64) -> int:
+    """Delete all but the ``keep`` most recently used compiled models (module file and numba
+    cache files); returns how many were removed. Safe while other processes load modules:
+    a removed model is simply regenerated on its next use."""
+    root = cache_root(cache_dir)
+    mods = sorted(root.glob("rospomdp_*.py"), key=lambda f: f.stat().st_atime, reverse=True)
+    removed = 0
+    for f in mods[keep:]:
+        pyc = root / "__pycache__"
+        for extra in pyc.glob(f.stem + ".*") if pyc.is_dir() else []:
+            extra.unlink(missing_ok=True)
+        f.unlink(missing_ok=True)
+        removed += 1
+    return removed
 
 
 def module_path(root: Path, name: str) -> Path:

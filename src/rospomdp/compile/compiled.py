@@ -232,7 +232,9 @@ def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None
         per_schema[a.name] = len(codings)
         codings.append(c)
     generated = False
-    if not path.exists():
+    if path.exists():
+        os.utime(path)  # recently used (``prune_cache`` keeps these)
+    else:
         text = generate(model)
         generated = write_if_absent(path, text)
         log.info("generated %s for model %s", path.name, model.name)
