@@ -7,6 +7,7 @@ The dispatcher under test always runs as a child process under /usr/bin/python3 
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import threading
@@ -40,7 +41,13 @@ def ros_master():
 def ros_node(ros_master):
     import rospy
 
+    root = logging.getLogger()
+    level, handlers = root.level, list(root.handlers)
     rospy.init_node("pytest_node", anonymous=True, disable_signals=True)
+    # init_node loads rosgraph's logging config (root at INFO, a file handler): put the root
+    # logger back so tests that run after these see the logging they expect
+    root.setLevel(level)
+    root.handlers[:] = handlers
     yield rospy
     rospy.signal_shutdown("end of tests")
 

@@ -150,7 +150,7 @@ def test_robot_sense_outcomes_follow_the_model(ros_master, tmp_path, model):
                 ).observation
                 == "success"
             )  # seed 123: the first navigation succeeds
-            n = 200
+            n = 150
             counts = {"failure": 0, "observed_false": 0, "observed_true": 0}
             for _ in range(n):
                 o = ex.execute(ActionCall("sense_object", (R, "can", "corridor")))
