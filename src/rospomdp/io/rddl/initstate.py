@@ -49,14 +49,19 @@ def _support(model: Model, name: str) -> list[tuple[object, float]] | None:
         return None
     e = partial_eval(f.cpf.expr, model, {})
     if isinstance(e, Bernoulli) and isinstance(e.p, Const):
-        p = float(e.p.value)
-        return [(True, p), (False, 1.0 - p)]
-    if isinstance(e, Discrete) and all(isinstance(p, Const) and isinstance(v, Obj | Const)
-                                       for v, p in e.outcomes):
-        out = []
+        q = float(e.p.value)
+        return [(True, q), (False, 1.0 - q)]
+    if isinstance(e, Discrete):
+        out: list[tuple[object, float]] = []
         for v, p in e.outcomes:
-            val = model.types[v.type].index(v.name) if isinstance(v, Obj) else v.value
-            out.append((val, float(p.value)))  # type: ignore[union-attr]
+            if not isinstance(p, Const):
+                return None
+            if isinstance(v, Obj):
+                out.append((model.types[v.type].index(v.name), float(p.value)))
+            elif isinstance(v, Const):
+                out.append((v.value, float(p.value)))
+            else:
+                return None
         return out
     return None
 
@@ -84,7 +89,7 @@ def outcomes(init: Model) -> list[tuple[float, dict, str]]:
             continue
         ctx = it._Step(init, base, None, _NoRandom(init.src))
         for n, (v, _) in zip(names, combo, strict=True):
-            ctx.memo[(False, (n, ()))] = v
+            ctx.memo[(False, (n, ()))] = v  # type: ignore[assignment]
         state = {k: ctx.fluent(k[0], k[1], True) for k in init.grounding.state.keys}
         label = ",".join(f"{n}={_label(init, n, v)}" for n, (v, _) in zip(names, combo,
                                                                            strict=True))

@@ -43,7 +43,7 @@ class PyRDDLSim:
         if a is not None and a.schema in acts:
             t = acts[a.schema]
             if np.ndim(t) == 0:
-                acts[a.schema] = np.bool_(True)
+                acts[a.schema] = np.asarray(True)
             else:
                 t[tuple(a.args)] = True
         return acts

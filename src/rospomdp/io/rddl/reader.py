@@ -126,11 +126,11 @@ def _pick_instance(cands: list[Block], want: str | int | None, where: SourceRef)
     if want is None:
         if len(cands) == 1:
             return cands[0]
-        names = ", ".join(f"{Path(b.file.path).name}:{b.name}" for b in cands)
+        listing = ", ".join(f"{Path(b.file.path).name}:{b.name}" for b in cands)
         if not cands:
             raise ModelError("no RDDL instance block found", where,
                              "an instance file says: instance NAME { domain = ...; ... }")
-        raise ModelError(f"{len(cands)} instances found ({names})", where,
+        raise ModelError(f"{len(cands)} instances found ({listing})", where,
                          "choose one with instance=NAME, a file name or a number")
     w = str(want)
     for b in cands:
@@ -140,10 +140,9 @@ def _pick_instance(cands: list[Block], want: str | int | None, where: SourceRef)
             return b
     p = Path(w)
     if p.is_file():
-        f = load_file(p)
-        inst = [b for b in f.blocks if b.kind == "instance"]
-        if inst:
-            return inst[0]
+        found = [b for b in load_file(p).blocks if b.kind == "instance"]
+        if found:
+            return found[0]
     names = [b.name for b in cands] + [Path(b.file.path).stem for b in cands]
     raise ModelError(f"no instance '{w}'", where, did_you_mean(w, names) or
                      "available: " + ", ".join(sorted(set(names))))
@@ -222,16 +221,16 @@ def parse_sources(src: Sources) -> Any:
     except RDDLParseError as e:
         msg = str(e)
         m = re.search(r"line (\d+)", msg)
-        ref = src.where(int(m.group(1)), segs) if m else src.domain.ref()
+        where = src.where(int(m.group(1)), segs) if m else src.domain.ref()
         reason = msg.strip().splitlines()[-1] if msg.strip() else "syntax error"
-        raise ModelError(f"RDDL syntax error: {reason}", ref) from None
+        raise ModelError(f"RDDL syntax error: {reason}", where) from None
     try:
         with contextlib.redirect_stdout(out):
             model = RDDLLiftedModel(ast)
     except (SyntaxError, ValueError, TypeError, KeyError, NotImplementedError) as e:
         msg = " ".join(str(e).split())
         names = re.findall(r"<([^<>]+)>", msg)
-        ref = None
+        ref: SourceRef | None = None
         for n in names:
             ref = find(src.files, r"\b" + re.escape(n.rstrip("'")) + r"\b", src.blocks())
             if ref:
@@ -340,7 +339,7 @@ class _Reader:
                 identity = Fluent(name, tuple(Var(v) for v in vars_))
                 if not (kind == "state" and ir == identity):
                     cpf = CPF(vars_, ir, where)
-            fluents[name] = FluentDef(name, params, kind, rng, default, cpf,
+            fluents[name] = FluentDef(name, params, kind, rng, default, cpf,  # type: ignore[arg-type]
                                       prag.bounds(self.pragmas, name),
                                       levels.get(name, 1), src)
         nf_values = self.nonfluent_values(fluents)
@@ -351,8 +350,8 @@ class _Reader:
         goal = self.read_goal(terms, reward)
         if goal is not None:
             terms = terms[:-1]
-            reward = reward.args[0] if len(reward.args) == 2 else \
-                Op("+", reward.args[:-1])  # type: ignore[attr-defined]
+            assert isinstance(reward, Op)  # read_goal checked the shape
+            reward = reward.args[0] if len(reward.args) == 2 else Op("+", reward.args[:-1])
         terminal = or_(*terms) if terms else None
         base = Model(
             name=self.src.instance.name, types=self.types, fluents=fluents, actions={},

@@ -170,10 +170,11 @@ class _Renderer:
             return f"Bernoulli({r(e.p)})"
         if isinstance(e, Discrete):
             vals = [v for v, _ in e.outcomes]
-            if all(isinstance(v, Obj) for v in vals):
-                t = vals[0].type  # type: ignore[union-attr]
+            objs = [v for v in vals if isinstance(v, Obj)]
+            if len(objs) == len(vals):
+                t = objs[0].type
                 # pyRDDLGym wants every value of the enum listed: the others get 0
-                have = {v.name for v in vals}  # type: ignore[union-attr]
+                have = {v.name for v in objs}
                 extra = [(Obj(t, o), Const(0.0)) for o in self.m.types[t].objects
                          if o not in have]
                 cases = ", ".join(f"{r(v)} : {r(p)}" for v, p in (*e.outcomes, *extra))
@@ -234,13 +235,13 @@ def render(model: Model) -> tuple[str, str]:
     name = re.sub(r"[^A-Za-z0-9_]", "_", m.name) or "model"
     if not name[0].isalpha():
         name = "m_" + name
-    for t in m.types:
-        _ident(t, "type")
-    for t in m.types.values():
-        for o in t.objects:
-            _ident(o, f"object of '{t.name}'")
-    for f in m.fluents:
-        _ident(f, "fluent")
+    for tname in m.types:
+        _ident(tname, "type")
+    for td in m.types.values():
+        for o in td.objects:
+            _ident(o, f"object of '{td.name}'")
+    for fname in m.fluents:
+        _ident(fname, "fluent")
     noop = [a for a in m.actions.values() if NOOP_META in a.meta]
     acts = [a for a in m.actions.values() if NOOP_META not in a.meta]
     for a in acts:
@@ -359,8 +360,8 @@ def render(model: Model) -> tuple[str, str]:
         call = r(Action(a.name, tuple(Var(v) for v, _ in a.params)))
         body = f"({call} => {r(a.precondition)})"
         if a.params:
-            vs = ", ".join(f"{r(Var(v))} : {t}" for v, t in a.params)
-            body = f"forall_{{{vs}}} [{body}]"
+            decl = ", ".join(f"{r(Var(v))} : {t}" for v, t in a.params)
+            body = f"forall_{{{decl}}} [{body}]"
         pres.append(body)
     some_action = [
         f"(exists_{{{', '.join(f'{r(Var(v))} : {t}' for v, t in a.params)}}} "
@@ -405,8 +406,8 @@ def render(model: Model) -> tuple[str, str]:
     IL.append(f"  non-fluents = {nf};")
     if m.initial.facts:
         IL.append("  init-state {")
-        for a in m.initial.facts:
-            IL.append(f"    {_assign(m, r, a)};")
+        for fact in m.initial.facts:
+            IL.append(f"    {_assign(m, r, fact)};")
         IL.append("  };")
     IL.append("  max-nondef-actions = 1;")
     IL.append(f"  horizon = {m.horizon};")
@@ -422,14 +423,14 @@ def render(model: Model) -> tuple[str, str]:
             P.append(f"bounds {f.name} = {f.bounds[0]} .. {f.bounds[1]};")
     for sf, c in copies.items():
         P.append(f"copy {c} = {sf};")
-    for t in r.renames:
-        P.append(f"values {t} = {', '.join(m.types[t].objects)};")
+    for tname in r.renames:
+        P.append(f"values {tname} = {', '.join(m.types[tname].objects)};")
     if r.as_enum:
         P.append(f"object-types {', '.join(sorted(r.as_enum))};")
     for a in m.actions.values():
-        for k, v in a.meta:
-            if (k, v) != NOOP_META and '"' not in k + v:
-                P.append(f'meta {a.name} "{k}" = "{v}";')
+        for key, val in a.meta:
+            if (key, val) != NOOP_META and '"' not in key + val:
+                P.append(f'meta {a.name} "{key}" = "{val}";')
     for a in m.actions.values():
         if a.observes is not None:
             P.append(f"observes {a.name} = {', '.join(a.observes)};")
