@@ -41,6 +41,7 @@ from rospomdp.model import interpreter as interp  # noqa: E402
 EXAMPLE = ROOT / "examples" / "armadillo"
 TARGET = 5_000_000
 STATES2D = types.Array(types.int64, 2, "C")
+WALL: dict[int, float] = {}  # wall-clock rates, in measurement order (printed for reference)
 IDX = types.Array(types.int64, 1, "C")
 
 
@@ -273,11 +274,13 @@ def reachable_pairs(cm, n_walks: int, depth: int, seed: int) -> tuple[np.ndarray
 def best_rate(fn, n: int, repeats: int = 3) -> float:
     """Samples per second of this process's CPU time, best of ``repeats`` (the box is shared
     by several busy processes, so wall-clock time would mostly measure the others)."""
-    best = float("inf")
+    best, best_wall = float("inf"), float("inf")
     for _ in range(repeats):
-        t = time.process_time()
+        t, w = time.process_time(), time.perf_counter()
         fn(n)
         best = min(best, time.process_time() - t)
+        best_wall = min(best_wall, time.perf_counter() - w)
+    WALL[len(WALL)] = n / best_wall
     return n / best
 
 
@@ -295,6 +298,7 @@ def check_yardstick(cm, S, A, arm_step) -> None:
 STARTUP = r"""
 import json, sys, time
 t0 = time.perf_counter()
+c0 = time.process_time()
 from rospomdp.io.plp import read_plp_folder
 from rospomdp.compile import compile_model
 from rospomdp.compile.rng import seed_stream
@@ -306,7 +310,8 @@ s = cm.new_state(); rng = seed_stream(0); cm.init(s, rng)
 cm.step(s, 0, cm.new_state(), rng)
 t3 = time.perf_counter()
 print(json.dumps({"imports": t1 - t0, "read": t2 - t1, "compile+first step": t3 - t2,
-                  "total": t3 - t0, "generated": cm.generated, "cache_hits": cm.cache_hits}))
+                  "total": t3 - t0, "cpu": time.process_time() - c0,
+                  "generated": cm.generated, "cache_hits": cm.cache_hits}))
 """
 
 
@@ -379,15 +384,19 @@ def main() -> None:
     print(f"ARMadillo: {cm.state_size} state ints, {cm.n_actions} ground actions, "
           f"{len(A)} reachable (state, legal action) pairs; best of 3, CPU time, one core")
     print(f"{'variant':30s} {'samples/s':>14s} {'ns/sample':>10s} {'x yardstick':>12s} "
-          f"{'x interpreter':>14s}")
-    for name, r in rates.items():
-        print(f"{name:30s} {r:14,.0f} {1e9 / r:10.1f} {r / yard:12.2f} {r / interp_rate:14,.0f}")
+          f"{'x interpreter':>14s} {'wall samples/s':>15s}")
+    for k, (name, r) in enumerate(rates.items()):
+        print(f"{name:30s} {r:14,.0f} {1e9 / r:10.1f} {r / yard:12.2f} {r / interp_rate:14,.0f}"
+              f" {WALL[k]:15,.0f}")
     print("\nchained s -> s' with uniformly random ground actions "
           f"({np.mean([not cm.legal(S[0], a) for a in range(cm.n_actions)]):.0%} invalid at the "
           "start state):")
     ychain = chain["hand-written yardstick"]
-    for name, r in chain.items():
-        print(f"{name:30s} {r:14,.0f} {1e9 / r:10.1f} {r / ychain:12.2f}")
+    for k, (name, r) in enumerate(chain.items()):
+        print(f"{name:30s} {r:14,.0f} {1e9 / r:10.1f} {r / ychain:12.2f} {'':14s}"
+              f" {WALL[len(rates) + k]:15,.0f}")
+    print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: samples/s use "
+          "this process's CPU time; wall-clock rates are shown for reference)")
     fp = rates["compiled, function pointer"]
     print(f"\ntargets: compiled (function pointer) >= {TARGET:,}/s: "
           f"{'MET' if fp >= TARGET else 'MISSED'} ({fp:,.0f}); >= 0.5 x yardstick: "
@@ -398,7 +407,8 @@ def main() -> None:
         for label, d in startup():
             print(f"  {label}: total {d['total']:.2f} = imports {d['imports']:.2f} + read "
                   f"{d['read']:.2f} + compile/load + first step {d['compile+first step']:.2f}"
-                  f"  (generated={d['generated']}, numba cache hits={d['cache_hits']})")
+                  f"; CPU {d['cpu']:.2f}  (generated={d['generated']}, "
+                  f"numba cache hits={d['cache_hits']})")
 
 
 if __name__ == "__main__":
