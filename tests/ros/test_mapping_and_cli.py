@@ -196,3 +196,9 @@ def test_legacy_listener_serves_the_original_protocol(dispatcher, services):
         assert ex.execute(ActionCall("ok", ("apple",))).observation == "success"
         o = ex.execute(ActionCall("ok", ("banana",)))  # refused by the mapping's objects
         assert o.status == "error" and "no observation" in o.detail
+
+
+def test_arguments_that_break_the_service_name_are_refused(tmp_path):
+    m = load_mapping(_write(tmp_path, GOOD))
+    with pytest.raises(ValueError, match="not a valid ROS name"):
+        m.check_call("pick", ["armadillo", "can.v2"])  # a plain name, but not in a ROS name

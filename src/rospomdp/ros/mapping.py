@@ -133,6 +133,7 @@ class Mapping:
                     f"argument {p}={a!r} of '{action}' is not an object of type '{t}'"
                     + (f" ({hint})" if hint else f"; expected one of {', '.join(allowed[:12])}")
                 )
+        spec.service_name(binding)  # refuse arguments that do not make a valid ROS name
         return spec, binding
 
 
