@@ -17,7 +17,7 @@ from rospomdp.errors import RospomdpError, did_you_mean
 
 #: rollout policy names -> the int code the search kernel switches on (add new policies here
 #: and in ``pomcp_kernel._rollout``).
-ROLLOUTS: dict[str, int] = {"random": 0, "random-legal": 1}
+ROLLOUTS: dict[str, int] = {"random": 0, "random-legal": 1, "mdp": 2}
 
 #: how a tree node chooses its candidate actions -> kernel code. "union": actions legal in
 #: *some* state that reached the node (default: the planner sees the penalty of actions whose
@@ -64,7 +64,13 @@ class SolverConfig:
       one-step rewards seen so far in simulation (so ARMadillo's -3400..+1300 gives c ~ 4700, a
       unit-reward model c ~ 1), which makes one default fit models of any reward scale.
     * ``max_depth``: search depth (tree + rollout) in steps; ``None`` = the model's horizon.
-    * ``rollout``: default policy at new leaves, one of ``ROLLOUTS``.
+    * ``rollout``: how a new leaf is valued, one of ``ROLLOUTS``: ``random`` (uniform over all
+      actions), ``random-legal`` (uniform over the state's legal actions), ``mdp`` (the
+      fully observable MDP value of the leaf's state for the depth left, computed from the
+      model by enumerating the states reachable from the belief; random-legal rollouts when
+      there are more than ``mdp_max_states``).
+    * ``mdp_max_states`` / ``mdp_samples``: size limit of that enumeration, and the draws of
+      each (state, legal action) used to estimate its outcome distribution.
     * ``candidates``: which actions a tree node considers, one of ``CANDIDATES``.
     * ``max_nodes`` / ``max_edges``: tree capacity (nodes; (node, action) pairs, default
       ``4 * max_nodes``). A full tree keeps searching with rollouts from its frontier.
@@ -97,6 +103,8 @@ class SolverConfig:
     fallback: str = "raise"
     legal_tries: int | None = None
     legal_cache: int = 1 << 16
+    mdp_max_states: int = 1 << 15
+    mdp_samples: int = 16
     seed: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
@@ -129,6 +137,10 @@ class SolverConfig:
             raise bad("sims_per_move", "an int >= 1 or None")
         if self.legal_tries is not None and self.legal_tries < 0:
             raise bad("legal_tries", "an int >= 0 or None (automatic)")
+        if self.mdp_max_states < 1:
+            raise bad("mdp_max_states", "an int >= 1")
+        if self.mdp_samples < 1:
+            raise bad("mdp_samples", "an int >= 1")
         if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):
             raise bad("legal_cache", "a power of two >= 16")
 

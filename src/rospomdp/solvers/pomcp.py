@@ -27,6 +27,7 @@ from rospomdp.solvers.base import (
     SolverConfigError,
     register_planner,
 )
+from rospomdp.solvers.mdp_heuristic import MDPHeuristic
 
 log = logging.getLogger(__name__)
 
@@ -122,6 +123,17 @@ class POMCP:
         self.ip[K.I_CAND] = CANDIDATES[config.candidates]
         self.rng = seed_stream(config.seed)
         self._reused = False
+        self.mdp: MDPHeuristic | None = None
+        if config.rollout == "mdp":
+            self.mdp = MDPHeuristic(
+                int(compiled.state_size),
+                self.depth,
+                config.mdp_max_states,
+                config.mdp_samples,
+                config.mdp_max_states * 128,
+            )
+            self.ip[K.I_LEAF] = 1
+        self._no_table = (np.zeros(16, np.int64), np.full(16, -1, np.int64), np.zeros((1, 1)))
         self.reset()
 
     def _auto_tries(self, n_states: int = 8, n_probe: int = 64) -> int:
@@ -165,6 +177,18 @@ class POMCP:
         if particles.shape[0] == 0:
             raise PlanningError("plan: the belief has no particles")
         t = self.tree
+        if self.mdp is not None and self.ip[K.I_LEAF] == 1:
+            gamma = float(self.compiled.discount)
+            if self.mdp.extend(self.compiled, particles, gamma, self.config.seed, t) < 0:
+                self.ip[K.I_LEAF] = 0
+                log.warning(
+                    "pomcp: more than %d reachable states; the mdp leaf value is off, "
+                    "random-legal rollouts instead",
+                    self.config.mdp_max_states,
+                )
+        table = self._no_table
+        if self.mdp is not None and self.ip[K.I_LEAF] == 1:
+            table = (self.mdp.skey, self.mdp.sidx, self.mdp.vtab)
         self.ip[K.I_MAXDEPTH] = max(1, int(depth if depth is not None else self.depth))
         self.ip[K.I_MERGE] = 1
         t.cnt[K.C_SIMS] = 0
@@ -195,6 +219,7 @@ class POMCP:
                 self.fp,
                 self.ip,
                 self.rng,
+                *table,
             )
             elapsed = time.perf_counter() - t0
             if bud.sims is not None and done >= bud.sims:

@@ -32,6 +32,7 @@ I64_1D = types.Array(types.int64, 1, "C")
 I64_2D = types.Array(types.int64, 2, "C")
 U64_2D = types.Array(types.uint64, 2, "C")
 F64_1D = types.Array(types.float64, 1, "C")
+F64_2D = types.Array(types.float64, 2, "C")
 
 # cnt[] slots
 C_NODES, C_EDGES, C_ROOT, C_HT, C_SIMS, C_DEPTH, C_LCE, C_LCP, C_FULL = range(9)
@@ -40,8 +41,9 @@ N_CNT = 9
 F_C, F_CSCALE, F_GAMMA, F_RMIN, F_RMAX = range(5)
 N_FP = 5
 # ip[] slots
-I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE = range(6)
-N_IP = 6
+# I_LEAF: 1 = value new leaves by the MDP table (``mdp_heuristic``) when the state is in it
+I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE, I_LEAF = range(7)
+N_IP = 7
 
 _ONE = np.uint64(1)
 _NEG_INF = -np.inf
@@ -122,6 +124,21 @@ def _legal_probe(s, lkey, lidx):  # pragma: no cover - compiled
             return -1
         if lkey[i] == h:
             return ent
+        i = (i + 1) & m
+
+
+@njit(inline="always")
+def state_index(s, skey, sidx):  # pragma: no cover - compiled
+    """Index of ``s`` in an enumerated state table (``mdp_heuristic``), or -1."""
+    h = _hash_state(s)
+    m = skey.shape[0] - 1
+    i = h & m
+    while True:
+        k = sidx[i]
+        if k == -1:
+            return -1
+        if skey[i] == h:
+            return k
         i = (i + 1) & m
 
 
@@ -385,6 +402,9 @@ SEARCH_SIG = types.int64(
     F64_1D,
     I64_1D,
     RNG,
+    I64_1D,
+    I64_1D,
+    F64_2D,
 )
 
 
@@ -408,9 +428,14 @@ def search(
     fp,
     ip,
     rng,
+    skey,
+    sidx,
+    vtab,
 ):  # pragma: no cover - compiled
     """Run ``n_sims`` POMCP simulations from root ``cnt[C_ROOT]``, each from a particle drawn
-    uniformly; returns the number run. Backup: G = r + gamma G up the path, running means."""
+    uniformly; returns the number run. Backup: G = r + gamma G up the path, running means.
+    A new leaf is valued by the rollout policy, or by ``vtab[state, depth left]`` when
+    ``ip[I_LEAF]`` is set and the state is in the table ``skey``/``sidx``."""
     n_state = particles.shape[1]
     n_part = particles.shape[0]
     n_act = ip[I_NACT]
@@ -420,6 +445,8 @@ def search(
     mode = ip[I_CAND]
     gamma = fp[F_GAMMA]
     n_words = nmask.shape[1]
+    use_table = ip[I_LEAF] == 1
+    v_cols = vtab.shape[1]
     s = np.empty(n_state, np.int64)
     s2 = np.empty(n_state, np.int64)
     path_e = np.empty(max_depth + 1, np.int64)
@@ -504,6 +531,12 @@ def search(
                 roll = True
                 break
             node = child
+        if roll and use_table:
+            k = state_index(s, skey, sidx)
+            if k >= 0:
+                left = max_depth - depth
+                leaf = vtab[k, left if left < v_cols else v_cols - 1]
+                roll = False
         if roll:
             leaf = _rollout(
                 step,
