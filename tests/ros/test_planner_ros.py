@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from rospomdp.execution.dispatcher import DispatcherExecutor, model_observations
+from rospomdp.execution.dispatcher import DispatcherExecutor
 from rospomdp.ros.launch import free_port, start_dispatcher, start_robot
 
 pytestmark = pytest.mark.ros
@@ -27,9 +27,7 @@ def compiled():
 
 
 def _executor(compiled, url, **kw):
-    model = compiled.model
-    return DispatcherExecutor(url, model_name=model.name, model_hash=model.content_hash,
-                              observations=model_observations(model), **kw)  # fmt: skip
+    return DispatcherExecutor.for_model(url, compiled.model, **kw)
 
 
 def _run(compiled, ex, log, seed, sims, max_steps, on_step=None, **solver):

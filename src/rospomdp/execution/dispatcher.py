@@ -115,6 +115,16 @@ class DispatcherExecutor:
         self._step: int | None = None
         self._tries = 0
 
+    @classmethod
+    def for_model(cls, url: str, model: Any, **options: Any) -> DispatcherExecutor:
+        """An executor for ``model``: its name and hash in the handshake, its observation
+        symbols per action, its objects per type; ``options`` as for the constructor."""
+        options.setdefault("model_name", model.name)
+        options.setdefault("model_hash", model.content_hash)
+        options.setdefault("observations", model_observations(model))
+        options.setdefault("objects", model_objects(model))
+        return cls(url, **options)
+
     # ---- Executor ------------------------------------------------------------------------
     def execute(
         self, call: ActionCall, timeout: float | None = None, request_id: str | None = None
@@ -176,6 +186,9 @@ class DispatcherExecutor:
                 hello["token"] = self.token
             if self.objects:
                 hello["objects"] = self.objects
+                if len(wire.encode(hello, 1 << 30)) > self.max_frame:
+                    log.warning("model objects do not fit the handshake frame; not sending them")
+                    del hello["objects"]
             wire.send(s, hello, self.max_frame)
             msg = reader.read(self.connect_timeout)
         except BaseException:
