@@ -58,6 +58,9 @@ from quality_lib.stats import (  # noqa: E402
 )
 
 DOMAINS = ("rocksample_7_8", "rocksample_11_11", "rocksample_15_15", "tag")
+#: RockSample with the -100 actions declared as invalid actions (same dynamics and rewards;
+#: see ``quality_lib.domains._LEGAL_PRECONDITIONS``); not part of "all"
+VARIANTS = tuple(f"{d}_legal" for d in DOMAINS if d.startswith("rocksample"))
 POMDP_PY_DOMAIN = "rocksample_7_8"
 POMDP_PY_VENV = HERE / ".venv-pomdp-py"
 POMDP_PY_SCRIPT = HERE / "pomdp_py_rocksample.py"
@@ -99,24 +102,22 @@ class EpisodeJob:
 def model_folder(domain: str, seed: int, workdir: str | Path, horizon: int) -> Path:
     """The RDDL folder of ``domain`` for the episode with ``seed``.
 
-    RockSample(15, 15) gets a new layout per seed, written under ``workdir``. Every domain is
-    rewritten when ``horizon`` is not the default.
+    RockSample(15, 15) gets a new layout per seed, written under ``workdir``. So do the
+    ``_legal`` variants, and every domain when ``horizon`` is not the default.
     """
-    if domain == "rocksample_15_15":
-        spec = D.rocksample_15_15(seed)
-        out = Path(workdir) / "models" / f"rocksample_15_15_seed{seed}_h{horizon}"
-        return D.write_model(
-            out, D.rocksample_domain(), D.rocksample_instance(spec, horizon=horizon)
-        )
-    if domain not in DOMAINS:
-        raise ValueError(f"unknown domain {domain!r}; expected one of {DOMAINS}")
-    if horizon == D.HORIZON:
-        return D.committed_models()[domain]
+    base, legal = (domain[: -len("_legal")], True) if domain.endswith("_legal") else (domain, False)
+    if base not in DOMAINS or (legal and domain not in VARIANTS):
+        raise ValueError(f"unknown domain {domain!r}; expected one of {DOMAINS + VARIANTS}")
+    if base == "rocksample_15_15":
+        out = Path(workdir) / "models" / f"{domain}_seed{seed}_h{horizon}"
+        return D.write_rocksample(D.rocksample_15_15(seed), out, horizon, legal)
+    if horizon == D.HORIZON and not legal:
+        return D.committed_models()[base]
     out = Path(workdir) / "models" / f"{domain}_h{horizon}"
-    if domain == "tag":
+    if base == "tag":
         return D.write_model(out, D.tag_domain(), D.tag_instance(horizon=horizon))
-    spec = {"rocksample_7_8": D.ROCKSAMPLE_7_8, "rocksample_11_11": D.ROCKSAMPLE_11_11}[domain]
-    return D.write_model(out, D.rocksample_domain(), D.rocksample_instance(spec, horizon=horizon))
+    spec = {"rocksample_7_8": D.ROCKSAMPLE_7_8, "rocksample_11_11": D.ROCKSAMPLE_11_11}[base]
+    return D.write_rocksample(spec, out, horizon, legal)
 
 
 _COMPILED: dict[str, Any] = {}
@@ -136,7 +137,7 @@ def compiled_model(folder: Path, cache_dir: str | None = None) -> Any:
 def _cache_dir(domain: str, workdir: str) -> str | None:
     # one model per RockSample(15, 15) episode: keep their compiled code with the run, not in
     # the user's cache
-    return str(Path(workdir) / "numba-cache") if domain == "rocksample_15_15" else None
+    return str(Path(workdir) / "numba-cache") if "rocksample_15_15" in domain else None
 
 
 def run_episode(job: EpisodeJob) -> EpisodeRecord:
@@ -241,19 +242,20 @@ def run_ours(
         return []
     # compile each distinct committed model once here, so that workers load it from the cache
     for job in jobs:
-        if job.domain != "rocksample_15_15":
+        if "rocksample_15_15" not in job.domain:
             compiled_model(model_folder(job.domain, job.seed, job.workdir, job.horizon))
     ctx = mp.get_context("spawn")
     counter = ctx.Value("i", 0)
     cpus = available_cpus()
     out: list[EpisodeRecord] = []
+    order = {(j.domain, j.seed): i for i, j in enumerate(jobs)}
     workers = max(1, min(workers, len(jobs)))
     with ctx.Pool(workers, initializer=_init_worker, initargs=(counter, cpus)) as pool:
         for rec in pool.imap_unordered(run_episode, jobs):
             out.append(rec)
             if progress:
                 _progress(rec, len(out), len(jobs))
-    return sorted(out, key=lambda r: (r.domain, r.seed))
+    return sorted(out, key=lambda r: order[(r.domain, r.seed)])
 
 
 def _progress(rec: EpisodeRecord, done: int, total: int) -> None:
@@ -492,15 +494,18 @@ def make_jobs(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> l
 
 def report(rows: Sequence[Summary]) -> str:
     """The result table, then the pomdp_py speed ratio where both ran."""
-    text = format_table(rows, PUBLISHED)
-    by = {(s.domain, s.planner): s for s in rows}
-    ours, theirs = by.get((POMDP_PY_DOMAIN, "rospomdp")), by.get((POMDP_PY_DOMAIN, "pomdp_py"))
-    if ours is not None and theirs is not None:
+    text = format_table(rows, {**PUBLISHED, **{f"{d}_legal": p for d, p in PUBLISHED.items()}})
+    theirs = next((s for s in rows if (s.domain, s.planner) == (POMDP_PY_DOMAIN, "pomdp_py")), None)
+    for ours in rows:
+        if theirs is None or ours.planner != "rospomdp":
+            continue
+        if not ours.domain.startswith(POMDP_PY_DOMAIN):
+            continue
         r = speed_ratio(ours, theirs)
         text += (
-            f"\n{POMDP_PY_DOMAIN}: simulations per second, rospomdp / pomdp_py = "
+            f"\n{ours.domain}: simulations per second, rospomdp / pomdp_py = "
             f"{ours.sims_per_second:.0f} / {theirs.sims_per_second:.0f} = {r:.1f}x"
-            f"\n{POMDP_PY_DOMAIN}: discounted return, rospomdp {ours.mean:.2f} ± "
+            f"\n{ours.domain}: discounted return, rospomdp {ours.mean:.2f} ± "
             f"{ours.stderr:.2f} ({ours.episodes} episodes) vs pomdp_py {theirs.mean:.2f} ± "
             f"{theirs.stderr:.2f} ({theirs.episodes} episodes)"
         )
@@ -512,8 +517,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     domains = list(DOMAINS) if "all" in ns.domain else list(dict.fromkeys(ns.domain))
     for d in domains:
-        if d not in DOMAINS:
-            raise SystemExit(f"quality.py: unknown domain {d!r}; expected one of {DOMAINS}")
+        if d not in DOMAINS + VARIANTS:
+            raise SystemExit(
+                f"quality.py: unknown domain {d!r}; expected one of {DOMAINS + VARIANTS}"
+            )
     tmp = None
     if ns.workdir is None:
         tmp = tempfile.TemporaryDirectory(prefix="rospomdp-quality-")
@@ -524,7 +531,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         t0 = time.perf_counter()
         records = run_ours(make_jobs(ns, domains, workdir), ns.workers, not ns.quiet)
-        if POMDP_PY_DOMAIN in domains and ns.pomdp_py_episodes > 0:
+        if any(d.startswith(POMDP_PY_DOMAIN) for d in domains) and ns.pomdp_py_episodes > 0:
             if ns.time is None or ns.time <= 0:
                 raise SystemExit("quality.py: pomdp_py runs on a time budget; give --time")
             seeds = [ns.seed + i for i in range(ns.pomdp_py_episodes)]

@@ -95,8 +95,32 @@ def _rock_here(xv: str = "x", yv: str = "y") -> str:
     return f"(({xv} == ROCK_X(?r)) ^ ({yv} == ROCK_Y(?r)))"
 
 
-def rocksample_domain() -> str:
-    """The RockSample domain (one text for every n, k; the layout is in the non-fluents)."""
+#: The "legal" variant's preconditions: the -100 actions (a move off the grid other than east,
+#: sample off a rock) become invalid actions. rospomdp's invalid-action rule with penalty -100
+#: keeps the state and pays -100, as the standard domain does, so dynamics and rewards are the
+#: same and only the observation differs ("invalid"). The planner then sees, from the model
+#: alone, that these actions are not available: its random-legal rollouts and tree skip them,
+#: as POMCP's own RockSample code does by generating only legal actions.
+_LEGAL_PRECONDITIONS = """
+        north => (y < SIZE - 1);
+        south => (y > 0);
+        west => (x > 0);
+        sample => (exists_{?r : rock} [(x == ROCK_X(?r)) ^ (y == ROCK_Y(?r))]);"""
+
+
+def rocksample_domain(legal: bool = False) -> str:
+    """The RockSample domain (one text for every n, k; the layout is in the non-fluents).
+
+    ``legal=True`` writes the equivalent "legal" variant (see ``_LEGAL_PRECONDITIONS``)."""
+    pre = _LEGAL_PRECONDITIONS if legal else ""
+    pragma = (
+        "// rospomdp pragma: an invalid action keeps the state and pays -100, as the standard\n"
+        "// domain does for these moves (pyRDDLGym does not enforce the preconditions)\n"
+        "//@ invalid-penalty = -100;\n"
+        if legal
+        else ""
+    )
+    name = "rock_sample_legal" if legal else "rock_sample"
     dist = "sqrt[(x' - ROCK_X(?r)) * (x' - ROCK_X(?r)) + (y' - ROCK_Y(?r)) * (y' - ROCK_Y(?r))]"
     acc = f"(0.5 * (1.0 + pow[2.0, -{dist} / HALF_EFFICIENCY_DISTANCE]))"
     return f"""\
@@ -107,7 +131,7 @@ def rocksample_domain() -> str:
 // -100. sample: +10 on a good rock, -10 on a bad one (the rock becomes bad), -100 elsewhere.
 // check(?r): reading_good is the rock's true quality w.p. (1 + 2^(-d / 20)) / 2, d the
 // Euclidean distance to the rock; it is false after every other action.
-domain rock_sample {{
+{pragma}domain {name} {{
 
     requirements = {{ partially-observed }};
 
@@ -163,7 +187,7 @@ domain rock_sample {{
 
     // exactly one action per step: the no-op (no action fluent true) is not a RockSample move
     action-preconditions {{
-        north + south + east + west + sample + (sum_{{?r : rock}} [check(?r)]) == 1;
+        north + south + east + west + sample + (sum_{{?r : rock}} [check(?r)]) == 1;{pre}
     }};
 
     termination {{
@@ -188,11 +212,12 @@ def rocksample_instance(
     start: Cell | None = None,
     horizon: int = HORIZON,
     name: str | None = None,
+    legal: bool = False,
 ) -> str:
     """Non-fluents + instance for ``spec``. By default the initial belief is the prior (each
     rock good w.p. 0.5, ``//@ bernoulli``); ``good`` fixes the rock qualities and ``start`` the
-    robot's cell (for tests and for a known world)."""
-    name = name or spec.name
+    robot's cell (for tests and for a known world). ``legal``: for the legal variant."""
+    name = name or (spec.name + ("_legal" if legal else ""))
     x0, y0 = start or spec.start
     nf = [f"SIZE = {spec.n};"]
     for i, (rx, ry) in enumerate(spec.rocks):
@@ -207,13 +232,25 @@ def rocksample_instance(
     else:
         pragmas += [f"bernoulli {GOOD_PROB} : good(r{i});" for i in range(spec.k)]
     return _instance_text(
-        "rock_sample", name, f"rock : {{{_rock_objects(spec)}}};", nf, init, horizon, pragmas
+        "rock_sample_legal" if legal else "rock_sample",
+        name,
+        f"rock : {{{_rock_objects(spec)}}};",
+        nf,
+        init,
+        horizon,
+        pragmas,
     )
 
 
-def write_rocksample(spec: RockSampleSpec, out_dir: str | Path) -> Path:
+def write_rocksample(
+    spec: RockSampleSpec, out_dir: str | Path, horizon: int = HORIZON, legal: bool = False
+) -> Path:
     """Write ``domain.rddl`` and ``instance.rddl`` for ``spec`` into ``out_dir``."""
-    return write_model(Path(out_dir), rocksample_domain(), rocksample_instance(spec))
+    return write_model(
+        Path(out_dir),
+        rocksample_domain(legal),
+        rocksample_instance(spec, horizon=horizon, legal=legal),
+    )
 
 
 # ---------------------------------------------------------------------------------------------

@@ -318,3 +318,58 @@ def test_tag_initial_belief_as_read() -> None:
     for f, hi in (("rx", 9), ("ox", 9), ("seen_x", 9), ("ry", 4), ("oy", 4), ("seen_y", 4)):
         assert m.fluents[f].bounds == (0, hi)
     assert [a.name for a in m.grounding.actions] == ["north", "south", "east", "west", "tag"]
+
+
+# ---- RockSample, legal variant ---------------------------------------------------------------
+
+
+def test_rocksample_legal_variant_has_the_same_dynamics(tmp_path: Path) -> None:
+    """On pyRDDLGym (which does not enforce preconditions) the legal variant gives the same
+    states, rewards and observations as the standard domain for the same seed and actions."""
+    spec = D.ROCKSAMPLE_7_8
+    good = [i % 3 == 0 for i in range(spec.k)]
+    envs = []
+    for legal in (False, True):
+        envs.append(
+            make_env(
+                tmp_path / str(legal),
+                D.rocksample_domain(legal),
+                D.rocksample_instance(spec, good=good, legal=legal, horizon=1000),
+                seed=21,
+            )
+        )
+    rng = np.random.default_rng(21)
+    acts = ["north", "south", "east", "west", "sample"] + [f"check___r{i}" for i in range(8)]
+    for _ in range(300):
+        a = acts[rng.integers(len(acts))]
+        outs = [e.step({a: True}) for e in envs]
+        (o1, r1, t1, _, _), (o2, r2, t2, _, _) = outs
+        assert (o1, r1, t1) == (o2, r2, t2) and envs[0].state == envs[1].state
+        if t1:
+            for e in envs:
+                e.reset()
+
+
+def test_rocksample_legal_variant_as_read(tmp_path: Path) -> None:
+    """rospomdp reads the -100 actions as invalid actions with penalty -100, and they are
+    exactly the standard domain's -100 cases."""
+    from rospomdp.io.rddl import read_rddl
+    from rospomdp.model import interpreter as it
+
+    spec = D.ROCKSAMPLE_7_8
+    folder = D.write_rocksample(spec, tmp_path / "legal", legal=True)
+    m = read_rddl(folder)
+    assert m.invalid_penalty == -100
+    for x, y in ((0, 0), (6, 6), (2, 0), (3, 3), (0, 1)):
+        state = it.default_state(m)
+        state[("x", ())], state[("y", ())] = x, y
+        for ga in m.grounding.actions:
+            name = ga.name
+            ok = it.is_legal(m, state, ga)
+            expect = not (
+                (name == "north" and y == spec.n - 1)
+                or (name == "south" and y == 0)
+                or (name == "west" and x == 0)
+                or (name == "sample" and (x, y) not in spec.rocks)
+            )
+            assert ok == expect, (name, x, y)
