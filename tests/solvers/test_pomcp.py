@@ -171,6 +171,7 @@ def test_batching_does_not_change_the_search():
         b_.fp,
         b_.ip,
         b_.rng,
+        *b_._no_table,
     )
     kids = b_.root_children()
     assert {k: v for k, v in a.root_children().items()} == kids
