@@ -219,8 +219,11 @@ class Planner(Protocol):
 
     config: SolverConfig
 
-    def plan(self, belief: Any, budget: Budget | int | float | None = None) -> tuple[int, PlanInfo]:
-        """Search from ``belief`` within ``budget``; return the chosen action and what it did."""
+    def plan(
+        self, belief: Any, budget: Budget | int | float | None = None, depth: int | None = None
+    ) -> tuple[int, PlanInfo]:
+        """Search from ``belief`` within ``budget`` (``depth``: steps to look ahead, default
+        the config's); return the chosen action and what it did."""
         ...
 
     def update(self, action: int, obs: int) -> bool:

@@ -238,6 +238,7 @@ class POMCP:
         q = np.full(self.n_actions, np.nan)
         nvis = np.zeros(self.n_actions, np.int64)
         K.root_stats(t.nd, t.ed, t.eq, t.root, q, nvis)
+        q[nvis == 0] = np.nan
         fallback = False
         if nvis.max() > 0:
             cand = np.where(nvis > 0, q, -np.inf)
