@@ -202,3 +202,20 @@ def test_arguments_that_break_the_service_name_are_refused(tmp_path):
     m = load_mapping(_write(tmp_path, GOOD))
     with pytest.raises(ValueError, match="not a valid ROS name"):
         m.check_call("pick", ["armadillo", "can.v2"])  # a plain name, but not in a ROS name
+
+
+def test_json_mapping_under_system_python(dispatcher, tmp_path):
+    """The stdlib-only path: a .json mapping (no PyYAML involved) served by /usr/bin/python3."""
+    import yaml
+
+    doc = yaml.safe_load(FAULTS.read_text())
+    doc["srv"] = {t: str((FAULTS.parent / p).resolve()) for t, p in doc["srv"].items()}
+    doc["model_hash"] = "abc123"
+    p = _write(tmp_path, doc, "faults.json")
+    d = dispatcher(mapping=p)
+    with DispatcherExecutor(d.info["url"], model_name="faults", model_hash="abc123",
+                            observations=SYMBOLS) as ex:  # fmt: skip
+        assert ex.execute(ActionCall("ok", ("apple",))).observation == "success"
+    with DispatcherExecutor(d.info["url"], model_name="faults", model_hash="other") as ex:
+        o = ex.execute(ActionCall("ok", ("apple",)))
+        assert o.status == "stopped" and "model hash other differs" in o.detail
