@@ -126,12 +126,15 @@ def _pick_instance(cands: list[Block], want: str | int | None, where: SourceRef)
     if want is None:
         if len(cands) == 1:
             return cands[0]
-        listing = ", ".join(f"{Path(b.file.path).name}:{b.name}" for b in cands)
+        files = sorted((Path(b.file.path).name for b in cands),
+                       key=lambda n: (len(n), n))
+        listing = ", ".join(files[:12]) + (", ..." if len(files) > 12 else "")
         if not cands:
             raise ModelError("no RDDL instance block found", where,
                              "an instance file says: instance NAME { domain = ...; ... }")
         raise ModelError(f"{len(cands)} instances found ({listing})", where,
-                         "choose one with instance=NAME, a file name or a number")
+                         "give the instance file itself as the path, or choose with "
+                         "instance=NAME, a file name or an IPPC number")
     w = str(want)
     for b in cands:
         stem = Path(b.file.path).stem
