@@ -82,9 +82,9 @@ def cmd_check(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- main
 #: Subcommands in the order ``--help`` lists them; add new ones here.
 def _plan_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
-    from rospomdp.cli_plan import add_convert, add_eval, add_run
+    from rospomdp.cli_plan import add_convert, add_demo, add_eval, add_ros, add_run
 
-    return [add_run, add_eval, add_convert]
+    return [add_run, add_eval, add_convert, add_demo, add_ros]
 
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_check, *_plan_commands()]

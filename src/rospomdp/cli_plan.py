@@ -121,11 +121,10 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--resume", default=None, metavar="LOG",
                    help="continue an interrupted episode from its log (same belief)")
-    p.add_argument("--executor", default="sim", metavar="sim|tcp://HOST:PORT",
-                   help="where actions run: the simulated world (default) or a ROS dispatcher")
+    p.add_argument("--executor", default="sim", metavar="sim|tcp://HOST:PORT|legacy://HOST:PORT",
+                   help="where actions run: the simulated world (default), a rospomdp "
+                        "dispatcher (tcp://), or an original ROS-POMDP dispatcher (legacy://)")
     p.add_argument("--token", default=None, help="shared token for a non-loopback dispatcher")
-    p.add_argument("--legacy", action="store_true",
-                   help="speak the original ROS-POMDP dispatcher protocol")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_run)
 
@@ -133,15 +132,27 @@ def add_run(sub: argparse._SubParsersAction) -> None:
 def _executor(args: argparse.Namespace, compiled: Any) -> Any:
     if args.executor in ("sim", None):
         return None
-    from rospomdp.execution.dispatcher import make_dispatcher_executor
+    from rospomdp.execution.dispatcher import DispatcherExecutor
 
-    return make_dispatcher_executor(args.executor, compiled, token=args.token, legacy=args.legacy)
+    episode = None
+    if args.resume:  # same request ids as the interrupted run: nothing is executed twice
+        from rospomdp.execution.log import read_log
+
+        episode = read_log(args.resume)[0].get("episode")
+    return DispatcherExecutor.for_model(args.executor, compiled.model, token=args.token,
+                                        episode=episode)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from rospomdp.execution.session import compile_path, run_one
+    from rospomdp.execution.session import compile_path
 
     compiled = compile_path(args.path, args.invalid_penalty, args.cache_dir)
+    return _run_and_report(args, compiled, _executor(args, compiled))
+
+
+def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> int:
+    from rospomdp.execution.session import run_one
+
     out = sys.stdout
 
     def show(rec: Any) -> None:
@@ -153,11 +164,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"{rec.t + 1:3d}  {rec.action:<55} -> {rec.observation or rec.status:<15}{r}"
               f"  [{sims} sims]  {belief}", file=out, flush=True)
 
-    executor = _executor(args, compiled)
     try:
         result = run_one(compiled, args.solver, solver_config(args), episode_config(args),
-                         world=args.world, executor=executor, log_path=args.log, on_step=show,
-                         resume=args.resume)
+                         world=args.world, executor=executor, log_path=getattr(args, "log", None),
+                         on_step=show,
+                         resume=getattr(args, "resume", None))
     finally:
         if executor is not None:
             executor.close()
@@ -167,8 +178,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(f"\n{result.reason}: {result.steps} steps, total reward {result.total_reward:+.1f}, "
-              f"discounted return {result.discounted_return:+.1f}, "
+        rewarded = any(r.reward is not None for r in result.records)
+        money = (f"total reward {result.total_reward:+.1f}, discounted return "
+                 f"{result.discounted_return:+.1f}" if rewarded
+                 else "rewards not reported by the executor")
+        print(f"\n{result.reason}: {result.steps} steps, {money}, "
               f"{summary['mean_planning_time']:.2f} s planning per decision")
     return EXIT_OK if result.reached_goal else 3
 
@@ -259,5 +273,71 @@ def cmd_convert(args: argparse.Namespace) -> int:
     model = load_model(args.path, **options)
     check_model(model)
     for path in convert_to_rddl(model, args.outdir):
+        print(f"wrote {path}")
+    return EXIT_OK
+
+
+# ---- demo -----------------------------------------------------------------------------------
+EXAMPLE = "examples/armadillo"
+
+
+def add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("demo", help="the ARMadillo task, in simulation or through real ROS",
+                       description="Plan the ARMadillo can-fetching task. With --ros: start a "
+                       "rosmaster on a free loopback port, the simulated robot node (skills as "
+                       "ROS services), the dispatcher, and plan through TCP -> dispatcher -> "
+                       "rospy services.")
+    p.add_argument("--model", default=EXAMPLE, help=f"model folder (default {EXAMPLE})")
+    p.add_argument("--ros", action="store_true", help="act through real ROS services")
+    p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    g = p.add_argument_group("episode")
+    g.add_argument("--world", type=int, metavar="N", default=1,
+                   help="true world: 1 = can at the corridor, 2 = outside lab 211 (default 1)")
+    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--max-steps", type=int, default=None, metavar="N")
+    g.add_argument("--goal-belief", type=float, default=0.99, metavar="P")
+    g.add_argument("--invalid-penalty", type=float, metavar="X", default=None)
+    g.add_argument("--cache-dir", default=None)
+    add_solver_args(p)
+    p.set_defaults(func=cmd_demo)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from rospomdp.execution.session import compile_path
+
+    args.path = args.model
+    compiled = compile_path(args.model, args.invalid_penalty, args.cache_dir)
+    if not args.ros:
+        return _run_and_report(args, compiled, None)
+    from rospomdp.execution.dispatcher import DispatcherExecutor
+    from rospomdp.ros.launch import launch_armadillo
+
+    print(f"starting rosmaster, the simulated robot (world {args.world}) and the dispatcher ...",
+          file=sys.stderr)
+    with launch_armadillo(args.model, world=args.world, seed=args.seed) as stack:
+        print(f"dispatcher at {stack.url}", file=sys.stderr)
+        executor = DispatcherExecutor.for_model(stack.url, compiled.model)
+        return _run_and_report(args, compiled, executor)
+
+
+# ---- ros scaffold ---------------------------------------------------------------------------
+def add_ros(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("ros", help="ROS integration tools (scaffold)")
+    rs = p.add_subparsers(dest="ros_command", metavar="TOOL", required=True)
+    s = rs.add_parser("scaffold", help="generate a skill-mapping file and .srv definitions",
+                      description="Write a skill-mapping file for the dispatcher and one .srv "
+                      "definition per action schema, from the model's action parameters.")
+    s.add_argument("path", metavar="MODEL")
+    s.add_argument("outdir", metavar="OUTDIR")
+    s.add_argument("--package", default="rospomdp_skills", help="ROS package name of the .srv")
+    s.set_defaults(func=cmd_ros_scaffold)
+
+
+def cmd_ros_scaffold(args: argparse.Namespace) -> int:
+    from rospomdp.io.loader import load_model
+    from rospomdp.ros.scaffold import scaffold
+
+    for path in scaffold(load_model(args.path), args.outdir, package=args.package):
         print(f"wrote {path}")
     return EXIT_OK

@@ -128,10 +128,13 @@ class Episode:
         default_steps = self.model.horizon if self.model.sources and all(
             s.endswith(".rddl") for s in self.model.sources) else 100
         self.max_steps = config.max_steps or default_steps
+        self.episode_id = getattr(executor, "episode", None) or \
+            f"{compiled.model_hash[:8]}-s{config.seed}-{int(time.time() * 1000):x}"
 
     # ---- helpers ---------------------------------------------------------------------------
     def header(self) -> dict[str, Any]:
-        return {"type": "header", "version": LOG_VERSION, "model": self.model.name,
+        return {"type": "header", "version": LOG_VERSION, "episode": self.episode_id,
+                "model": self.model.name,
                 "model_hash": self.c.model_hash, "config": asdict(self.config),
                 "solver": _solver_dict(self.planner), "time": time.time(), **self.header_extra}
 
@@ -169,6 +172,9 @@ class Episode:
             self.belief = ParticleBelief.from_initial(self.c, self.config.particles, rng)
 
     def _execute(self, call: ActionCall) -> Outcome:
+        set_step = getattr(self.executor, "set_step", None)
+        if set_step is not None:  # request ids tied to the step: a resumed run is not re-executed
+            set_step(self.t)
         outcome = self.executor.execute(call)
         tries = 0
         while outcome.status in RETRY_STATUSES and tries < self.config.retries:
