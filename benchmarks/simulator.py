@@ -147,9 +147,10 @@ def yardstick_tables(cm):
 
 def make_arm_step(KIND, ARGS, ELEV):
     """The hand-written step; the tables are closure constants (frozen into the code, like
-    the generated module's globals)."""
+    the generated module's globals) and, like the generated code, it is compiled without
+    reference counting (``_nrt=False``: no atomic incref/decref of ``out``/``rng``)."""
 
-    @njit
+    @njit(_nrt=False)
     def arm_step(s, a, out, rng):  # pragma: no cover - compiled
         for i in range(107):
             out[i] = s[i]

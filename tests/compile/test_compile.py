@@ -94,7 +94,12 @@ def _rollouts(step_fn, legal_fn, s0, n_actions, n, rng):  # pragma: no cover - c
     return total
 
 
-def test_passable_as_function_pointers(sink):
+@pytest.mark.parametrize("which", ["toy", "sink"])
+def test_passable_as_function_pointers(which, toy, sink):
+    """Both code paths: toy compiles without reference counting, sink (which allocates a
+    parametric intermediate array) with it."""
+    sink = {"toy": toy, "sink": sink}[which]
+    assert ("_nrt=False" in Path(sink.path).read_text()) == (which == "toy")
     s0 = sink.new_state()
     sink.init(s0, seed_stream(1))
     a = _rollouts(sink.step, sink.legal, s0, sink.n_actions, 5000, seed_stream(9))

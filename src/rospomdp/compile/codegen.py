@@ -224,6 +224,10 @@ class Codegen:
         self.g = model.grounding
         self.tmp = 0
         self.nf_tables: dict[str, str] = {}  # nonfluent name -> table name
+        #: the generated code allocates arrays (parametric intermediates), so it needs numba's
+        #: reference counting; otherwise every function is compiled with ``_nrt=False``, which
+        #: drops the atomic incref/decref of ``out`` and ``rng`` on each call (~2x faster step)
+        self.allocates = False
         self.schemas = list(model.actions.values())
         self.schema_index = {a.name: i for i, a in enumerate(self.schemas)}
         for f in model.fluents.values():
@@ -638,6 +642,7 @@ class Codegen:
                 n = math.prod(self.sizes(f.params))
                 dt = "np.float64" if tt == "real" else "np.int64"
                 blk.emit(f"{name} = np.empty({n}, dtype={dt})", ind)
+                self.allocates = True
                 vm, te, i2 = self.loops(list(zip(f.cpf.vars, f.params, strict=True)), blk, ind)
                 b = Block()
                 code = self.gen(e, ctx.child(vm, te), b)
@@ -941,7 +946,10 @@ class Codegen:
                  "@njit(LEGAL_SIG, cache=True)\ndef legal(s, a):\n    return _legal(s, a)\n",
                  "@njit(STEP_SIG, cache=True)\ndef step(s, a, out, rng):\n" + st.text(1),
                  "@njit(INIT_SIG, cache=True)\ndef init(out, rng):\n" + _INIT_BODY]
-        return "\n\n".join(parts)
+        text = "\n\n".join(parts)
+        if not self.allocates:
+            text = text.replace("cache=True)", "cache=True, _nrt=False)")
+        return text
 
     def nf_array(self, f: FluentDef) -> str:
         vals = []
