@@ -83,6 +83,7 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
+from rospomdp.model.rewrite import subst
 
 log = logging.getLogger(__name__)
 
@@ -94,28 +95,6 @@ OBSERVE_OBS = ("failure", "observed_false", "observed_true")
 
 
 # ----------------------------------------------------------------------------- helpers
-def subst(e: Expr, m: dict[str, Expr]) -> Expr:
-    """Replace free variables by expressions (bound names shadow the mapping)."""
-    if not m:
-        return e
-    if isinstance(e, Var):
-        return m.get(e.name, e)
-    if isinstance(e, Fluent):
-        return Fluent(e.name, tuple(subst(a, m) for a in e.args), e.primed, e.src)
-    if isinstance(e, Action):
-        return Action(e.name, tuple(subst(a, m) for a in e.args), e.src)
-    if isinstance(e, Op):
-        return Op(e.op, tuple(subst(a, m) for a in e.args), e.src)
-    if isinstance(e, If):
-        return If(subst(e.cond, m), subst(e.then, m), subst(e.else_, m), e.src)
-    if isinstance(e, Agg):
-        inner = {k: v for k, v in m.items() if k not in {n for n, _ in e.vars}}
-        return Agg(e.op, e.vars, subst(e.body, inner), e.src)
-    if isinstance(e, Bernoulli):
-        return Bernoulli(subst(e.p, m), e.src)
-    if isinstance(e, Discrete):
-        return Discrete(tuple((subst(v, m), subst(p, m)) for v, p in e.outcomes), e.src)
-    return e
 
 
 def exists(vars_: list[tuple[str, str]] | tuple[tuple[str, str], ...], body: Expr) -> Expr:
