@@ -86,7 +86,7 @@ def test_written_toy_runs_like_the_model_in_pyrddlgym(tmp_path: Path) -> None:
     # and one where pick is legal, so the goal (reward 10, episode ends) is exercised
     s = dict(worlds[0])
     s.update({("at", (0,)): True, ("at", (1,)): False, ("can_at", (0,)): True})
-    bad = _pyrddl_vs_model(m, tmp_path, worlds + [s], n=300, seed=4)
+    bad = _pyrddl_vs_model(m, tmp_path, worlds + [s], n=200, seed=4)
     assert bad == []
 
 

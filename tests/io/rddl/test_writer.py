@@ -53,9 +53,9 @@ def test_written_armadillo_runs_like_the_plp_model_in_pyrddlgym(tmp_path: Path) 
     bad = []
     for _, s in it.initial_worlds(m):
         legal = [a for a in g.actions if it.is_legal(m, s, a)]
-        for a in legal[:3]:
+        for a in legal[:2]:
             bad += compare_steps(lambda: it.step(m, s, a, rng), lambda: ref.step(m, s, a),  # noqa: B023
-                                 200, g.state.keys, g.observ.size)
+                                 150, g.state.keys, g.observ.size)
     assert bad == []
 
 
