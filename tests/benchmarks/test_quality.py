@@ -199,3 +199,30 @@ def test_runner_runs_real_episodes(tmp_path: Path, capsys: pytest.CaptureFixture
         first["steps"],
         first["extra"]["actions"],
     )
+
+
+@pytest.mark.skipif(
+    not (quality.POMDP_PY_VENV / "bin" / "python").exists(),
+    reason="no pomdp_py venv: run bash benchmarks/pomdp_py_env.sh",
+)
+def test_pomdp_py_side_runs_the_same_worlds(tmp_path: Path) -> None:
+    """pomdp_py's RockSample(7, 8) through the separate venv: one result per seed, on the true
+    rock qualities of our world for that seed, within the step cap."""
+    recs = quality.run_pomdp_py(
+        [0, 1],
+        time_per_move=0.05,
+        horizon=3,
+        particles=50,
+        max_depth=10,
+        workers=1,
+        workdir=str(tmp_path),
+        progress=False,
+    )
+    assert [r.seed for r in recs] == [0, 1]
+    for r in recs:
+        assert r.planner == "pomdp_py" and r.domain == quality.POMDP_PY_DOMAIN
+        assert 1 <= r.steps <= 3 and len(r.sims) == r.steps and all(n >= 1 for n in r.sims)
+        assert all(0.04 < t < 5.0 for t in r.plan_seconds)
+    compiled = quality.compiled_model(quality.D.committed_models()[quality.POMDP_PY_DOMAIN])
+    goods = [quality.true_rock_qualities(compiled, s) for s in (0, 1, 2, 3)]
+    assert all(len(g) == 8 for g in goods) and len({tuple(g) for g in goods}) > 1
