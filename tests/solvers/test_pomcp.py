@@ -37,11 +37,13 @@ def test_registry():
         make_planner("pomcpp", T.tiger())
 
 
-def test_tiger_listens_and_root_value_is_close_to_exact():
+@pytest.mark.parametrize("rollout", ["random-legal", "mdp"])
+def test_tiger_listens_and_root_value_is_close_to_exact(rollout):
     m = T.tiger(horizon=4)
     exact = T.tiger_exact_q(0.5, 4, m.discount)
     assert exact.argmax() == LISTEN
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=200_000, seed=1))
+    cfg = SolverConfig(sims_per_move=200_000, seed=1, rollout=rollout)
+    p = make_planner("pomcp", m, cfg)
     a, info = p.plan(tiger_belief())
     assert a == LISTEN and info.action_name == "listen"
     assert info.simulations == 200_000 and info.n.sum() == 200_000
@@ -146,8 +148,9 @@ def test_batching_does_not_change_the_search():
     """The kernel keeps all state in arrays: 3000 sims in one call or in batches agree."""
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 100, seed_stream(1))
-    a = make_planner("pomcp", m, SolverConfig(sims_per_move=3000, seed=5))
-    b_ = make_planner("pomcp", m, SolverConfig(sims_per_move=3000, seed=5))
+    cfg = SolverConfig(sims_per_move=3000, seed=5, rollout="random-legal")
+    a = make_planner("pomcp", m, cfg)
+    b_ = make_planner("pomcp", m, cfg)
     info_a = a.plan(b, 3000)[1]  # batches 64, 256, 1024, rest
     t = b_.tree
     b_.ip[K.I_MAXDEPTH] = b_.depth

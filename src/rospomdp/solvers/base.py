@@ -92,7 +92,7 @@ class SolverConfig:
     ucb_c: float | None = None
     ucb_c_scale: float = 1.0
     max_depth: int | None = None
-    rollout: str = "random-legal"
+    rollout: str = "mdp"
     candidates: str = "union"
     max_nodes: int = 1 << 19
     max_edges: int | None = None
