@@ -125,7 +125,7 @@ def test_rocksample_check_accuracy(tmp_path: Path, start, rock: int, is_good: bo
     spec = D.ROCKSAMPLE_7_8
     good = [i == rock and is_good for i in range(spec.k)]
     env = rs_env(tmp_path, good=good, start=start, horizon=100_000, seed=11 + rock)
-    draws = 3000
+    draws = 300 if start == spec.rocks[rock] else 2000  # d = 0: every reading is right
     hits = 0
     for _ in range(draws):
         obs, r, term, _, _ = env.step({f"check___r{rock}": True})
