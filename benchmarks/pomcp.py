@@ -47,13 +47,13 @@ def first_decision(model_path: str, sims: int) -> dict[str, float]:
     a, info = planner.plan(belief, sims)
     t4 = time.perf_counter()
     return {
-        "python_start": t0 - 0.0,  # since this module began executing (interpreter not counted)
         "imports": t1 - t0,
         "load_model": t2 - t1,
         "compile_model": t3 - t2,
         "belief_and_plan": t4 - t3,
         "plan_search": info.wall_time,
         "total": t4 - T_START,
+        "cpu": time.process_time(),  # the whole process's CPU time so far
         "action": info.action_name,
     }
 
@@ -62,7 +62,11 @@ def child_run(model_path: str, env: dict[str, str], sims: int) -> dict[str, floa
     t0 = time.perf_counter()
     out = subprocess.run(
         [sys.executable, __file__, "--child", "--model", model_path, "--child-sims", str(sims)],
-        env=env, capture_output=True, text=True, timeout=600, check=False,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
     )
     wall = time.perf_counter() - t0
     if out.returncode != 0:
@@ -83,11 +87,14 @@ def sims_per_second(model_path: str, sims: int, repeats: int) -> tuple[list[floa
     belief = ParticleBelief.from_initial(compiled, 80, seed_stream(0))
     planner = make_planner("pomcp", compiled, SolverConfig(seed=0))
     planner.plan(belief, 1000)  # load the kernel, fill the legal-action cache
-    rates = []
+    rates, cpu_rates = [], []
     for _ in range(repeats):
         planner.reset()
+        c0 = time.process_time()
         _, info = planner.plan(belief, sims)
+        cpu = time.process_time() - c0
         rates.append(info.simulations / info.wall_time)
+        cpu_rates.append(info.simulations / cpu)
     planner.reset()
     _, timed = planner.plan(belief, 1.0)
     meta = {
@@ -99,6 +106,7 @@ def sims_per_second(model_path: str, sims: int, repeats: int) -> tuple[list[floa
         "timed_sims": timed.simulations,
         "timed_rate": timed.simulations / timed.wall_time,
         "best_action": timed.action_name,
+        "cpu_rates": cpu_rates,
     }
     return rates, meta
 
@@ -117,18 +125,32 @@ def main() -> None:
 
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     load = os.getloadavg()[0]
-    print(f"model: {args.model}  (load average {load:.2f} on {os.cpu_count()} cores: numbers "
-          "are for a shared machine)")
+    print(
+        f"model: {args.model}  (load average {load:.2f} on {os.cpu_count()} cores: numbers "
+        "are for a shared machine)"
+    )
     rates, meta = sims_per_second(args.model, args.sims, args.repeats)
     best, med = max(rates), statistics.median(rates)
-    print(f"  {meta['actions']} ground actions, state of {meta['state_size']} slots, "
-          f"horizon {meta['horizon']}")
+    print(
+        f"  {meta['actions']} ground actions, state of {meta['state_size']} slots, "
+        f"horizon {meta['horizon']}"
+    )
     print(f"POMCP, {args.sims} simulations from the initial belief (80 particles), one core:")
-    print(f"  simulations/s   best {best:>10,.0f}   median {med:>10,.0f}   "
-          f"target {TARGET_SIMS:,}   best/target {best / TARGET_SIMS:.2f}x")
+    print(
+        f"  simulations/s   best {best:>10,.0f}   median {med:>10,.0f}   "
+        f"target {TARGET_SIMS:,}   best/target {best / TARGET_SIMS:.2f}x"
+    )
+    cbest = max(meta["cpu_rates"])
+    print(
+        f"  per CPU second  best {cbest:>10,.0f}   median "
+        f"{statistics.median(meta['cpu_rates']):>10,.0f}   target {TARGET_SIMS:,}   "
+        f"best/target {cbest / TARGET_SIMS:.2f}x   (robust to a busy machine)"
+    )
     print(f"  tree: {meta['tree_nodes']:,} nodes, max depth {meta['max_depth']}")
-    print(f"  1 s budget: {meta['timed_sims']:,} simulations ({meta['timed_rate']:,.0f}/s), "
-          f"chooses {meta['best_action']}")
+    print(
+        f"  1 s budget: {meta['timed_sims']:,} simulations ({meta['timed_rate']:,.0f}/s), "
+        f"chooses {meta['best_action']}"
+    )
 
     with tempfile.TemporaryDirectory(prefix="rospomdp-bench-") as tmp:
         env = dict(os.environ)
@@ -139,11 +161,15 @@ def main() -> None:
     print("first decision in a new process (1000 simulations; phases in seconds):")
     print(f"  {'':8} {'process':>8} {'imports':>8} {'load':>8} {'compile':>8} {'plan':>8}")
     for name, r in (("cold", cold), ("warm", warm)):
-        print(f"  {name:8} {r['process_wall']:8.2f} {r['imports']:8.2f} {r['load_model']:8.2f} "
-              f"{r['compile_model']:8.2f} {r['belief_and_plan']:8.2f}")
-    print(f"  warm {warm['process_wall']:.2f} s  target {TARGET_WARM:.1f} s  "
-          f"warm/target {warm['process_wall'] / TARGET_WARM:.2f}x   "
-          f"cold/warm {cold['process_wall'] / warm['process_wall']:.1f}x")
+        print(
+            f"  {name:8} {r['process_wall']:8.2f} {r['imports']:8.2f} {r['load_model']:8.2f} "
+            f"{r['compile_model']:8.2f} {r['belief_and_plan']:8.2f}"
+        )
+    print(
+        f"  warm {warm['process_wall']:.2f} s  target {TARGET_WARM:.1f} s  "
+        f"warm/target {warm['process_wall'] / TARGET_WARM:.2f}x   "
+        f"cold/warm {cold['process_wall'] / warm['process_wall']:.1f}x"
+    )
 
 
 if __name__ == "__main__":
