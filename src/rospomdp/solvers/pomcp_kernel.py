@@ -659,3 +659,148 @@ def reroot(new_root, nd, nmask, ed, eq, ht, cnt, nmap, emap):  # pragma: no cove
     cnt[C_HT] = h
     cnt[C_ROOT] = 0
     return k
+
+
+# ---- the mdp leaf value (``mdp_heuristic``), here so that one file's hash covers every
+# cached kernel that shares these helpers (numba.md pitfall g) --------------------------------
+# mc[] slots: states, transitions, status (0 ok, 1 overflow), states already expanded
+M_STATES, M_TRANS, M_STATUS, M_DONE = range(4)
+N_MC = 4
+
+
+EXTEND_SIG = types.int64(
+    STEP_FT, LEGAL_FT, I64_2D, types.int64, types.int64, types.float64, types.int64,
+    I64_1D, I64_1D, U64_2D, I64_2D, I64_1D, I64_1D,
+    I64_2D, I64_1D, I64_1D, I64_1D, I64_1D, I64_1D, F64_1D, F64_2D, I64_1D,
+)  # fmt: skip
+
+
+@njit
+def _insert(s, states, skey, sidx, mc):  # pragma: no cover - compiled
+    """Index of ``s``, adding it if new; -1 when the table is full."""
+    h = _hash_state(s)
+    m = skey.shape[0] - 1
+    i = h & m
+    while True:
+        k = sidx[i]
+        if k == -1:
+            break
+        if skey[i] == h:
+            return k
+        i = (i + 1) & m
+    n = mc[M_STATES]
+    if n >= states.shape[0] or 2 * (n + 1) > skey.shape[0]:
+        return -1
+    for j in range(s.shape[0]):
+        states[n, j] = s[j]
+    skey[i] = h
+    sidx[i] = n
+    mc[M_STATES] = n + 1
+    return n
+
+
+@njit(EXTEND_SIG, cache=True)
+def mdp_extend(
+    step,
+    legal,
+    roots,
+    n_act,
+    samples,
+    gamma,
+    seed,
+    lkey,
+    lidx,
+    lmask,
+    loff,
+    lpool,
+    cnt,
+    states,
+    skey,
+    sidx,
+    st_off,
+    st_na,
+    tn,
+    tr,
+    vtab,
+    mc,
+):  # pragma: no cover - compiled
+    """Add ``roots`` and everything reachable from them, then redo value iteration when
+    anything was added. Returns the number of states, or -1 once the tables overflowed.
+
+    V[i, 0] = 0; V[i, h] = max over legal a of mean over samples (r + gamma V[i', h - 1]),
+    with terminal successors worth 0 after their reward; no legal action: V = 0."""
+    if mc[M_STATUS] != 0:
+        return -1
+    size = states.shape[1]
+    rng = np.zeros(1, np.uint64)
+    s = np.empty(size, np.int64)
+    s2 = np.empty(size, np.int64)
+    before = mc[M_STATES]
+    for p in range(roots.shape[0]):
+        for j in range(size):
+            s[j] = roots[p, j]
+        if _insert(s, states, skey, sidx, mc) < 0:
+            mc[M_STATUS] = 1
+            return -1
+    i = mc[M_DONE]
+    while i < mc[M_STATES]:
+        for j in range(size):
+            s[j] = states[i, j]
+        ent = _legal_probe(s, lkey, lidx)
+        if ent < 0:
+            ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+        na = loff[ent, 1]
+        off = loff[ent, 0]
+        # the state's own stream: its sampled transitions (hence every value) depend on the
+        # state alone, not on the order states were found in (resume-safe, deterministic)
+        rng[0] = np.uint64(_hash_state(s) ^ seed)
+        t = mc[M_TRANS]
+        if t + na * samples > tn.shape[0]:
+            mc[M_STATUS] = 1
+            return -1
+        st_off[i] = t
+        st_na[i] = na
+        for jj in range(na):
+            a = lpool[off + jj]  # read before stepping: a miss may rewrite the scratch row
+            for _ in range(samples):
+                _obs, r, done = step(s, a, s2, rng)
+                nxt = -1
+                if not done:
+                    nxt = _insert(s2, states, skey, sidx, mc)
+                    if nxt < 0:
+                        mc[M_STATUS] = 1
+                        return -1
+                tn[t] = nxt
+                tr[t] = r
+                t += 1
+        mc[M_TRANS] = t
+        i += 1
+        mc[M_DONE] = i
+    n = mc[M_STATES]
+    if n == before:
+        return n
+    horizon = vtab.shape[1] - 1
+    inv = 1.0 / samples
+    for k in range(n):
+        vtab[k, 0] = 0.0
+    for h in range(1, horizon + 1):
+        for k in range(n):
+            na = st_na[k]
+            if na == 0:
+                vtab[k, h] = 0.0
+                continue
+            best = -np.inf
+            base = st_off[k]
+            for jj in range(na):
+                acc = 0.0
+                for q in range(samples):
+                    idx = base + jj * samples + q
+                    nx = tn[idx]
+                    acc += tr[idx]
+                    if nx >= 0:
+                        acc += gamma * vtab[nx, h - 1]
+                acc *= inv
+                if acc > best:
+                    best = acc
+            vtab[k, h] = best
+    return n
