@@ -38,7 +38,7 @@ from rospomdp.model.pomdp import (
 )
 
 
-def sink_model(ok_p: float = 0.8) -> Model:
+def sink_model(ok_p: float = 0.8, flaky: bool = False) -> Model:
     """A small network domain with RDDL-style global CPFs, an enum, a bounded int, sums,
     Discrete with state-dependent probabilities, Normal/Uniform, a parametric interm, PLP-style
     effects, a non-literal precondition (fallback path), a goal and a terminal condition."""
@@ -93,6 +93,12 @@ def sink_model(ok_p: float = 0.8) -> Model:
             Op("<", (Fluent("u"), Const(0.2))),
             Op(">", (Fluent("noise"), Const(1.5)))))),
     }
+    if flaky:  # a random parametric intermediate: compiled into an array (the NRT path)
+        fluents["flaky"] = FluentDef("flaky", ("comp",), "interm", cpf=CPF(
+            ("?c",), Bernoulli(Const(0.7))))
+        fluents["ping"] = replace(fluents["ping"], cpf=CPF(("?c",), If(
+            and_(Fluent("up", (c,), primed=True), Fluent("flaky", (c,))),
+            Bernoulli(Const(0.9)), Bernoulli(Const(0.2)))))
     actions = {
         "reboot": ActionDef("reboot", (("?c", "comp"),), not_(Fluent("up", (c,)))),
         "cool": ActionDef("cool", (), Op(">=", (Fluent("heat"), Const(1)))),

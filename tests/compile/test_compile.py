@@ -94,12 +94,17 @@ def _rollouts(step_fn, legal_fn, s0, n_actions, n, rng):  # pragma: no cover - c
     return total
 
 
-@pytest.mark.parametrize("which", ["toy", "sink"])
-def test_passable_as_function_pointers(which, toy, sink):
-    """Both code paths: toy compiles without reference counting, sink (which allocates a
-    parametric intermediate array) with it."""
-    sink = {"toy": toy, "sink": sink}[which]
-    assert ("_nrt=False" in Path(sink.path).read_text()) == (which == "toy")
+@pytest.fixture(scope="module")
+def flaky(cache_dir):
+    return compile_model(sink_model(flaky=True), cache_dir=cache_dir)
+
+
+@pytest.mark.parametrize("which", ["sink", "flaky"])
+def test_passable_as_function_pointers(which, sink, flaky):
+    """Both code paths: sink (deterministic parametric intermediate, expanded in place)
+    compiles without reference counting; flaky (a random one, kept in an array) with it."""
+    sink = {"sink": sink, "flaky": flaky}[which]
+    assert ("_nrt=False" in Path(sink.path).read_text()) == (which == "sink")
     s0 = sink.new_state()
     sink.init(s0, seed_stream(1))
     a = _rollouts(sink.step, sink.legal, s0, sink.n_actions, 5000, seed_stream(9))
@@ -220,3 +225,13 @@ def test_prune_cache_keeps_the_most_recent(tmp_path):
     assert prune_cache(tmp_path, keep=1) == 1
     assert sorted(p.name for p in tmp_path.glob("*.py")) == ["rospomdp_new.py"]
     assert [p.name for p in pyc.iterdir()] == ["rospomdp_new.step-1.py311.nbi"]
+
+
+def test_random_parametric_intermediate_matches(flaky):
+    """Each ``flaky(?c)`` instance is one independent draw per step, read consistently."""
+    from tests.compile.harness import compare_pair
+
+    s = flaky.new_state()
+    flaky.init(s, seed_stream(2))
+    rep = compare_pair(flaky, s, flaky.action_index("noop"), 2000, seed=8)
+    assert len(rep.pvalues) >= 5 and min(rep.pvalues.values()) > 1e-4

@@ -25,6 +25,7 @@ from rospomdp.compile.lower import (
     binding_of,
     conjuncts,
     free_vars,
+    freshen,
     param_var,
     schema_env,
     simplify,
@@ -176,10 +177,12 @@ class Ctx:
     primed: str | None = "out"  # array read by primed state fluents (None: refused)
     interm: dict[str, str] = field(default_factory=dict)  # interm name -> local / array name
     where: str = ""
+    #: deterministic parametric intermediates, expanded where they are read: (vars, CPF)
+    macros: dict[str, tuple[tuple[str, ...], Expr]] = field(default_factory=dict)
 
     def child(self, vars_: dict[str, str], tenv: dict[str, str]) -> Ctx:
         return Ctx({**self.vars, **vars_}, {**self.tenv, **tenv}, self.cur, self.primed,
-                   self.interm, self.where)
+                   self.interm, self.where, self.macros)
 
 
 def _lit(v: bool | int | float) -> str:
@@ -318,6 +321,12 @@ class Codegen:
         if isinstance(e, Obj):
             return str(self.m.types[e.type].index(e.name))
         if isinstance(e, Fluent):
+            if e.name in ctx.macros:
+                mvars, body = ctx.macros[e.name]
+                self.tmp += 1
+                body = freshen(body, f"m{self.tmp}")  # no capture of the arguments' variables
+                x = subst(body, dict(zip(mvars, e.args, strict=True)))
+                return _cast(self.gen(x, ctx, blk), self.etype(x), self.etype(e))
             return self.gen_fluent(e, ctx, blk)
         if isinstance(e, Action):
             raise self.err("action fluent outside an action's context", e, ctx)
@@ -637,6 +646,12 @@ class Codegen:
                 blk.splice(b, ind)
                 name = f"b{self.schema_index[a.name]}_{_ident(f.name)}"
                 blk.emit(f"{name} = {code}", ind)
+            elif not is_stochastic(e) and not any(
+                    isinstance(x, Fluent) and x.primed for x in e.walk()):
+                # deterministic: expand at each read instead of filling an array (no
+                # allocation, so the step can run without reference counting)
+                base_ctx.macros[f.name] = (f.cpf.vars, e)
+                continue
             else:
                 name = f"b{self.schema_index[a.name]}_I{len(interm_names)}"
                 n = math.prod(self.sizes(f.params))

@@ -94,6 +94,35 @@ def subst(e: Expr, m: Mapping[str, Expr]) -> Expr:
                      getattr(e, "src", None))
 
 
+def freshen(e: Expr, tag: str) -> Expr:
+    """Rename every aggregate-bound variable of ``e`` (``?d`` -> ``?d~tag``), so substituting
+    expressions that mention outer variables of the same name cannot capture them."""
+    if isinstance(e, Agg):
+        ren = {v: f"{v}~{tag}" for v, _ in e.vars}
+        body = subst(freshen(e.body, tag), {v: Var(n) for v, n in ren.items()})
+        return Agg(e.op, tuple((ren[v], ty) for v, ty in e.vars), body, e.src)
+    if isinstance(e, Var | Const | Obj):
+        return e
+    if isinstance(e, Fluent):
+        return Fluent(e.name, tuple(freshen(a, tag) for a in e.args), e.primed, e.src)
+    if isinstance(e, Action):
+        return Action(e.name, tuple(freshen(a, tag) for a in e.args), e.src)
+    if isinstance(e, Op):
+        return Op(e.op, tuple(freshen(a, tag) for a in e.args), e.src)
+    if isinstance(e, If):
+        return If(freshen(e.cond, tag), freshen(e.then, tag), freshen(e.else_, tag), e.src)
+    if isinstance(e, Bernoulli):
+        return Bernoulli(freshen(e.p, tag), e.src)
+    if isinstance(e, Discrete):
+        return Discrete(tuple((freshen(v, tag), freshen(p, tag)) for v, p in e.outcomes), e.src)
+    if isinstance(e, Normal):
+        return Normal(freshen(e.mean, tag), freshen(e.var, tag), e.src)
+    if isinstance(e, Uniform):
+        return Uniform(freshen(e.low, tag), freshen(e.high, tag), e.src)
+    raise ModelError(f"cannot compile expression node {type(e).__name__}: {to_text(e)}",
+                     getattr(e, "src", None))
+
+
 def specialise(e: Expr, schema: ActionDef | None) -> Expr:
     """``e`` under "the executed action is some ground instance of ``schema``"."""
     if isinstance(e, Action):
