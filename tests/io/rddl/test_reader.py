@@ -181,3 +181,12 @@ def test_several_instances_need_a_choice(tmp_path: Path) -> None:
 
 def test_domain_text_is_untouched_by_io() -> None:
     assert "Bernoulli(P)" in DOMAIN
+
+
+def test_initial_state_folder_found_from_the_instance_file_too() -> None:
+    m = read_rddl(TOY_PROB / "instance.rddl2")
+    assert [o.weight for o in m.initial.choices[0].options] == pytest.approx([0.37, 0.4, 0.23])
+    plain = read_rddl(TOY_PROB / "instance.rddl2", initial_state=False)
+    assert plain.initial.choices == ()
+    assert ("near", ("armadillo", "hallway"), True) in {(a.fluent, a.args, a.value)
+                                                         for a in plain.initial.facts}

@@ -635,8 +635,8 @@ def read_rddl(path: str | Path, instance: str | int | None = None, *,
     ``path``: a .rddl file (instance, domain, or both) or a folder of .rddl/.rddl2 files;
     ``instance``: which instance (block name, file name, path, or IPPC number) when several;
     ``initial_state``: a ROS-POMDP initial-state domain+instance (file or folder) whose one
-    step samples the start state (found automatically in an ``*init*`` sub-folder of a
-    model folder; False: do not look);
+    step samples the start state (found automatically in an ``*init*`` sub-folder of the
+    model's folder; False: do not look);
     ``concurrency``: 'one' plans one action per step even if max-nondef-actions > 1 (a
     logged warning), 'refuse' raises; ``invalid_penalty`` overrides the pragma/default.
     """
@@ -659,7 +659,9 @@ def read_rddl(path: str | Path, instance: str | int | None = None, *,
 
 
 def _init_folder(p: Path) -> Path | None:
-    """A ROS-POMDP initial-state sub-folder (name containing 'init') of a model folder."""
+    """A ROS-POMDP initial-state sub-folder (name containing 'init') of the model's folder."""
+    if not p.is_dir():
+        p = p.parent
     if not p.is_dir():
         return None
     subs = [d for d in sorted(p.iterdir()) if d.is_dir() and "init" in d.name.lower()
