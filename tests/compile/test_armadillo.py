@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rospomdp.compile import compile_model
+from rospomdp.errors import ModelError
 from tests.compile.harness import check_legal, compare_init, compare_pair, reachable_states
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "armadillo"
@@ -33,6 +34,12 @@ def test_shape_and_symbols(arm):
         for i, sym in enumerate(arm.observation_symbols(a)):
             assert arm.obs_id(a, sym) == i and arm.obs_symbol(a, i) == sym
     assert arm.obs_symbol(nav, -1) == "invalid" and arm.obs_id(sense, "invalid") == -1
+    # what robots send: other spellings, and ROS-POMDP's numeric codes (0 failed, 1, 2)
+    assert arm.obs_id(sense, "Observed true") == arm.obs_id(sense, "2") == 2
+    assert arm.obs_id(nav, "SUCCESS") == arm.obs_id(nav, "1") == 1
+    assert arm.obs_id(nav, "invalid action") == -1
+    with pytest.raises(ModelError, match="did you mean 'success'"):
+        arm.obs_id(nav, "sucess")
     assert arm.invalid_penalty == -3400.0 and arm.horizon == 15 and arm.discount == 0.99
 
 

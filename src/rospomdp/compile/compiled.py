@@ -97,17 +97,23 @@ class CompiledModel:
         return str(v)
 
     def _value_of(self, key: GroundKey, text: str, symbol: str) -> int:
+        """A value from its name; case, spaces and hyphens are forgiven (``observed true``),
+        and an enum's index is accepted as is (``0``/``1``/``2``, as ROS-POMDP skills report)."""
         f = self.model.fluents[key[0]]
+        norm = _norm(text)
         if f.range == "bool":
-            if text.lower() in ("true", "1"):
+            if norm in ("true", "1"):
                 return 1
-            if text.lower() in ("false", "0"):
+            if norm in ("false", "0"):
                 return 0
             names = ["true", "false"]
         elif f.range in self.model.types:
             names = [o.lstrip("@") for o in self.model.types[f.range].objects]
-            if text.lstrip("@") in names:
-                return names.index(text.lstrip("@"))
+            normed = [_norm(n) for n in names]
+            if norm in normed:
+                return normed.index(norm)
+            if norm.isdigit() and int(norm) < len(names):
+                return int(norm)
         else:
             try:
                 return int(text)
@@ -157,7 +163,7 @@ class CompiledModel:
     def obs_id(self, action_index: int, symbol: str) -> int:
         """The id of an observation symbol (inverse of ``obs_symbol``; works when hashed)."""
         symbol = symbol.strip()
-        if symbol == INVALID:
+        if _norm(symbol) in (INVALID, "invalid_action"):
             return INVALID_OBS
         c = self.coding(action_index)
         if not c.keys:
@@ -205,6 +211,10 @@ class CompiledModel:
         c = self.coding(action_index)
         pos = self.model.grounding.observ.index
         return self._encode(c, [int(obs[pos[k]]) for k in c.keys])  # type: ignore[index]
+
+
+def _norm(text: str) -> str:
+    return text.strip().lstrip("@").lower().replace(" ", "_").replace("-", "_")
 
 
 def math_prod(xs: tuple[int, ...]) -> int:
