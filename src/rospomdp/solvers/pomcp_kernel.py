@@ -328,25 +328,7 @@ def _rollout(
     return g
 
 
-@njit(
-    types.void(
-        STEP_FT,
-        LEGAL_FT,
-        I64_1D,
-        types.int64,
-        types.int64,
-        types.int64,
-        RNG,
-        I64_1D,
-        I64_1D,
-        U64_2D,
-        I64_2D,
-        I64_1D,
-        I64_1D,
-        I64_2D,
-    ),
-    cache=True,
-)
+@njit  # lazy and uncached: only the tests call it, so users never pay its compile
 def rollout_successors(
     step, legal, s0, n_act, code, tries, rng, lkey, lidx, lmask, loff, lpool, cnt, out
 ):  # pragma: no cover - compiled
