@@ -193,6 +193,7 @@ class PlanInfo:
     reused: bool
     fallback: bool = False
     ucb_c: float = 0.0
+    action_names: tuple[str, ...] = field(default=(), repr=False, compare=False)
 
     def to_dict(self, top: int | None = 10) -> dict[str, Any]:
         """JSON-friendly form; ``top`` keeps the most visited root actions only."""
@@ -210,8 +211,14 @@ class PlanInfo:
             "reused": self.reused,
             "fallback": self.fallback,
             "ucb_c": self.ucb_c,
-            "root": [{"a": i, "n": int(self.n[i]), "q": float(self.q[i])} for i in order],
+            "root": [self._root_entry(i) for i in order],
         }
+
+    def _root_entry(self, i: int) -> dict[str, Any]:
+        entry: dict[str, Any] = {"a": i, "n": int(self.n[i]), "q": float(self.q[i])}
+        if self.action_names:
+            entry["name"] = self.action_names[i]
+        return entry
 
 
 class Planner(Protocol):

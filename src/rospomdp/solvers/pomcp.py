@@ -271,6 +271,7 @@ class POMCP:
             reused=self._reused,
             fallback=fallback,
             ucb_c=float(c),
+            action_names=self.action_names,
         )
         return action, info
 
