@@ -474,7 +474,6 @@ class _Reader:
         for e in r.preconditions:
             ref = self.locate(r"\baction-preconditions\s*\{", blocks) or self.src.domain.ref()
             cons.append((self.lowerer(ref).lower(e), ref))
-        nonfl = {n for n, f in base.fluents.items() if f.kind == "nonfluent"}
         self.invariants: list[tuple[Expr, SourceRef]] = []
         for e in getattr(r.ast.domain, "constraints", []) or []:
             ref = self.locate(r"\bstate-action-constraints\s*\{", blocks) or self.src.domain.ref()
@@ -483,13 +482,11 @@ class _Reader:
         for e in r.invariants:
             ref = self.locate(r"\bstate-invariants\s*\{", blocks) or self.src.domain.ref()
             self.invariants.append((self.lowerer(ref).lower(e), ref))
-        del nonfl
         observes = prag.observes(self.pragmas)
         metas = prag.meta(self.pragmas)
         actions: dict[str, ActionDef] = {}
         for name in names:
             types = tuple(r.variable_params[name])
-            used = {n.name for e, _ in cons for n in e.walk() if isinstance(n, Var)}
             named = _forall_names(cons, name, len(types))
             fresh = tuple(Var(f"?__p{i}") for i in range(len(types)))
             pre = and_(*(one_point(fix_action(c, name, fresh)) for c, _ in cons))
@@ -514,9 +511,9 @@ class _Reader:
             nname = prag.noop_name(self.pragmas) or "noop"
             while nname in actions or nname in base.fluents:
                 nname += "_"
-            actions[nname] = ActionDef(nname, (), noop, observes.get(nname),
-                                       meta=(NOOP_META,), src=self.src.domain.ref("the no-op (all action fluents "
-                                                               "false)"))
+            where = self.src.domain.ref("the no-op (every action fluent false)")
+            actions[nname] = ActionDef(nname, (), noop, observes.get(nname), meta=(NOOP_META,),
+                                       src=where)
         return actions
 
     def check_invariants(self, model: Model) -> None:
