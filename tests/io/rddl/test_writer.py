@@ -107,3 +107,21 @@ def test_model_without_noop_forbids_no_action(tmp_path: Path) -> None:
     a = m.grounding.actions[m.grounding.action_index("move(a)")]
     assert it.is_legal(m, s, a)
     assert ref.sim.check_action_preconditions(ref.actions_for(a), silent=True)
+
+
+def test_what_rddl_cannot_say_is_refused(tmp_path: Path) -> None:
+    from rospomdp.model.expr import Fluent, If, Op
+
+    m = toy_model()
+    r = Op("+", (m.reward, If(Op("==", (Fluent("seen"), Obj("sense_obs", "seen"))),
+                              Const(1.0), Const(0.0))))
+    with pytest.raises(ModelError, match="the reward reads observ fluent 'seen'"):
+        write_rddl(replace(m, reward=r), tmp_path)
+    ok = m.fluents["ok"]
+    primed = replace(ok, cpf=CPF((), Fluent("holding", (), primed=True)))
+    with pytest.raises(ModelError, match="interm 'ok' reads next-state fluent 'holding'"):
+        write_rddl(replace(m, fluents={**m.fluents, "ok": primed}), tmp_path)
+    from rospomdp.model.pomdp import Goal
+
+    with pytest.raises(ModelError, match="goal or terminal condition reading interm"):
+        write_rddl(replace(m, goal=Goal(Fluent("ok"), 1.0)), tmp_path)
