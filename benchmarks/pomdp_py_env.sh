@@ -18,4 +18,4 @@ if [[ ! -x "$venv/bin/python" ]]; then
 fi
 "$venv/bin/python" -m pip install --quiet --upgrade pip
 "$venv/bin/python" -m pip install --quiet "${spec[@]}"
-"$venv/bin/python" -c "import pomdp_py, sys; print('pomdp_py', getattr(pomdp_py, '__version__', '?'), 'in', sys.prefix)"
+"$venv/bin/python" -c "import importlib.metadata as m, pomdp_py, sys; print('pomdp_py', m.version('pomdp-py'), 'in', sys.prefix)"
