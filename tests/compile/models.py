@@ -52,6 +52,7 @@ def sink_model(ok_p: float = 0.8, flaky: bool = False) -> Model:
     lv = lambda n: Obj("level", n)  # noqa: E731
     down_neighbours = Agg("sum", (("?d", "comp"),), and_(Fluent("link", (d, c)),
                                                           not_(Fluent("up", (d,)))))
+    indegree = Agg("sum", (("?d", "comp"),), Fluent("link", (d, c)))  # tabulated: constant
     hot = Op(">", (Fluent("heat"), Const(1)))
     fluents = {
         "link": FluentDef("link", ("comp", "comp"), "nonfluent"),
@@ -59,7 +60,8 @@ def sink_model(ok_p: float = 0.8, flaky: bool = False) -> Model:
         "up": FluentDef("up", ("comp",), "state", default=True, cpf=CPF(("?c",), If(
             Action("reboot", (c,)), TRUE,
             If(Fluent("up", (c,)),
-               Bernoulli(Op("-", (Const(0.95), Op("*", (Const(0.1), down_neighbours))))),
+               Bernoulli(Op("-", (Const(0.95), Op("/", (Op("*", (Const(0.2), down_neighbours)),
+                                                          indegree))))),
                Bernoulli(Const(0.05)))))),
         "load": FluentDef("load", ("comp",), "state", range="level", default=0, cpf=CPF(
             ("?c",), If(Fluent("up", (c,)), Discrete((

@@ -104,7 +104,9 @@ def test_passable_as_function_pointers(which, sink, flaky):
     """Both code paths: sink (deterministic parametric intermediate, expanded in place)
     compiles without reference counting; flaky (a random one, kept in an array) with it."""
     sink = {"sink": sink, "flaky": flaky}[which]
-    assert ("_nrt=False" in Path(sink.path).read_text()) == (which == "sink")
+    text = Path(sink.path).read_text()
+    assert ("_nrt=False" in text) == (which == "sink")
+    assert "TAB_0[" in text  # the in-degree sum became a lookup table
     s0 = sink.new_state()
     sink.init(s0, seed_stream(1))
     a = _rollouts(sink.step, sink.legal, s0, sink.n_actions, 5000, seed_stream(9))

@@ -55,7 +55,7 @@ from rospomdp.model.expr import (
 )
 from rospomdp.model.ground import value_count
 from rospomdp.model.pomdp import ActionDef, Assignment, FluentDef, GroundKey, Model
-from rospomdp.model.simplify import partial_eval
+from rospomdp.model.simplify import apply_op, partial_eval
 
 #: Bump when the generated code's meaning changes; the hashes of this package's sources are
 #: mixed in as well (``generator_hash``), so edits invalidate the disk cache (pitfall g).
@@ -63,6 +63,8 @@ GENERATOR_VERSION = "1"
 
 _HASH_SOURCES = ("codegen.py", "lower.py", "rng.py", "api.py")
 
+#: Largest lookup table built for a constant aggregate (entries).
+TABLE_LIMIT = 1 << 16
 #: Observation ids are mixed radix while the product of radices stays below this.
 RADIX_LIMIT = 1 << 62
 _FNV_PRIME = 0x100000001B3
@@ -227,6 +229,7 @@ class Codegen:
         self.g = model.grounding
         self.tmp = 0
         self.nf_tables: dict[str, str] = {}  # nonfluent name -> table name
+        self.tables: dict[str, str] = {}  # tabulated constant aggregates: name -> array text
         #: the generated code allocates arrays (parametric intermediates), so it needs numba's
         #: reference counting; otherwise every function is compiled with ``_nrt=False``, which
         #: drops the atomic incref/decref of ``out`` and ``rng`` on each call (~2x faster step)
@@ -349,7 +352,8 @@ class Codegen:
             blk.emit(f"{t} = {cf}", 1)
             return t
         if isinstance(e, Agg):
-            return self.gen_agg(e, ctx, blk)
+            tab = self.tabulate(e, ctx)
+            return tab if tab is not None else self.gen_agg(e, ctx, blk)
         if isinstance(e, Bernoulli):
             p = self.gen(e.p, ctx, blk)
             t = self.new()
@@ -500,6 +504,70 @@ class Codegen:
             vm[v] = lv
             te[v] = t
         return vm, te, indent
+
+    def tabulate(self, e: Agg, ctx: Ctx) -> str | None:
+        """An aggregate over constants only (non-fluents, its variables, the enclosing loop
+        variables) becomes a lookup table built at generation time (e.g. a node's degree in
+        sysadmin), instead of a loop run on every step."""
+        if is_stochastic(e):
+            return None
+        for x in e.walk():
+            if isinstance(x, Action):
+                return None
+            if isinstance(x, Fluent) and self.m.fluents[x.name].kind != "nonfluent":
+                return None
+        free = sorted(free_vars(e))
+        if any(v not in ctx.tenv or v not in ctx.vars for v in free):
+            return None
+        types = [ctx.tenv[v] for v in free]
+        if math.prod(self.sizes(tuple(types))) > TABLE_LIMIT:
+            return None
+        vals = []
+        for combo in self.m.ground_args(tuple(types)):
+            try:
+                vals.append(self.const_value(e, dict(zip(free, combo, strict=True))))
+            except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+                return None
+        tt = self.etype(e)
+        if tt == "real":
+            text = "np.array([" + ", ".join(_lit(float(v)) for v in vals) + "], dtype=np.float64)"
+        else:
+            text = _arr([int(v) for v in vals])
+        name = next((k for k, v in self.tables.items() if v == text), f"TAB_{len(self.tables)}")
+        self.tables[name] = text
+        code = f"{name}[{self.index_code(0, tuple(types), [ctx.vars[v] for v in free])}]"
+        return f"({code} != 0)" if tt == "bool" else code
+
+    def const_value(self, e: Expr, b: dict[str, int]) -> Any:
+        """The value of a state-free, deterministic expression under variable bindings."""
+        if isinstance(e, Const):
+            return e.value
+        if isinstance(e, Var):
+            return b[e.name]
+        if isinstance(e, Obj):
+            return self.m.types[e.type].index(e.name)
+        if isinstance(e, Fluent):
+            f = self.m.fluents[e.name]
+            key = (e.name, tuple(int(self.const_value(a, b)) for a in e.args))
+            return self.m.nonfluent_values.get(key, f.default)
+        if isinstance(e, Op):
+            return apply_op(e.op, [self.const_value(a, b) for a in e.args])
+        if isinstance(e, If):
+            return self.const_value(e.then if self.const_value(e.cond, b) else e.else_, b)
+        if isinstance(e, Agg):
+            vals = [self.const_value(e.body, {**b, **dict(zip([v for v, _ in e.vars], combo,
+                                                               strict=True))})
+                    for combo in self.m.ground_args(tuple(ty for _, ty in e.vars))]
+            if e.op == "exists":
+                return any(vals)
+            if e.op == "forall":
+                return all(vals)
+            if e.op == "sum":
+                return sum(vals)
+            if e.op == "prod":
+                return math.prod(vals)
+            return min(vals) if e.op == "min" else max(vals)
+        raise TypeError(type(e).__name__)
 
     def gen_agg(self, e: Agg, ctx: Ctx, blk: Block) -> str:
         t = self.new()
@@ -956,6 +1024,8 @@ class Codegen:
             head.append(f"{name} = {tab}")
         for fname, tab in self.nf_tables.items():
             head.append(f"{tab} = {self.nf_array(m.fluents[fname])}  # {fname}")
+        for tab, text in self.tables.items():
+            head.append(f"{tab} = {text}")
         parts = ["\n".join(head), "", _HELPERS,
                  "@njit(cache=True)\ndef _legal(s, a):\n" + lg.text(1),
                  "@njit(LEGAL_SIG, cache=True)\ndef legal(s, a):\n    return _legal(s, a)\n",
