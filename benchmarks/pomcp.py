@@ -159,16 +159,19 @@ def main() -> None:
         cold = child_run(args.model, env, 1000)
         warm = child_run(args.model, env, 1000)
     print("first decision in a new process (1000 simulations; phases in seconds):")
-    print(f"  {'':8} {'process':>8} {'imports':>8} {'load':>8} {'compile':>8} {'plan':>8}")
+    print(
+        f"  {'':8} {'process':>8} {'CPU':>8} {'imports':>8} {'load':>8} {'compile':>8} {'plan':>8}"
+    )
     for name, r in (("cold", cold), ("warm", warm)):
         print(
-            f"  {name:8} {r['process_wall']:8.2f} {r['imports']:8.2f} {r['load_model']:8.2f} "
-            f"{r['compile_model']:8.2f} {r['belief_and_plan']:8.2f}"
+            f"  {name:8} {r['process_wall']:8.2f} {r['cpu']:8.2f} {r['imports']:8.2f} "
+            f"{r['load_model']:8.2f} {r['compile_model']:8.2f} {r['belief_and_plan']:8.2f}"
         )
     print(
-        f"  warm {warm['process_wall']:.2f} s  target {TARGET_WARM:.1f} s  "
-        f"warm/target {warm['process_wall'] / TARGET_WARM:.2f}x   "
-        f"cold/warm {cold['process_wall'] / warm['process_wall']:.1f}x"
+        f"  warm {warm['process_wall']:.2f} s wall, {warm['cpu']:.2f} s CPU; target "
+        f"{TARGET_WARM:.1f} s: warm/target {warm['process_wall'] / TARGET_WARM:.2f}x wall, "
+        f"{warm['cpu'] / TARGET_WARM:.2f}x CPU;  cold/warm "
+        f"{cold['process_wall'] / warm['process_wall']:.1f}x"
     )
 
 
