@@ -188,8 +188,12 @@ class Episode:
         try:
             return int(self.c.obs_id(a, outcome.observation)), ""
         except (KeyError, ValueError, RospomdpError) as e:
-            allowed = ", ".join(self.c.observation_symbols(a))
-            return None, f"unknown observation {outcome.observation!r} (expected one of {allowed}): {e}"
+            try:
+                allowed = ", ".join(self.c.observation_symbols(a))
+            except RospomdpError:  # hashed observation ids cannot be listed
+                allowed = "the model's observation symbols"
+            return None, (f"unknown observation {outcome.observation!r} "
+                          f"(expected one of {allowed}): {e}")
 
     def _record(self, a: int, outcome: Outcome, info: Any, detail: str) -> StepRecord:
         rec = StepRecord(self.t, self.names[a], outcome.observation, outcome.reward,
