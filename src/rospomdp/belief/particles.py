@@ -138,7 +138,10 @@ class ParticleBelief:
     """A set of equally weighted particles (``particles``: int64 [n, state_size]).
 
     ``n_target`` is the size every update refills to; ``history`` the (action, obs) pairs
-    since the last re-seed, used to reinvigorate from the prior.
+    since the last re-seed, used to reinvigorate from the prior. ``replayable``: the particles
+    are the model's initial belief conditioned on ``history`` (true for ``from_initial`` and
+    its updates), so fresh initial samples replayed through the history are exact samples of
+    the same belief (the planner's root top-up relies on it; a hand-made belief is not).
     """
 
     def __init__(
@@ -147,6 +150,7 @@ class ParticleBelief:
         particles: np.ndarray,
         n_target: int | None = None,
         history: Sequence[tuple[int, int]] = (),
+        replayable: bool = False,
     ):
         parts = np.ascontiguousarray(particles, dtype=np.int64)
         if parts.ndim != 2 or parts.shape[1] != compiled.state_size or parts.shape[0] == 0:
@@ -158,6 +162,7 @@ class ParticleBelief:
         self.particles = parts
         self.n_target = int(n_target or parts.shape[0])
         self.history: list[tuple[int, int]] = [(int(a), int(o)) for a, o in history]
+        self.replayable = bool(replayable)
 
     @classmethod
     def from_initial(cls, compiled: Any, n: int, rng: np.ndarray) -> ParticleBelief:
@@ -166,13 +171,15 @@ class ParticleBelief:
             raise ValueError(f"a belief needs at least one particle; got n={n}")
         out = np.empty((int(n), int(compiled.state_size)), np.int64)
         sample_initial(compiled.init, out, rng)
-        return cls(compiled, out)
+        return cls(compiled, out, replayable=True)
 
     def __len__(self) -> int:
         return int(self.particles.shape[0])
 
     def copy(self) -> ParticleBelief:
-        return ParticleBelief(self.compiled, self.particles.copy(), self.n_target, self.history)
+        return ParticleBelief(
+            self.compiled, self.particles.copy(), self.n_target, self.history, self.replayable
+        )
 
     # ---- update ------------------------------------------------------------------------
     def update(

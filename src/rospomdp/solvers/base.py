@@ -25,6 +25,9 @@ ROLLOUTS: dict[str, int] = {"random": 0, "random-legal": 1, "mdp": 2}
 #: original ROS-POMDP behaviour; blind to hidden-state illegality); "all": every action.
 CANDIDATES: dict[str, int] = {"union": 0, "state": 1, "all": 2}
 
+#: how the automatic UCB constant is scaled -> kernel code (see ``SolverConfig.ucb_c_mode``)
+UCB_MODES: dict[str, int] = {"reward": 0, "return": 1, "value": 2}
+
 #: search time per move when the config sets no budget
 DEFAULT_SECONDS = 1.0
 
@@ -63,6 +66,15 @@ class SolverConfig:
       (default) is scale-aware: ``ucb_c_scale * (Rmax - Rmin)``, with Rmin/Rmax the smallest and largest
       one-step rewards seen so far in simulation (so ARMadillo's -3400..+1300 gives c ~ 4700, a
       unit-reward model c ~ 1), which makes one default fit models of any reward scale.
+    * ``ucb_c_mode``: what the automatic c is scaled to. ``"reward"``: the spread of one-step
+      rewards (above). ``"return"``: the standard deviation of the discounted returns of the
+      simulations so far (from the root; the reward spread until 32 were seen). A rare huge
+      penalty (RockSample's -100 moves) sets the reward spread for good, but barely moves the
+      spread of returns once the search avoids it; but it shrinks as the search concentrates
+      (self-reinforcing), so it is not the default. ``"value"``: the spread (max - min) of the
+      fully observable MDP values of the enumerated reachable states (``rollout="mdp"``), a
+      model-derived range of achievable returns that a -100 move does not widen and that
+      does not collapse; the reward spread while the table is off or unknown.
     * ``max_depth``: search depth (tree + rollout) in steps; ``None`` = the model's horizon.
     * ``rollout``: how a new leaf is valued, one of ``ROLLOUTS``: ``random`` (uniform over all
       actions), ``random-legal`` (uniform over the state's legal actions), ``mdp`` (the
@@ -75,6 +87,13 @@ class SolverConfig:
     * ``max_nodes`` / ``max_edges``: tree capacity (nodes; (node, action) pairs, default
       ``4 * max_nodes``). A full tree keeps searching with rollouts from its frontier.
     * ``particles``: belief size the execution loop keeps (used by ``ParticleBelief``).
+    * ``root_particles`` / ``root_replay_tries``: when the belief holds fewer than
+      ``root_particles`` states, the planner tops up its *search* sample (not the belief) with
+      exact posterior samples: fresh initial states run through the belief's action /
+      observation history and kept iff every observation matches (at most
+      ``root_replay_tries`` replays, inside the time budget). A 0.96 posterior kept as 80
+      particles often shows 80/80 on one world, so the search sees no risk; 1000 exact
+      samples show the other world about 40 times. 0 (or a belief without history) turns it off.
     * ``time_per_move`` / ``sims_per_move``: the default budget; when both are set the first
       reached stops the search; when neither is, 1 s. ``sims_per_move`` alone makes plans
       fully deterministic.
@@ -91,12 +110,15 @@ class SolverConfig:
 
     ucb_c: float | None = None
     ucb_c_scale: float = 1.0
+    ucb_c_mode: str = "reward"
     max_depth: int | None = None
     rollout: str = "mdp"
     candidates: str = "union"
     max_nodes: int = 1 << 19
     max_edges: int | None = None
     particles: int = 80
+    root_particles: int = 0
+    root_replay_tries: int = 20_000
     time_per_move: float | None = None
     sims_per_move: int | None = None
     reuse_tree: bool = True
@@ -118,6 +140,13 @@ class SolverConfig:
             raise bad("ucb_c", "a finite number >= 0 or None (scale-aware)")
         if not (math.isfinite(self.ucb_c_scale) and self.ucb_c_scale >= 0):
             raise bad("ucb_c_scale", "a finite number >= 0")
+        if self.ucb_c_mode not in UCB_MODES:
+            hint = did_you_mean(self.ucb_c_mode, UCB_MODES)
+            raise bad("ucb_c_mode", f"one of {sorted(UCB_MODES)}", hint)
+        if self.root_particles < 0:
+            raise bad("root_particles", "an int >= 0 (0: search the belief's particles only)")
+        if self.root_replay_tries < 0:
+            raise bad("root_replay_tries", "an int >= 0")
         if self.max_depth is not None and self.max_depth < 1:
             raise bad("max_depth", "an int >= 1 or None (the model's horizon)")
         if self.rollout not in ROLLOUTS:

@@ -55,6 +55,14 @@ class MDPHeuristic:
             self.vtab, self.mc,
         ))  # fmt: skip
 
+    def spread(self) -> float:
+        """max - min of the full-horizon values over the enumerated states (0 when empty)."""
+        n = self.n_states
+        if n == 0 or not self.ok:
+            return 0.0
+        v = self.vtab[:n, -1]
+        return float(v.max() - v.min())
+
     def value(self, state: np.ndarray, depth_left: int) -> float | None:
         """V(state, depth_left), or None for a state outside the enumerated set."""
         i = int(state_index(np.ascontiguousarray(state, dtype=np.int64), self.skey, self.sidx))

@@ -13,12 +13,14 @@ from typing import Any
 
 import numpy as np
 
+from rospomdp.belief.particles import replay_fill
 from rospomdp.compile.rng import seed_stream
 from rospomdp.errors import did_you_mean
 from rospomdp.solvers import pomcp_kernel as K
 from rospomdp.solvers.base import (
     CANDIDATES,
     ROLLOUTS,
+    UCB_MODES,
     Budget,
     CompiledLike,
     PlanInfo,
@@ -121,6 +123,7 @@ class POMCP:
         tries = config.legal_tries
         self.ip[K.I_TRIES] = self._auto_tries() if tries is None else tries
         self.ip[K.I_CAND] = CANDIDATES[config.candidates]
+        self.ip[K.I_CMODE] = UCB_MODES[config.ucb_c_mode]
         self.rng = seed_stream(config.seed)
         self._reused = False
         self.mdp: MDPHeuristic | None = None
@@ -157,6 +160,7 @@ class POMCP:
         self.tree.reset()
         self.fp[K.F_RMIN] = np.inf
         self.fp[K.F_RMAX] = -np.inf
+        self.fp[K.F_GN] = self.fp[K.F_GMEAN] = self.fp[K.F_GM2] = 0.0
         self.rng = seed_stream(self.config.seed)
         self._reused = False
 
@@ -167,6 +171,7 @@ class POMCP:
         depth: int | None = None,
     ) -> tuple[int, PlanInfo]:
         """Search from ``belief`` (a ``ParticleBelief`` or an int64 [n, state_size] array)."""
+        t_top = time.perf_counter()
         bud = Budget.of(budget, self.config)
         particles = np.ascontiguousarray(getattr(belief, "particles", belief), dtype=np.int64)
         if particles.ndim != 2 or particles.shape[1] != self.compiled.state_size:
@@ -176,6 +181,8 @@ class POMCP:
             )
         if particles.shape[0] == 0:
             raise PlanningError("plan: the belief has no particles")
+        particles = self._root_sample(belief, particles)
+        t_top = time.perf_counter() - t_top  # the top-up counts against the time budget
         t = self.tree
         if self.mdp is not None and self.ip[K.I_LEAF] == 1:
             gamma = float(self.compiled.discount)
@@ -187,15 +194,18 @@ class POMCP:
                     self.config.mdp_max_states,
                 )
         table = self._no_table
+        self.fp[K.F_VSPREAD] = 0.0
         if self.mdp is not None and self.ip[K.I_LEAF] == 1:
             table = (self.mdp.skey, self.mdp.sidx, self.mdp.vtab)
+            self.fp[K.F_VSPREAD] = self.mdp.spread()
         self.ip[K.I_MAXDEPTH] = max(1, int(depth if depth is not None else self.depth))
         self.ip[K.I_MERGE] = 1
         t.cnt[K.C_SIMS] = 0
         t.cnt[K.C_DEPTH] = 0
         t.cnt[K.C_FULL] = 0
         step, legal = self.compiled.step, self.compiled.legal
-        t0 = time.perf_counter()
+        # the mdp table is built once per model region and is not charged (as before)
+        t0 = time.perf_counter() - t_top
         done = 0
         batch = _FIRST_BATCH
         while True:
@@ -221,7 +231,7 @@ class POMCP:
                 self.rng,
                 *table,
             )
-            elapsed = time.perf_counter() - t0
+            elapsed = time.perf_counter() - t0  # includes the root top-up
             if bud.sims is not None and done >= bud.sims:
                 break
             if bud.seconds is not None:
@@ -254,10 +264,7 @@ class POMCP:
                 "pomcp: no action was simulated at the root (no particle has a legal action, "
                 "or the budget was too small); set fallback to a safe action name to continue"
             )
-        c = self.fp[K.F_C]
-        if c < 0:
-            spread = self.fp[K.F_RMAX] - self.fp[K.F_RMIN]
-            c = self.fp[K.F_CSCALE] * spread if np.isfinite(spread) else 0.0
+        c = float(K.current_c(self.fp, int(self.ip[K.I_CMODE])))
         info = PlanInfo(
             action=action,
             action_name=self.action_names[action],
@@ -274,6 +281,25 @@ class POMCP:
             action_names=self.action_names,
         )
         return action, info
+
+    def _root_sample(self, belief: Any, particles: np.ndarray) -> np.ndarray:
+        """The belief's particles plus exact posterior samples by history replay, up to
+        ``root_particles`` (see ``SolverConfig``); the belief itself is not changed."""
+        want = self.config.root_particles
+        history = getattr(belief, "history", None)
+        n = particles.shape[0]
+        ok = history is not None and getattr(belief, "replayable", False)
+        if want <= n or not ok or self.config.root_replay_tries == 0:
+            return particles
+        out = np.empty((want, particles.shape[1]), np.int64)
+        out[:n] = particles
+        acts = np.array([a for a, _ in history], np.int64)
+        obss = np.array([o for _, o in history], np.int64)
+        k, _tries = replay_fill(
+            self.compiled.step, self.compiled.init, acts, obss, out, n, want,
+            int(self.config.root_replay_tries), self.rng,
+        )  # fmt: skip
+        return out[: int(k)]
 
     def update(self, action: int, obs: int) -> bool:
         """Re-root at the (action, obs) child if ``reuse_tree`` and it exists, else reset."""

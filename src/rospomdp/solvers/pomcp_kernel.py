@@ -26,7 +26,7 @@ from numba import njit, types
 from rospomdp.compile.api import LEGAL_FT, RNG, STEP_FT
 from rospomdp.compile.rng import randint
 
-KERNEL_VERSION = "pomcp-1"  # bump when the arrays' meaning changes
+KERNEL_VERSION = "pomcp-2"  # bump when the arrays' meaning changes
 
 I64_1D = types.Array(types.int64, 1, "C")
 I64_2D = types.Array(types.int64, 2, "C")
@@ -37,13 +37,19 @@ F64_2D = types.Array(types.float64, 2, "C")
 # cnt[] slots
 C_NODES, C_EDGES, C_ROOT, C_HT, C_SIMS, C_DEPTH, C_LCE, C_LCP, C_FULL = range(9)
 N_CNT = 9
-# fp[] slots: absolute c (<0: auto), scale of auto c, discount, min / max one-step reward seen
-F_C, F_CSCALE, F_GAMMA, F_RMIN, F_RMAX = range(5)
-N_FP = 5
+# fp[] slots: absolute c (<0: auto), scale of auto c, discount, min / max one-step reward seen,
+# count / mean / sum of squared deviations of the simulations' root returns (Welford)
+# and the spread of the mdp table's values (F_VSPREAD, 0 = unknown)
+F_C, F_CSCALE, F_GAMMA, F_RMIN, F_RMAX, F_GN, F_GMEAN, F_GM2, F_VSPREAD = range(9)
+N_FP = 9
 # ip[] slots
 # I_LEAF: 1 = value new leaves by the MDP table (``mdp_heuristic``) when the state is in it
-I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE, I_LEAF = range(7)
-N_IP = 7
+# I_CMODE: auto ucb c from 0 = the one-step reward spread, 1 = the root returns' std deviation,
+# 2 = the spread of the mdp values (``F_VSPREAD``; the reward spread while it is unknown)
+I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE, I_LEAF, I_CMODE = range(8)
+N_IP = 8
+#: simulations whose returns must be seen before the return-based c replaces the reward one
+MIN_RETURNS = 32
 
 _ONE = np.uint64(1)
 _NEG_INF = -np.inf
@@ -258,6 +264,28 @@ def _select(node, nd, ed, eq, c, rng, only_state, ent, lmask):  # pragma: no cov
 
 
 @njit(inline="always")
+def auto_c(fp, mode):  # pragma: no cover - compiled
+    """The exploration constant: ``fp[F_C]`` if set, else scale x (std of the root returns
+    when mode 1 and enough were seen; the mdp value spread in mode 2 when known; else the
+    spread of one-step rewards)."""
+    if fp[F_C] >= 0.0:
+        return fp[F_C]
+    if mode == 2 and fp[F_VSPREAD] > 0.0:
+        return fp[F_CSCALE] * fp[F_VSPREAD]
+    if mode == 1 and fp[F_GN] >= MIN_RETURNS:
+        return fp[F_CSCALE] * np.sqrt(fp[F_GM2] / (fp[F_GN] - 1.0))
+    if fp[F_RMAX] >= fp[F_RMIN]:
+        return fp[F_CSCALE] * (fp[F_RMAX] - fp[F_RMIN])
+    return 0.0
+
+
+@njit(cache=True)
+def current_c(fp, mode):  # pragma: no cover - compiled
+    """``auto_c`` for the Python side (``PlanInfo.ucb_c``)."""
+    return auto_c(fp, mode)
+
+
+@njit(inline="always")
 def _seen(fp, r):  # pragma: no cover - compiled
     if r < fp[F_RMIN]:
         fp[F_RMIN] = r
@@ -428,6 +456,7 @@ def search(
     gamma = fp[F_GAMMA]
     n_words = nmask.shape[1]
     use_table = ip[I_LEAF] == 1
+    cmode = ip[I_CMODE]
     v_cols = vtab.shape[1]
     s = np.empty(n_state, np.int64)
     s2 = np.empty(n_state, np.int64)
@@ -463,6 +492,7 @@ def search(
         depth = 0
         leaf = 0.0
         roll = False
+        c = auto_c(fp, cmode)  # once per simulation (sqrt / reward spread)
         while depth < max_depth:
             ent = -1
             if mode == 2:
@@ -476,12 +506,6 @@ def search(
                     if lmask[ent, w] & ~nmask[node, w]:
                         _merge_add(node, ent, nd, nmask, ed, eq, cnt, loff, lpool)
                         break
-            if fp[F_C] >= 0.0:
-                c = fp[F_C]
-            elif fp[F_RMAX] >= fp[F_RMIN]:
-                c = fp[F_CSCALE] * (fp[F_RMAX] - fp[F_RMIN])
-            else:
-                c = 0.0
             e = _select(node, nd, ed, eq, c, rng, mode == 1, ent, lmask)
             if e < 0:
                 # no room for edges: estimate by a rollout; else nothing is legal: worth 0
@@ -550,6 +574,12 @@ def search(
             n = ed[e, 3] + 1
             ed[e, 3] = n
             eq[e] += (g - eq[e]) / n
+        if depth > 0:  # Welford: the spread of returns seen from the root
+            gn = fp[F_GN] + 1.0
+            dlt = g - fp[F_GMEAN]
+            fp[F_GMEAN] += dlt / gn
+            fp[F_GM2] += dlt * (g - fp[F_GMEAN])
+            fp[F_GN] = gn
         cnt[C_SIMS] += 1
     return n_sims
 
