@@ -40,8 +40,8 @@ RETRY_STATUSES = ("timeout", "unavailable")
 class EpisodeConfig:
     """How one episode runs (planner settings live in ``SolverConfig``).
 
-    * ``max_steps``: the step limit (None: the model's horizon for RDDL models, where the
-      horizon is the episode length; 100 otherwise, where it is the planning depth).
+    * ``max_steps``: the step limit (None: the model's ``episode_steps``, else its horizon —
+      RDDL horizons are episode lengths; PLP models set 100, their horizon is a planning depth).
     * ``goal_belief``: stop when P(goal) under the belief reaches this (None: only when the
       world reports it).
     * ``retries``: how often a timed-out / unavailable action is retried before stopping.
@@ -125,9 +125,7 @@ class Episode:
         self.reached = False
         self.result_records: list[StepRecord] = []
         self.planning_times: list[float] = []
-        default_steps = self.model.horizon if self.model.sources and all(
-            s.endswith(".rddl") for s in self.model.sources) else 100
-        self.max_steps = config.max_steps or default_steps
+        self.max_steps = config.max_steps or self.model.episode_steps or self.model.horizon
         self.episode_id = getattr(executor, "episode", None) or \
             f"{compiled.model_hash[:8]}-s{config.seed}-{int(time.time() * 1000):x}"
 
@@ -185,6 +183,8 @@ class Episode:
         return outcome
 
     def _obs_id(self, a: int, outcome: Outcome) -> tuple[int | None, str]:
+        if "obs_id" in outcome.extra:  # a simulated world knows the id itself
+            return int(outcome.extra["obs_id"]), ""
         try:
             return int(self.c.obs_id(a, outcome.observation)), ""
         except (KeyError, ValueError, RospomdpError) as e:

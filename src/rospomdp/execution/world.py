@@ -71,9 +71,13 @@ class SimulatedWorld:
         obs, reward, done = self.compiled.step(self.state, a, self._out, self.rng)
         self.state, self._out = self._out, self.state
         self.done = bool(done)
-        return Outcome(self.compiled.obs_symbol(a, int(obs)), time.perf_counter() - t0, "ok",
-                       reward=float(reward), done=bool(done),
-                       extra={"world_state": self.state.tolist()})
+        try:
+            symbol = self.compiled.obs_symbol(a, int(obs))
+        except RospomdpError:  # a hashed observation id has no symbol: pass the id itself
+            symbol = f"#{int(obs)}"
+        return Outcome(symbol, time.perf_counter() - t0, "ok", reward=float(reward),
+                       done=bool(done), extra={"world_state": self.state.tolist(),
+                                               "obs_id": int(obs)})
 
     def close(self) -> None:
         pass

@@ -18,7 +18,7 @@ def model_kind(path: str | Path) -> str:
     if not p.exists():
         raise ModelError("no such file or folder", SourceRef(str(p)))
     if p.is_file():
-        if p.suffix == ".rddl":
+        if p.suffix in (".rddl", ".rddl2"):
             return "rddl"
         raise ModelError(
             "not a model: expected a folder with PLP files and an environment*.xml, "
@@ -28,7 +28,7 @@ def model_kind(path: str | Path) -> str:
     names = [c.name for c in p.iterdir() if c.is_file()]
     if any(n.startswith("environment") and n.endswith(".xml") for n in names):
         return "plp"
-    if any(n.endswith(".rddl") for n in names):
+    if any(n.endswith((".rddl", ".rddl2")) for n in names):
         return "rddl"
     raise ModelError(
         "this folder holds neither an environment*.xml (PLP model) nor .rddl files",

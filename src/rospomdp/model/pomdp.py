@@ -179,6 +179,9 @@ class Model:
     horizon: int = 40
     discount: float = 0.95
     invalid_penalty: float = -400.0
+    #: the step limit of an episode; None = ``horizon`` (RDDL, where the horizon is the episode
+    #: length). PLP models set 100: their horizon is the planning depth.
+    episode_steps: int | None = None
     sources: tuple[str, ...] = ()
     #: what the reader wants the user to know (documentation-only parts, readings of quirks)
     notes: tuple[str, ...] = field(default=(), compare=False)
@@ -217,6 +220,7 @@ class Model:
                 self.horizon,
                 self.discount,
                 self.invalid_penalty,
+                self.episode_steps,
             )
         )
         return hashlib.sha256(text.encode()).hexdigest()[:20]

@@ -85,6 +85,9 @@ from rospomdp.model.pomdp import (
 )
 from rospomdp.model.rewrite import subst
 
+#: PLP horizons are planning depths; an episode runs up to this many steps.
+PLP_EPISODE_STEPS = 100
+
 log = logging.getLogger(__name__)
 
 #: The original Solver's default ``illegal_action_penalty`` (as a reward).
@@ -831,6 +834,7 @@ class Lowerer:
             nonfluent_values=nonfluents,
             goal=goal,
             horizon=self.env.horizon,
+            episode_steps=PLP_EPISODE_STEPS,
             discount=self.env.discount,
             invalid_penalty=float(penalty),
             sources=sources,

@@ -3,6 +3,7 @@
 pyRDDLGym (and any RDDL tool) skips them as comments. Statements end with ``;``::
 
     //@ invalid-penalty = -400;
+    //@ episode-steps = 100;        (step limit of an episode, when it is not the horizon)
     //@ bounds fuel = 0 .. 10;
     //@ observes sense = obs_sense, obs_done;
     //@ choice {
@@ -92,7 +93,7 @@ def parse_all(files: list) -> list[Stmt]:  # list[RddlFile]
         if cur:
             raise ModelError("pragma statement does not end with ';'",
                              SourceRef(f.path, cur[0].line, "//@ " + " ".join(t.text for t in cur)))
-    known = {"invalid-penalty", "bounds", "observes", "choice", "bernoulli", "noop", "copy", "goal",
+    known = {"invalid-penalty", "episode-steps", "bounds", "observes", "choice", "bernoulli", "noop", "copy", "goal",
              "values", "object-types", "meta"}
     for s in stmts:
         if s.head not in known:
@@ -112,6 +113,15 @@ def _number(s: Stmt, i: int) -> tuple[float, int]:
     if i >= len(s.toks) or s.toks[i].kind != "num":
         raise ModelError("expected a number in the pragma", s.ref())
     return float(s.toks[i].text), i + 1
+
+
+def episode_steps(stmts: list[Stmt]) -> int | None:
+    """``//@ episode-steps = N;``: the episode's step limit when it is not the horizon."""
+    for s in stmts:
+        if s.head == "episode-steps":
+            v, _ = _number(s, _expect(s, 1, "="))
+            return int(v)
+    return None
 
 
 def invalid_penalty(stmts: list[Stmt]) -> float | None:

@@ -368,7 +368,8 @@ class _Reader:
         if penalty is None:
             penalty = prag.invalid_penalty(self.pragmas)
         model = replace(base, actions=actions, initial=self.read_initial(base),
-                        invalid_penalty=base.invalid_penalty if penalty is None else penalty)
+                        invalid_penalty=base.invalid_penalty if penalty is None else penalty,
+                        episode_steps=prag.episode_steps(self.pragmas))
         self.check_invariants(model)
         model = _rename_values(model, prag.values(self.pragmas), self.pragmas)
         return _drop_copies(model, prag.copies(self.pragmas))

@@ -414,6 +414,8 @@ def render(model: Model) -> tuple[str, str]:
     IL.append(f"  discount = {_num(float(m.discount))};")
     IL.append("}")
     P: list[str] = [f"invalid-penalty = {_num(float(m.invalid_penalty)).strip('()')};"]
+    if m.episode_steps is not None:
+        P.append(f"episode-steps = {int(m.episode_steps)};")
     if m.goal is not None:  # the last termination and the last reward term are the goal
         P.append(f"goal = {_num(float(m.goal.reward)).strip('()')};")
     if noop and noop[0].name != "noop":
