@@ -36,6 +36,7 @@ from rospomdp.model.expr import (
     to_text,
 )
 from rospomdp.model.pomdp import ActionDef, Model
+from rospomdp.model.rewrite import free_vars, subst  # noqa: F401  (re-exported)
 from rospomdp.model.simplify import apply_op
 
 #: Type environment: variable name -> object/enum type name.
@@ -49,49 +50,6 @@ def param_var(k: int) -> str:
 
 def schema_env(a: ActionDef) -> dict[str, str]:
     return {param_var(k): t for k, (_, t) in enumerate(a.params)}
-
-
-def free_vars(e: Expr) -> set[str]:
-    """Variables of ``e`` not bound by an aggregate inside it."""
-    if isinstance(e, Var):
-        return {e.name}
-    if isinstance(e, Agg):
-        return free_vars(e.body) - {v for v, _ in e.vars}
-    out: set[str] = set()
-    for c in e.children():
-        out |= free_vars(c)
-    return out
-
-
-def subst(e: Expr, m: Mapping[str, Expr]) -> Expr:
-    """Replace free variables by expressions (aggregates shadow their own variables)."""
-    if not m:
-        return e
-    if isinstance(e, Var):
-        return m.get(e.name, e)
-    if isinstance(e, Const | Obj):
-        return e
-    if isinstance(e, Fluent):
-        return Fluent(e.name, tuple(subst(a, m) for a in e.args), e.primed, e.src)
-    if isinstance(e, Action):
-        return Action(e.name, tuple(subst(a, m) for a in e.args), e.src)
-    if isinstance(e, Op):
-        return Op(e.op, tuple(subst(a, m) for a in e.args), e.src)
-    if isinstance(e, If):
-        return If(subst(e.cond, m), subst(e.then, m), subst(e.else_, m), e.src)
-    if isinstance(e, Agg):
-        inner = {k: v for k, v in m.items() if k not in {n for n, _ in e.vars}}
-        return Agg(e.op, e.vars, subst(e.body, inner), e.src)
-    if isinstance(e, Bernoulli):
-        return Bernoulli(subst(e.p, m), e.src)
-    if isinstance(e, Discrete):
-        return Discrete(tuple((subst(v, m), subst(p, m)) for v, p in e.outcomes), e.src)
-    if isinstance(e, Normal):
-        return Normal(subst(e.mean, m), subst(e.var, m), e.src)
-    if isinstance(e, Uniform):
-        return Uniform(subst(e.low, m), subst(e.high, m), e.src)
-    raise ModelError(f"cannot compile expression node {type(e).__name__}: {to_text(e)}",
-                     getattr(e, "src", None))
 
 
 def freshen(e: Expr, tag: str) -> Expr:

@@ -14,50 +14,14 @@ from rospomdp.model.expr import (
     TRUE,
     Action,
     Agg,
-    Bernoulli,
     Const,
-    Discrete,
     Expr,
     Fluent,
-    If,
-    Normal,
     Op,
-    Uniform,
     Var,
     and_,
 )
-
-
-def rebuild(e: Expr, f) -> Expr:  # type: ignore[no-untyped-def]
-    """``e`` with ``f`` applied to each direct child."""
-    if isinstance(e, Fluent):
-        return Fluent(e.name, tuple(f(a) for a in e.args), e.primed, e.src)
-    if isinstance(e, Action):
-        return Action(e.name, tuple(f(a) for a in e.args), e.src)
-    if isinstance(e, Op):
-        return Op(e.op, tuple(f(a) for a in e.args), e.src)
-    if isinstance(e, If):
-        return If(f(e.cond), f(e.then), f(e.else_), e.src)
-    if isinstance(e, Agg):
-        return Agg(e.op, e.vars, f(e.body), e.src)
-    if isinstance(e, Bernoulli):
-        return Bernoulli(f(e.p), e.src)
-    if isinstance(e, Discrete):
-        return Discrete(tuple((f(v), f(p)) for v, p in e.outcomes), e.src)
-    if isinstance(e, Normal):
-        return Normal(f(e.mean), f(e.var), e.src)
-    if isinstance(e, Uniform):
-        return Uniform(f(e.low), f(e.high), e.src)
-    return e
-
-
-def substitute(e: Expr, name: str, value: Expr) -> Expr:
-    """``e`` with variable ``name`` replaced by ``value`` (respecting re-binding)."""
-    if isinstance(e, Var):
-        return value if e.name == name else e
-    if isinstance(e, Agg) and any(v == name for v, _ in e.vars):
-        return e
-    return rebuild(e, lambda c: substitute(c, name, value))
+from rospomdp.model.rewrite import rebuild, subst
 
 
 def mentions_var(e: Expr, name: str) -> bool:
@@ -117,7 +81,7 @@ def one_point(e: Expr) -> Expr:
                 if hit is None:
                     continue
                 i, x = hit
-                body = and_(*(substitute(c, v, x) for j, c in enumerate(conj) if j != i))
+                body = and_(*(subst(c, {v: x}) for j, c in enumerate(conj) if j != i))
             elif e.op == "forall":
                 if not (isinstance(body, Op) and body.op == "=>"):
                     continue
@@ -126,8 +90,8 @@ def one_point(e: Expr) -> Expr:
                 if hit is None:
                     continue
                 i, x = hit
-                guard = and_(*(substitute(c, v, x) for j, c in enumerate(conj) if j != i))
-                rest = substitute(body.args[1], v, x)
+                guard = and_(*(subst(c, {v: x}) for j, c in enumerate(conj) if j != i))
+                rest = subst(body.args[1], {v: x})
                 body = rest if guard == TRUE else Op("=>", (guard, rest))
             else:  # sum of a product with an equality factor
                 factors = list(body.args) if isinstance(body, Op) and body.op == "*" else [body]
@@ -142,9 +106,9 @@ def one_point(e: Expr) -> Expr:
                     continue
                 k, conj, (i, x) = found
                 rest_c = and_(*(c for j, c in enumerate(conj) if j != i))
-                new = [substitute(f, v, x) for j, f in enumerate(factors) if j != k]
+                new = [subst(f, {v: x}) for j, f in enumerate(factors) if j != k]
                 if rest_c != TRUE:
-                    new.append(substitute(rest_c, v, x))
+                    new.append(subst(rest_c, {v: x}))
                 body = Const(1) if not new else new[0] if len(new) == 1 else Op("*", tuple(new))
             vars_.remove((v, _t))
             changed = True

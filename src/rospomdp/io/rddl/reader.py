@@ -26,8 +26,6 @@ from rospomdp.io.rddl.actions import (
     mentions_action,
     mentions_state,
     one_point,
-    rebuild,
-    substitute,
 )
 from rospomdp.io.rddl.lower import Lowerer
 from rospomdp.io.rddl.source import (
@@ -65,6 +63,7 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
+from rospomdp.model.rewrite import rebuild, subst
 from rospomdp.model.simplify import partial_eval
 
 log = logging.getLogger(__name__)
@@ -502,7 +501,7 @@ class _Reader:
                         v, k = f"?{t}{k}", k + 1
                     named.append(v)
             for fv, v in zip(fresh, named, strict=True):
-                pre = substitute(pre, fv.name, Var(v))
+                pre = subst(pre, {fv.name: Var(v)})
             params = list(zip(named, types, strict=True))
             actions[name] = ActionDef(name, tuple(params), pre, observes.get(name),
                                       metas.get(name, ()), src=self.decl(name))
