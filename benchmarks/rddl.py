@@ -20,13 +20,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from numba import njit, types
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from simulator import loop_fp  # noqa: E402  (the same timing loop as benchmarks/simulator.py)
+
 from rospomdp.compile import compile_model  # noqa: E402
-from rospomdp.compile.api import RNG, STATE, STEP_FT  # noqa: E402
 from rospomdp.compile.rng import seed_stream  # noqa: E402
 from rospomdp.io.rddl import read_rddl  # noqa: E402
 from rospomdp.io.rddl.corpus import problem  # noqa: E402
@@ -35,24 +35,6 @@ from rospomdp.io.rddl.pyrddl import PyRDDLSim  # noqa: E402
 TARGET = 1000
 CASES = [("sysadmin", 1), ("sysadmin", 10), ("elevators", 1), ("elevators", 10),
          ("traffic", 1), ("traffic", 10), ("crossing_traffic", 1), ("crossing_traffic", 10)]
-STATES2D = types.Array(types.int64, 2, "C")
-IDX = types.Array(types.int64, 1, "C")
-
-
-@njit(types.float64(STEP_FT, STATES2D, IDX, types.int64, STATE, STATE, RNG), cache=True)
-def loop_fp(step_fn, S, A, n, s, out, rng):  # pragma: no cover - compiled
-    acc = 0.0
-    k = A.shape[0]
-    m = S.shape[1]
-    for i in range(n):
-        j = i % k
-        for q in range(m):
-            s[q] = S[j, q]
-        obs, r, done = step_fn(s, A[j], out, rng)
-        acc += r + obs + done
-    return acc
-
-
 def pairs(c, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
     """``n`` (state, legal action) pairs from random legal walks of the compiled model."""
     rng = np.random.default_rng(seed)
