@@ -83,6 +83,17 @@ class SolverConfig:
       there are more than ``mdp_max_states``).
     * ``mdp_max_states`` / ``mdp_samples``: size limit of that enumeration, and the draws of
       each (state, legal action) used to estimate its outcome distribution.
+    * ``prior_visits``: with the MDP table on, a new tree edge starts with this many virtual
+      visits at the table's Q value for the action (averaged over the root's particles at
+      the root): the model's own prior, so an action the fully observable model prices at
+      -100 is not tried once at every node (0: off, every new edge is tried once first).
+    * ``mdp_leaf``: with ``rollout="mdp"``, value new leaves by the table (True) or by
+      random-legal rollouts, keeping the table for ``prior_visits`` (False). The table's
+      value knows the hidden state (QMDP-like), so below it information looks free; a
+      rollout knows nothing, so the tree above it pays to find out.
+    * ``rollout_noop_redraws``: a rollout action that leaves the state unchanged with reward
+      <= 0 (a free sensing action, a move into a wall) is redrawn up to this many times per
+      step; a rollout sees no observations, so such a step can only delay and cost (0: off).
     * ``candidates``: which actions a tree node considers, one of ``CANDIDATES``.
     * ``max_nodes`` / ``max_edges``: tree capacity (nodes; (node, action) pairs, default
       ``4 * max_nodes``). A full tree keeps searching with rollouts from its frontier.
@@ -127,6 +138,9 @@ class SolverConfig:
     legal_cache: int = 1 << 16
     mdp_max_states: int = 1 << 15
     mdp_samples: int = 16
+    prior_visits: int = 0
+    mdp_leaf: bool = True
+    rollout_noop_redraws: int = 0
     seed: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
@@ -170,6 +184,10 @@ class SolverConfig:
             raise bad("mdp_max_states", "an int >= 1")
         if self.mdp_samples < 1:
             raise bad("mdp_samples", "an int >= 1")
+        if self.prior_visits < 0:
+            raise bad("prior_visits", "an int >= 0 (0: off)")
+        if self.rollout_noop_redraws < 0:
+            raise bad("rollout_noop_redraws", "an int >= 0 (0: off)")
         if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):
             raise bad("legal_cache", "a power of two >= 16")
 

@@ -2,7 +2,8 @@
 
 The states reachable from the belief's particles are enumerated by breadth-first search with
 the model's own ``step`` (every legal action, ``samples`` draws each, so stochastic outcomes are
-estimated by their empirical frequencies), then value iteration gives ``V[i, h]``, the best
+estimated by their empirical frequencies; equal outcomes are merged, so a deterministic action
+costs one transition), then value iteration gives ``V[i, h]``, the best
 expected discounted return in ``h`` steps from state ``i`` if the state were known. POMCP
 uses ``V[s, depth left]`` at a new leaf instead of a random rollout (``rollout="mdp"``):
 it is optimistic about information (QMDP-like) but the tree above the leaf prices what is
@@ -16,7 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from rospomdp.solvers.pomcp_kernel import M_STATES, M_STATUS, N_MC, mdp_extend, state_index
+from rospomdp.solvers.pomcp_kernel import (
+    M_STATES,
+    M_STATUS,
+    N_MC,
+    mdp_extend,
+    mdp_q_py as mdp_q,
+    state_index,
+)
 
 
 class MDPHeuristic:
@@ -31,11 +39,14 @@ class MDPHeuristic:
         self.skey = np.zeros(cap, np.int64)
         self.sidx = np.full(cap, -1, np.int64)
         self.st_off = np.zeros(max_states, np.int64)
-        self.st_na = np.zeros(max_states, np.int64)
+        self.st_nt = np.zeros(max_states, np.int64)
+        self.ta = np.empty(max_transitions, np.int64)
         self.tn = np.empty(max_transitions, np.int64)
         self.tr = np.empty(max_transitions, np.float64)
+        self.tw = np.empty(max_transitions, np.float64)
         self.vtab = np.zeros((max_states, horizon + 1), np.float64)
         self.mc = np.zeros(N_MC, np.int64)
+        self._gamma = 1.0
 
     @property
     def ok(self) -> bool:
@@ -48,12 +59,27 @@ class MDPHeuristic:
     def extend(self, compiled: Any, roots: np.ndarray, gamma: float, seed: int, tree: Any) -> int:
         """Enumerate from ``roots`` (shares the tree's legal-action cache); -1 = overflow."""
         t = tree
+        self._gamma = float(gamma)
         return int(mdp_extend(
             compiled.step, compiled.legal, roots, int(compiled.n_actions), self.samples,
             float(gamma), int(seed) & 0x7FFFFFFFFFFFFFFF, t.lkey, t.lidx, t.lmask, t.loff, t.lpool, t.cnt,
-            self.states, self.skey, self.sidx, self.st_off, self.st_na, self.tn, self.tr,
-            self.vtab, self.mc,
+            self.states, self.skey, self.sidx, self.st_off, self.st_nt, self.ta, self.tn, self.tr,
+            self.tw, self.vtab, self.mc,
         ))  # fmt: skip
+
+    def kernel_tables(self) -> tuple[np.ndarray, ...]:
+        """The arrays ``pomcp_kernel.search`` reads (leaf values and Q priors), in its order."""
+        return (self.skey, self.sidx, self.vtab, self.st_off, self.st_nt, self.ta, self.tn,
+                self.tr, self.tw)  # fmt: skip
+
+    def q(self, state: np.ndarray, action: int, depth_left: int) -> float | None:
+        """Q(state, action) with ``depth_left`` steps to go; None outside the table, NaN for an
+        action not legal in the state."""
+        i = int(state_index(np.ascontiguousarray(state, dtype=np.int64), self.skey, self.sidx))
+        if i < 0:
+            return None
+        return float(mdp_q(i, int(action), int(depth_left), self.st_off, self.st_nt, self.ta,
+                           self.tn, self.tr, self.tw, self.vtab, self._gamma))  # fmt: skip
 
     def spread(self) -> float:
         """max - min of the full-horizon values over the enumerated states (0 when empty)."""

@@ -124,6 +124,8 @@ class POMCP:
         self.ip[K.I_TRIES] = self._auto_tries() if tries is None else tries
         self.ip[K.I_CAND] = CANDIDATES[config.candidates]
         self.ip[K.I_CMODE] = UCB_MODES[config.ucb_c_mode]
+        self.ip[K.I_PRIOR] = config.prior_visits
+        self.ip[K.I_NOOP] = config.rollout_noop_redraws
         self.rng = seed_stream(config.seed)
         self._reused = False
         self.mdp: MDPHeuristic | None = None
@@ -135,8 +137,11 @@ class POMCP:
                 config.mdp_samples,
                 config.mdp_max_states * 128,
             )
-            self.ip[K.I_LEAF] = 1
-        self._no_table = (np.zeros(16, np.int64), np.full(16, -1, np.int64), np.zeros((1, 1)))
+            self.ip[K.I_LEAF] = 1 if config.mdp_leaf else 2
+        z, zf = np.zeros(1, np.int64), np.zeros(1)
+        self._no_table = (
+            np.zeros(16, np.int64), np.full(16, -1, np.int64), np.zeros((1, 1)), z, z, z, z, zf, zf
+        )  # fmt: skip
         self.reset()
 
     def _auto_tries(self, n_states: int = 8, n_probe: int = 64) -> int:
@@ -184,7 +189,7 @@ class POMCP:
         particles = self._root_sample(belief, particles)
         t_top = time.perf_counter() - t_top  # the top-up counts against the time budget
         t = self.tree
-        if self.mdp is not None and self.ip[K.I_LEAF] == 1:
+        if self.mdp is not None and self.ip[K.I_LEAF] >= 1:
             gamma = float(self.compiled.discount)
             if self.mdp.extend(self.compiled, particles, gamma, self.config.seed, t) < 0:
                 self.ip[K.I_LEAF] = 0
@@ -195,8 +200,8 @@ class POMCP:
                 )
         table = self._no_table
         self.fp[K.F_VSPREAD] = 0.0
-        if self.mdp is not None and self.ip[K.I_LEAF] == 1:
-            table = (self.mdp.skey, self.mdp.sidx, self.mdp.vtab)
+        if self.mdp is not None and self.ip[K.I_LEAF] >= 1:
+            table = self.mdp.kernel_tables()
             self.fp[K.F_VSPREAD] = self.mdp.spread()
         self.ip[K.I_MAXDEPTH] = max(1, int(depth if depth is not None else self.depth))
         self.ip[K.I_MERGE] = 1

@@ -26,7 +26,7 @@ from numba import njit, types
 from rospomdp.compile.api import LEGAL_FT, RNG, STEP_FT
 from rospomdp.compile.rng import randint
 
-KERNEL_VERSION = "pomcp-2"  # bump when the arrays' meaning changes
+KERNEL_VERSION = "pomcp-3"  # bump when the arrays' meaning changes
 
 I64_1D = types.Array(types.int64, 1, "C")
 I64_2D = types.Array(types.int64, 2, "C")
@@ -43,11 +43,16 @@ N_CNT = 9
 F_C, F_CSCALE, F_GAMMA, F_RMIN, F_RMAX, F_GN, F_GMEAN, F_GM2, F_VSPREAD = range(9)
 N_FP = 9
 # ip[] slots
-# I_LEAF: 1 = value new leaves by the MDP table (``mdp_heuristic``) when the state is in it
+# I_LEAF: 1 = value new leaves by the MDP table (``mdp_heuristic``) when the state is in it;
+# 2 = the table is on for the priors only (leaves by rollouts); 0 = no table
 # I_CMODE: auto ucb c from 0 = the one-step reward spread, 1 = the root returns' std deviation,
 # 2 = the spread of the mdp values (``F_VSPREAD``; the reward spread while it is unknown)
-I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE, I_LEAF, I_CMODE = range(8)
-N_IP = 8
+# I_PRIOR: virtual visits a new edge starts with at the MDP table's Q value (0 = off)
+# I_NOOP: rollout redraws of an action that left the state unchanged at no gain (0 = off)
+I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE, I_LEAF, I_CMODE, I_PRIOR, I_NOOP = range(
+    10
+)
+N_IP = 10
 #: simulations whose returns must be seen before the return-based c replaces the reward one
 MIN_RETURNS = 32
 
@@ -146,6 +151,26 @@ def state_index(s, skey, sidx):  # pragma: no cover - compiled
         if skey[i] == h:
             return k
         i = (i + 1) & m
+
+
+@njit(inline="always")
+def mdp_q(k, a, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
+    """Q(state k, action a) with ``left`` steps to go from the table (NaN: a not legal in k)."""
+    base = st_off[k]
+    found = False
+    acc = 0.0
+    col = left - 1 if left - 1 < vtab.shape[1] else vtab.shape[1] - 1
+    for idx in range(base, base + st_nt[k]):
+        if ta[idx] == a:
+            found = True
+            nx = tn[idx]
+            v = tr[idx]
+            if nx >= 0 and col > 0:
+                v += gamma * vtab[nx, col]
+            acc += tw[idx] * v
+        elif found:
+            break
+    return acc if found else np.nan
 
 
 @njit
@@ -317,9 +342,14 @@ def _rollout(
     lpool,
     cnt,
     fp,
+    noop,
 ):  # pragma: no cover - compiled
     """Discounted return of the default policy from ``s`` until ``max_depth`` or done; the
     final state is left in ``s2`` when an odd number of steps was taken, else in ``s``.
+
+    ``noop`` > 0: a drawn action that leaves the state unchanged with reward <= 0 (a check,
+    a move into a wall) is redrawn, up to ``noop`` times per step: a rollout sees no
+    observations, so such a step can only lose (it delays and costs); the last draw stands.
 
     code 0 "random": uniform over all actions (illegal ones pay the penalty). code 1
     "random-legal": uniform over the actions legal in the simulated state: ``tries``
@@ -327,6 +357,8 @@ def _rollout(
     set, so exactly uniform. New policies: add a code here and in ``base.ROLLOUTS``."""
     g = 0.0
     disc = 1.0
+    redraws = 0
+    n_state = s.shape[0]
     while depth < max_depth:
         a = -1
         if code == 0:
@@ -346,8 +378,18 @@ def _rollout(
                     break  # nothing legal: the rollout ends here
                 a = lpool[loff[ent, 0] + randint(rng, k)]
         obs, r, done = step(s, a, s2, rng)
-        s, s2 = s2, s
         _seen(fp, r)
+        if redraws < noop and not done and r <= 0.0:
+            same = True
+            for j in range(n_state):
+                if s[j] != s2[j]:
+                    same = False
+                    break
+            if same:
+                redraws += 1
+                continue
+        redraws = 0
+        s, s2 = s2, s
         g += disc * r
         disc *= gamma
         depth += 1
@@ -358,7 +400,7 @@ def _rollout(
 
 @njit  # lazy and uncached: only the tests call it, so users never pay its compile
 def rollout_successors(
-    step, legal, s0, n_act, code, tries, rng, lkey, lidx, lmask, loff, lpool, cnt, out
+    step, legal, s0, n_act, code, tries, rng, lkey, lidx, lmask, loff, lpool, cnt, out, noop=0
 ):  # pragma: no cover - compiled
     """``out.shape[0]`` one-step rollouts from ``s0``, successor states in ``out`` (drives the
     real rollout code, for the policy's statistical test)."""
@@ -388,6 +430,7 @@ def rollout_successors(
             lpool,
             cnt,
             fp,
+            noop,
         )
         for j in range(s0.shape[0]):
             out[i, j] = s2[j]
@@ -415,6 +458,12 @@ SEARCH_SIG = types.int64(
     I64_1D,
     I64_1D,
     F64_2D,
+    I64_1D,
+    I64_1D,
+    I64_1D,
+    I64_1D,
+    F64_1D,
+    F64_1D,
 )
 
 
@@ -441,11 +490,22 @@ def search(
     skey,
     sidx,
     vtab,
+    st_off,
+    st_nt,
+    ta,
+    tn,
+    tr,
+    tw,
 ):  # pragma: no cover - compiled
     """Run ``n_sims`` POMCP simulations from root ``cnt[C_ROOT]``, each from a particle drawn
     uniformly; returns the number run. Backup: G = r + gamma G up the path, running means.
     A new leaf is valued by the rollout policy, or by ``vtab[state, depth left]`` when
-    ``ip[I_LEAF]`` is set and the state is in the table ``skey``/``sidx``."""
+    ``ip[I_LEAF]`` is set and the state is in the table ``skey``/``sidx``.
+
+    With the table on and ``ip[I_PRIOR]`` = n0 > 0, a new edge starts with n0 visits at the
+    table's Q value (the mean over the root's particles at the root; the state that
+    created the edge elsewhere), so an action the fully observable model prices at -100
+    is not tried once at every node before the search can tell."""
     n_state = particles.shape[1]
     n_part = particles.shape[0]
     n_act = ip[I_NACT]
@@ -455,9 +515,14 @@ def search(
     mode = ip[I_CAND]
     gamma = fp[F_GAMMA]
     n_words = nmask.shape[1]
-    use_table = ip[I_LEAF] == 1
+    use_table = ip[I_LEAF] >= 1
+    leaf_table = ip[I_LEAF] == 1
     cmode = ip[I_CMODE]
     v_cols = vtab.shape[1]
+    n0 = ip[I_PRIOR] if use_table else 0
+    noop = ip[I_NOOP]
+    qsum = np.zeros(n_act, np.float64)
+    qcnt = np.zeros(n_act, np.int64)
     s = np.empty(n_state, np.int64)
     s2 = np.empty(n_state, np.int64)
     path_e = np.empty(max_depth + 1, np.int64)
@@ -483,6 +548,30 @@ def search(
                 if ent < 0:
                     ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
                 _merge_add(root, ent, nd, nmask, ed, eq, cnt, loff, lpool)
+        if n0 > 0:  # root priors: the table's Q averaged over the particles
+            for p in range(n_part):
+                for j in range(n_state):
+                    s[j] = particles[p, j]
+                k = state_index(s, skey, sidx)
+                if k < 0:
+                    continue
+                e = nd[root, 1]
+                while e != -1:
+                    if ed[e, 3] == 0:
+                        q = mdp_q(k, ed[e, 1], max_depth, st_off, st_nt, ta, tn, tr, tw, vtab,
+                                  gamma)  # fmt: skip
+                        if not np.isnan(q):
+                            qsum[ed[e, 1]] += q
+                            qcnt[ed[e, 1]] += 1
+                    e = ed[e, 2]
+            e = nd[root, 1]
+            while e != -1:
+                a = ed[e, 1]
+                if ed[e, 3] == 0 and qcnt[a] > 0:
+                    eq[e] = qsum[a] / qcnt[a]
+                    ed[e, 3] = n0
+                    nd[root, 0] += n0
+                e = ed[e, 2]
         ip[I_MERGE] = 0
     for _ in range(n_sims):
         p = randint(rng, n_part)
@@ -495,9 +584,11 @@ def search(
         c = auto_c(fp, cmode)  # once per simulation (sqrt / reward spread)
         while depth < max_depth:
             ent = -1
+            added = False
             if mode == 2:
                 if nd[node, 1] == -1:
                     _add_all(node, n_act, nd, nmask, ed, eq, cnt)
+                    added = True
             else:  # this state's legal set, merged into the node's candidates
                 ent = _legal_probe(s, lkey, lidx)
                 if ent < 0:
@@ -505,7 +596,21 @@ def search(
                 for w in range(n_words):
                     if lmask[ent, w] & ~nmask[node, w]:
                         _merge_add(node, ent, nd, nmask, ed, eq, cnt, loff, lpool)
+                        added = True
                         break
+            if added and n0 > 0:  # priors for the new edges from this state's Q values
+                k = state_index(s, skey, sidx)
+                if k >= 0:
+                    e = nd[node, 1]
+                    while e != -1:
+                        if ed[e, 3] == 0:
+                            q = mdp_q(k, ed[e, 1], max_depth - depth, st_off, st_nt, ta, tn,
+                                      tr, tw, vtab, gamma)  # fmt: skip
+                            if not np.isnan(q):
+                                eq[e] = q
+                                ed[e, 3] = n0
+                                nd[node, 0] += n0
+                        e = ed[e, 2]
             e = _select(node, nd, ed, eq, c, rng, mode == 1, ent, lmask)
             if e < 0:
                 # no room for edges: estimate by a rollout; else nothing is legal: worth 0
@@ -537,7 +642,7 @@ def search(
                 roll = True
                 break
             node = child
-        if roll and use_table:
+        if roll and leaf_table:
             k = state_index(s, skey, sidx)
             if k >= 0:
                 left = max_depth - depth
@@ -563,6 +668,7 @@ def search(
                 lpool,
                 cnt,
                 fp,
+                noop,
             )
         if depth > cnt[C_DEPTH]:
             cnt[C_DEPTH] = depth
@@ -683,7 +789,7 @@ N_MC = 4
 EXTEND_SIG = types.int64(
     STEP_FT, LEGAL_FT, I64_2D, types.int64, types.int64, types.float64, types.int64,
     I64_1D, I64_1D, U64_2D, I64_2D, I64_1D, I64_1D,
-    I64_2D, I64_1D, I64_1D, I64_1D, I64_1D, I64_1D, F64_1D, F64_2D, I64_1D,
+    I64_2D, I64_1D, I64_1D, I64_1D, I64_1D, I64_1D, I64_1D, F64_1D, F64_1D, F64_2D, I64_1D,
 )  # fmt: skip
 
 
@@ -730,17 +836,23 @@ def mdp_extend(
     skey,
     sidx,
     st_off,
-    st_na,
+    st_nt,
+    ta,
     tn,
     tr,
+    tw,
     vtab,
     mc,
 ):  # pragma: no cover - compiled
     """Add ``roots`` and everything reachable from them, then redo value iteration when
     anything was added. Returns the number of states, or -1 once the tables overflowed.
 
-    V[i, 0] = 0; V[i, h] = max over legal a of mean over samples (r + gamma V[i', h - 1]),
-    with terminal successors worth 0 after their reward; no legal action: V = 0."""
+    Each (state, legal action) is drawn ``samples`` times; equal outcomes (next state,
+    reward) are merged into one transition of weight count / samples, so a deterministic
+    action costs one transition. State i owns transitions ``st_off[i] .. + st_nt[i]``,
+    grouped by action ``ta``. V[i, 0] = 0; V[i, h] = max over a of sum w (r + gamma
+    V[i', h - 1]), terminal successors (i' = -1) worth 0 after their reward; no legal
+    action: V = 0."""
     if mc[M_STATUS] != 0:
         return -1
     size = states.shape[1]
@@ -748,6 +860,7 @@ def mdp_extend(
     s = np.empty(size, np.int64)
     s2 = np.empty(size, np.int64)
     before = mc[M_STATES]
+    inv = 1.0 / samples
     for p in range(roots.shape[0]):
         for j in range(size):
             s[j] = roots[p, j]
@@ -771,9 +884,9 @@ def mdp_extend(
             mc[M_STATUS] = 1
             return -1
         st_off[i] = t
-        st_na[i] = na
         for jj in range(na):
             a = lpool[off + jj]  # read before stepping: a miss may rewrite the scratch row
+            first = t
             for _ in range(samples):
                 _obs, r, done = step(s, a, s2, rng)
                 nxt = -1
@@ -782,9 +895,18 @@ def mdp_extend(
                     if nxt < 0:
                         mc[M_STATUS] = 1
                         return -1
-                tn[t] = nxt
-                tr[t] = r
-                t += 1
+                k = first
+                while k < t and not (tn[k] == nxt and tr[k] == r):
+                    k += 1
+                if k < t:
+                    tw[k] += inv
+                else:
+                    ta[t] = a
+                    tn[t] = nxt
+                    tr[t] = r
+                    tw[t] = inv
+                    t += 1
+        st_nt[i] = t - st_off[i]
         mc[M_TRANS] = t
         i += 1
         mc[M_DONE] = i
@@ -792,27 +914,32 @@ def mdp_extend(
     if n == before:
         return n
     horizon = vtab.shape[1] - 1
-    inv = 1.0 / samples
     for k in range(n):
         vtab[k, 0] = 0.0
     for h in range(1, horizon + 1):
         for k in range(n):
-            na = st_na[k]
-            if na == 0:
-                vtab[k, h] = 0.0
-                continue
             best = -np.inf
+            cur = -1
+            acc = 0.0
             base = st_off[k]
-            for jj in range(na):
-                acc = 0.0
-                for q in range(samples):
-                    idx = base + jj * samples + q
-                    nx = tn[idx]
-                    acc += tr[idx]
-                    if nx >= 0:
-                        acc += gamma * vtab[nx, h - 1]
-                acc *= inv
-                if acc > best:
-                    best = acc
-            vtab[k, h] = best
+            for idx in range(base, base + st_nt[k]):
+                if ta[idx] != cur:
+                    if cur >= 0 and acc > best:
+                        best = acc
+                    cur = ta[idx]
+                    acc = 0.0
+                nx = tn[idx]
+                v = tr[idx]
+                if nx >= 0:
+                    v += gamma * vtab[nx, h - 1]
+                acc += tw[idx] * v
+            if cur >= 0 and acc > best:
+                best = acc
+            vtab[k, h] = best if cur >= 0 else 0.0
     return n
+
+
+@njit(cache=True)
+def mdp_q_py(k, a, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
+    """``mdp_q`` for the Python side (tests, ``MDPHeuristic.q``)."""
+    return mdp_q(k, a, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)

@@ -1,0 +1,165 @@
+"""The MDP table's merged transitions and Q values, the tree priors built on them, and the
+rollout's no-op redraws."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numba import njit
+from scipy import stats
+
+from rospomdp.belief import ParticleBelief
+from rospomdp.compile.api import INIT_SIG, LEGAL_SIG, STEP_SIG
+from rospomdp.compile.rng import rand01, seed_stream
+from rospomdp.solvers import SolverConfig, make_planner
+from rospomdp.solvers import pomcp_kernel as K
+from rospomdp.solvers.mdp_heuristic import MDPHeuristic
+from rospomdp.solvers.pomcp import POMCP, Tree
+from tests.solvers import pomdp_toys as T
+
+
+def _table(m, roots, horizon=6, max_states=64, samples=16, seed=0):
+    h = MDPHeuristic(m.state_size, horizon, max_states, samples, max_states * 128)
+    n = h.extend(m, np.asarray(roots, np.int64), m.discount, seed, Tree(m.n_actions, 16, 64, 64))
+    return h, n
+
+
+def test_deterministic_outcomes_are_merged_into_one_transition():
+    """findcan's moves and pick are deterministic and sensing keeps the state: every legal
+    action of every state is one transition of weight 1."""
+    m = T.findcan()
+    h, n = _table(m, [[1, 1, 0], [1, 2, 0]])
+    for i in range(n):
+        s = h.states[i]
+        legal = [a for a in range(m.n_actions) if m.legal(s, a)]
+        lo, k = int(h.st_off[i]), int(h.st_nt[i])
+        assert list(h.ta[lo : lo + k]) == legal
+        assert np.allclose(h.tw[lo : lo + k], 1.0)
+
+
+def test_q_values_are_exact():
+    m = T.findcan()
+    h, _ = _table(m, [[1, 1, 0], [1, 2, 0]])
+    g, cost, goal = m.discount, T.FC_COST, T.FC_GOAL
+    assert h.q(np.array([1, 1, 0]), T.FC_PICK, 1) == pytest.approx(goal - cost)
+    assert h.q(np.array([1, 1, 0]), T.FC_SENSE, 2) == pytest.approx(-cost + g * (goal - cost))
+    # move 1 -> 2 with the can at 2, then pick: two steps
+    assert h.q(np.array([1, 2, 0]), 2, 2) == pytest.approx(-cost + g * (goal - cost))
+    assert h.q(np.array([1, 2, 0]), 2, 1) == pytest.approx(-cost)  # no time left to pick
+    assert np.isnan(h.q(np.array([1, 2, 0]), T.FC_PICK, 3))  # not legal there
+    assert h.q(np.array([2, 2, 1]), 0, 3) is None  # never reached
+    for d in range(1, 7):  # V is the max over the legal actions' Q
+        s = np.array([0, 2, 0])
+        qs = [h.q(s, a, d) for a in range(m.n_actions) if m.legal(s, a)]
+        assert h.value(s, d) == pytest.approx(max(qs))
+
+
+# ---- a coin that lands heads with p 0.3 (stochastic next state) ------------------------------
+P_HEADS = 0.3
+
+
+@njit(LEGAL_SIG, cache=True)
+def _coin_legal(s, a):  # pragma: no cover - compiled
+    return s[0] == 0
+
+
+@njit(STEP_SIG, cache=True)
+def _coin_step(s, a, out, rng):  # pragma: no cover - compiled
+    out[0] = 1 if rand01(rng) < P_HEADS else 2
+    return 0, 1.0 if out[0] == 1 else 0.0, False
+
+
+@njit(INIT_SIG, cache=True)
+def _coin_init(out, rng):  # pragma: no cover - compiled
+    out[0] = 0
+
+
+def test_merged_weights_keep_the_outcome_frequencies():
+    """Two outcomes from 4000 draws: two transitions whose weights sum to 1 and match
+    p = 0.3 (binomial test)."""
+    m = T.Toy("coin", _coin_step, _coin_legal, _coin_init, 1, 1, 0.9, 3, ("toss",))
+    h, n = _table(m, [[0]], samples=4000)
+    assert n == 3
+    lo, k = int(h.st_off[0]), int(h.st_nt[0])
+    assert k == 2 and h.tw[lo : lo + k].sum() == pytest.approx(1.0)
+    heads = float(h.tw[lo : lo + k][h.tr[lo : lo + k] == 1.0][0])
+    assert stats.binomtest(round(heads * 4000), 4000, P_HEADS).pvalue > 1e-3
+    assert h.q(np.array([0]), 0, 1) == pytest.approx(heads)
+
+
+def test_root_priors_are_the_particles_mean_q():
+    """After one simulation every root edge holds prior_visits visits at the particles'
+    mean table Q, except the simulated one, which has one more."""
+    m = T.findcan()
+    b = ParticleBelief.from_initial(m, 50, seed_stream(3))
+    cfg = SolverConfig(sims_per_move=1, prior_visits=7, seed=2)
+    p = make_planner("pomcp", m, cfg)
+    p.plan(b)
+    kids = p.root_children()
+    assert sorted(n for n, _ in kids.values())[:-1] == [7] * (len(kids) - 1)
+    assert max(n for n, _ in kids.values()) == 8
+    for a, (n, q) in kids.items():
+        if n == 7:
+            qs = [p.mdp.q(s, a, p.depth) for s in b.particles]
+            qs = [x for x in qs if not np.isnan(x)]
+            assert q == pytest.approx(np.mean(qs))
+
+
+# ---- a corridor with a -100 trap at every cell ------------------------------------------
+@njit(LEGAL_SIG, cache=True)
+def _trap_legal(s, a):  # pragma: no cover - compiled
+    return True
+
+
+@njit(STEP_SIG, cache=True)
+def _trap_step(s, a, out, rng):  # pragma: no cover - compiled
+    out[0] = s[0]
+    if a == 0:  # advance; the fifth cell pays 10 and ends
+        out[0] = s[0] + 1
+        return 0, 10.0 if out[0] == 5 else 0.0, out[0] == 5
+    if a == 1:  # the trap: stay, -100
+        return 0, -100.0, False
+    return 0, 1.0, True  # quit now with 1
+
+
+@njit(INIT_SIG, cache=True)
+def _trap_init(out, rng):  # pragma: no cover - compiled
+    out[0] = 0
+
+
+def _corridor():
+    return T.Toy("corridor", _trap_step, _trap_legal, _trap_init, 3, 1, 0.95, 10,
+                 ("advance", "trap", "quit"))  # fmt: skip
+
+
+def test_priors_keep_the_search_off_a_priced_trap():
+    """With priors the -100 action is never simulated at the root and the planner advances;
+    without them every node tries it once first (here the polluted means even make the
+    seeded search quit early)."""
+    m = _corridor()
+    b = ParticleBelief(m, np.zeros((10, 1), np.int64))
+    base = dict(sims_per_move=3000, ucb_c_mode="value", seed=1)
+    with_p = make_planner("pomcp", m, SolverConfig(prior_visits=10, **base))
+    a, _ = with_p.plan(b)
+    assert a == 0 and with_p.root_children()[1][0] == 10
+    without = make_planner("pomcp", m, SolverConfig(**base))
+    without.plan(b)
+    assert without.root_children()[1][0] >= 1
+
+
+def test_noop_redraws_make_the_rollout_uniform_over_state_changing_actions():
+    """From findcan's (robot 1, can 1), sensing keeps the state at a cost: with redraws the
+    first rollout step is uniform over the other three legal actions (chi-square), and
+    sensing is never taken; without redraws it is taken a quarter of the time."""
+    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree
+    m = T.findcan()
+    s0 = np.array([1, 1, 0], np.int64)
+    args = (t.lkey, t.lidx, t.lmask, t.loff, t.lpool, t.cnt)
+    out = np.empty((30_000, 3), np.int64)
+    K.rollout_successors(m.step, m.legal, s0, m.n_actions, 1, 0, seed_stream(5), *args, out, 30)
+    kinds = {(0, 1, 0): 0, (2, 1, 0): 1, (1, 1, 1): 2}
+    counts = np.bincount([kinds[tuple(r)] for r in out.tolist()], minlength=3)
+    assert counts.sum() == len(out) and stats.chisquare(counts).pvalue > 1e-3
+    K.rollout_successors(m.step, m.legal, s0, m.n_actions, 1, 0, seed_stream(5), *args, out, 0)
+    stay = int((out == s0).all(axis=1).sum())
+    assert stats.binomtest(stay, len(out), 0.25).pvalue > 1e-3
