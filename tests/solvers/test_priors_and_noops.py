@@ -163,3 +163,20 @@ def test_noop_redraws_make_the_rollout_uniform_over_state_changing_actions():
     K.rollout_successors(m.step, m.legal, s0, m.n_actions, 1, 0, seed_stream(5), *args, out, 0)
     stay = int((out == s0).all(axis=1).sum())
     assert stats.binomtest(stay, len(out), 0.25).pvalue > 1e-3
+
+
+def test_blind_leaves_act_on_another_particle_and_senses_first():
+    """With every particle the same, the other particle's policy is the true one, so the
+    root value of picking at the can is exact (deterministic); with the can's place unknown,
+    a policy blind to it would pick at random, so the planner senses first."""
+    m = T.findcan()
+    sure = ParticleBelief(m, np.array([[1, 1, 0]] * 40, np.int64))
+    cfg = SolverConfig(sims_per_move=3000, mdp_leaf="blind", prior_visits=0, seed=3)
+    p = make_planner("pomcp", m, cfg)
+    a, info = p.plan(sure)
+    assert a == T.FC_PICK and info.q[a] == pytest.approx(T.FC_GOAL - T.FC_COST)
+    unsure = ParticleBelief.from_initial(m, 300, seed_stream(2))
+    p = make_planner("pomcp", m, cfg)
+    assert p.plan(unsure)[0] == T.FC_SENSE
+    with pytest.raises(Exception, match="mdp_leaf"):
+        SolverConfig(mdp_leaf="blnd")

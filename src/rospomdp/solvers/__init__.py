@@ -6,6 +6,7 @@ the cached numba kernel in ``pomcp_kernel``; other solvers register with ``regis
 
 from rospomdp.solvers.base import (
     CANDIDATES,
+    MDP_LEAVES,
     ROLLOUTS,
     Budget,
     CompiledLike,
@@ -23,6 +24,7 @@ from rospomdp.solvers.pomcp import POMCP
 
 __all__ = [
     "CANDIDATES",
+    "MDP_LEAVES",
     "POMCP",
     "ROLLOUTS",
     "Budget",

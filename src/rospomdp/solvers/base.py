@@ -25,6 +25,9 @@ ROLLOUTS: dict[str, int] = {"random": 0, "random-legal": 1, "mdp": 2}
 #: original ROS-POMDP behaviour; blind to hidden-state illegality); "all": every action.
 CANDIDATES: dict[str, int] = {"union": 0, "state": 1, "all": 2}
 
+#: how a new leaf is valued when the MDP table is on -> kernel ``I_LEAF`` code
+MDP_LEAVES: dict[str, int] = {"value": 1, "rollout": 2, "blind": 3}
+
 #: how the automatic UCB constant is scaled -> kernel code (see ``SolverConfig.ucb_c_mode``)
 UCB_MODES: dict[str, int] = {"reward": 0, "return": 1, "value": 2}
 
@@ -87,10 +90,13 @@ class SolverConfig:
       visits at the table's Q value for the action (averaged over the root's particles at
       the root): the model's own prior, so an action the fully observable model prices at
       -100 is not tried once at every node (0: off, every new edge is tried once first).
-    * ``mdp_leaf``: with ``rollout="mdp"``, value new leaves by the table (True) or by
-      random-legal rollouts, keeping the table for ``prior_visits`` (False). The table's
-      value knows the hidden state (QMDP-like), so below it information looks free; a
-      rollout knows nothing, so the tree above it pays to find out.
+    * ``mdp_leaf``: with ``rollout="mdp"``, how the table values a new leaf, one of
+      ``MDP_LEAVES``: ``value``, the leaf state's own value (it knows the hidden state, so
+      below the leaf information looks free: QMDP-like, optimistic); ``blind``, the return
+      of the table's policy for *another* root particle, stepped along the same path and
+      acted out in the leaf's state (a policy that does not know the hidden state, so the
+      tree above pays to find out; the leaf state's value ends it if that policy stops
+      first); ``rollout``, random-legal rollouts, the table kept for ``prior_visits``.
     * ``rollout_noop_redraws``: a rollout action that leaves the state unchanged with reward
       <= 0 (a free sensing action, a move into a wall) is redrawn up to this many times per
       step; a rollout sees no observations, so such a step can only delay and cost (0: off).
@@ -139,7 +145,7 @@ class SolverConfig:
     mdp_max_states: int = 1 << 15
     mdp_samples: int = 16
     prior_visits: int = 0
-    mdp_leaf: bool = True
+    mdp_leaf: str = "value"
     rollout_noop_redraws: int = 0
     seed: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
@@ -165,6 +171,9 @@ class SolverConfig:
             raise bad("max_depth", "an int >= 1 or None (the model's horizon)")
         if self.rollout not in ROLLOUTS:
             raise bad("rollout", f"one of {sorted(ROLLOUTS)}", did_you_mean(self.rollout, ROLLOUTS))
+        if self.mdp_leaf not in MDP_LEAVES:
+            hint = did_you_mean(self.mdp_leaf, MDP_LEAVES)
+            raise bad("mdp_leaf", f"one of {sorted(MDP_LEAVES)}", hint)
         if self.candidates not in CANDIDATES:
             hint = did_you_mean(self.candidates, CANDIDATES)
             raise bad("candidates", f"one of {sorted(CANDIDATES)}", hint)

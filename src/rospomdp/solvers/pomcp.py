@@ -19,6 +19,7 @@ from rospomdp.errors import did_you_mean
 from rospomdp.solvers import pomcp_kernel as K
 from rospomdp.solvers.base import (
     CANDIDATES,
+    MDP_LEAVES,
     ROLLOUTS,
     UCB_MODES,
     Budget,
@@ -137,7 +138,7 @@ class POMCP:
                 config.mdp_samples,
                 config.mdp_max_states * 128,
             )
-            self.ip[K.I_LEAF] = 1 if config.mdp_leaf else 2
+            self.ip[K.I_LEAF] = MDP_LEAVES[config.mdp_leaf]
         z, zf = np.zeros(1, np.int64), np.zeros(1)
         self._no_table = (
             np.zeros(16, np.int64), np.full(16, -1, np.int64), np.zeros((1, 1)), z, z, z, z, zf, zf

@@ -44,7 +44,8 @@ F_C, F_CSCALE, F_GAMMA, F_RMIN, F_RMAX, F_GN, F_GMEAN, F_GM2, F_VSPREAD = range(
 N_FP = 9
 # ip[] slots
 # I_LEAF: 1 = value new leaves by the MDP table (``mdp_heuristic``) when the state is in it;
-# 2 = the table is on for the priors only (leaves by rollouts); 0 = no table
+# 2 = the table is on for the priors only (leaves by rollouts); 3 = leaves by the table's
+# policy for another particle (``_blind_leaf``); 0 = no table
 # I_CMODE: auto ucb c from 0 = the one-step reward spread, 1 = the root returns' std deviation,
 # 2 = the spread of the mdp values (``F_VSPREAD``; the reward spread while it is unknown)
 # I_PRIOR: virtual visits a new edge starts with at the MDP table's Q value (0 = off)
@@ -55,6 +56,11 @@ I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE, I_LEAF, I_CMODE, I_PRIO
 N_IP = 10
 #: simulations whose returns must be seen before the return-based c replaces the reward one
 MIN_RETURNS = 32
+#: root particles probed per action for the one-step priors when there is no MDP table
+PRIOR_PROBES = 256
+#: slots of the per-rollout set of visited states (power of two; rollouts longer than half
+#: of it stop recording, so later revisits are not redrawn)
+ROLLOUT_SEEN = 512
 
 _ONE = np.uint64(1)
 _NEG_INF = -np.inf
@@ -171,6 +177,32 @@ def mdp_q(k, a, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no
         elif found:
             break
     return acc if found else np.nan
+
+
+@njit(inline="always")
+def mdp_best(k, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
+    """The table's best action in state k with ``left`` steps to go (-1: none legal)."""
+    base = st_off[k]
+    col = left - 1 if left - 1 < vtab.shape[1] else vtab.shape[1] - 1
+    best = -np.inf
+    ba = -1
+    cur = -1
+    acc = 0.0
+    for idx in range(base, base + st_nt[k]):
+        if ta[idx] != cur:
+            if cur >= 0 and acc > best:
+                best = acc
+                ba = cur
+            cur = ta[idx]
+            acc = 0.0
+        nx = tn[idx]
+        v = tr[idx]
+        if nx >= 0 and col > 0:
+            v += gamma * vtab[nx, col]
+        acc += tw[idx] * v
+    if cur >= 0 and acc > best:
+        ba = cur
+    return ba
 
 
 @njit
@@ -343,13 +375,16 @@ def _rollout(
     cnt,
     fp,
     noop,
+    seen,
 ):  # pragma: no cover - compiled
     """Discounted return of the default policy from ``s`` until ``max_depth`` or done; the
     final state is left in ``s2`` when an odd number of steps was taken, else in ``s``.
 
-    ``noop`` > 0: a drawn action that leaves the state unchanged with reward <= 0 (a check,
-    a move into a wall) is redrawn, up to ``noop`` times per step: a rollout sees no
-    observations, so such a step can only lose (it delays and costs); the last draw stands.
+    ``noop`` > 0: a drawn action that leads back to a state this rollout has already been
+    in (the current one included: a check, a move into a wall) with reward <= 0 is redrawn,
+    up to ``noop`` times per step: a rollout sees no observations, so walking in a circle
+    can only delay and cost; the last draw stands. ``seen`` is the visited set (all zeros
+    on entry and on return).
 
     code 0 "random": uniform over all actions (illegal ones pay the penalty). code 1
     "random-legal": uniform over the actions legal in the simulated state: ``tries``
@@ -358,7 +393,13 @@ def _rollout(
     g = 0.0
     disc = 1.0
     redraws = 0
-    n_state = s.shape[0]
+    smask = seen.shape[0] - 1
+    n_seen = 0
+    if noop > 0:  # record the start state
+        h = _hash_state(s) | 1
+        i = h & smask
+        seen[i] = h
+        n_seen = 1
     while depth < max_depth:
         a = -1
         if code == 0:
@@ -379,15 +420,17 @@ def _rollout(
                 a = lpool[loff[ent, 0] + randint(rng, k)]
         obs, r, done = step(s, a, s2, rng)
         _seen(fp, r)
-        if redraws < noop and not done and r <= 0.0:
-            same = True
-            for j in range(n_state):
-                if s[j] != s2[j]:
-                    same = False
-                    break
-            if same:
+        if noop > 0 and not done:
+            h = _hash_state(s2) | 1
+            i = h & smask
+            while seen[i] != 0 and seen[i] != h:
+                i = (i + 1) & smask
+            if seen[i] == h and r <= 0.0 and redraws < noop:
                 redraws += 1
                 continue
+            if seen[i] == 0 and 2 * (n_seen + 1) <= seen.shape[0]:
+                seen[i] = h
+                n_seen += 1
         redraws = 0
         s, s2 = s2, s
         g += disc * r
@@ -395,6 +438,8 @@ def _rollout(
         depth += 1
         if done:
             break
+    if n_seen > 0:
+        seen[:] = 0
     return g
 
 
@@ -405,6 +450,7 @@ def rollout_successors(
     """``out.shape[0]`` one-step rollouts from ``s0``, successor states in ``out`` (drives the
     real rollout code, for the policy's statistical test)."""
     fp = np.zeros(N_FP, np.float64)
+    seen = np.zeros(ROLLOUT_SEEN, np.int64)
     s = np.empty(s0.shape[0], np.int64)
     s2 = np.empty(s0.shape[0], np.int64)
     for i in range(out.shape[0]):
@@ -431,6 +477,7 @@ def rollout_successors(
             cnt,
             fp,
             noop,
+            seen,
         )
         for j in range(s0.shape[0]):
             out[i, j] = s2[j]
@@ -519,8 +566,13 @@ def search(
     leaf_table = ip[I_LEAF] == 1
     cmode = ip[I_CMODE]
     v_cols = vtab.shape[1]
-    n0 = ip[I_PRIOR] if use_table else 0
+    n0 = ip[I_PRIOR]
+    blind = ip[I_LEAF] == 3
+    u = np.empty(n_state, np.int64)  # blind leaves: the other particle, stepped alongside
+    u2 = np.empty(n_state, np.int64)
+    u_done = False
     noop = ip[I_NOOP]
+    seen = np.zeros(ROLLOUT_SEEN, np.int64)
     qsum = np.zeros(n_act, np.float64)
     qcnt = np.zeros(n_act, np.int64)
     s = np.empty(n_state, np.int64)
@@ -548,21 +600,26 @@ def search(
                 if ent < 0:
                     ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
                 _merge_add(root, ent, nd, nmask, ed, eq, cnt, loff, lpool)
-        if n0 > 0:  # root priors: the table's Q averaged over the particles
-            for p in range(n_part):
+        if n0 > 0:  # root priors: the table's Q (or the probe reward) averaged over particles
+            for p in range(n_part if use_table else min(n_part, PRIOR_PROBES)):
                 for j in range(n_state):
                     s[j] = particles[p, j]
-                k = state_index(s, skey, sidx)
-                if k < 0:
+                k = state_index(s, skey, sidx) if use_table else -1
+                if use_table and k < 0:
                     continue
                 e = nd[root, 1]
                 while e != -1:
                     if ed[e, 3] == 0:
-                        q = mdp_q(k, ed[e, 1], max_depth, st_off, st_nt, ta, tn, tr, tw, vtab,
-                                  gamma)  # fmt: skip
+                        a = ed[e, 1]
+                        if use_table:
+                            q = mdp_q(k, a, max_depth, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)
+                        elif legal(s, a):
+                            _o, q, _d = step(s, a, s2, rng)
+                        else:
+                            q = np.nan
                         if not np.isnan(q):
-                            qsum[ed[e, 1]] += q
-                            qcnt[ed[e, 1]] += 1
+                            qsum[a] += q
+                            qcnt[a] += 1
                     e = ed[e, 2]
             e = nd[root, 1]
             while e != -1:
@@ -577,6 +634,11 @@ def search(
         p = randint(rng, n_part)
         for j in range(n_state):
             s[j] = particles[p, j]
+        if blind:
+            p = randint(rng, n_part)
+            for j in range(n_state):
+                u[j] = particles[p, j]
+            u_done = False
         node = root
         depth = 0
         leaf = 0.0
@@ -599,13 +661,17 @@ def search(
                         added = True
                         break
             if added and n0 > 0:  # priors for the new edges from this state's Q values
-                k = state_index(s, skey, sidx)
-                if k >= 0:
+                k = state_index(s, skey, sidx) if use_table else -1
+                if k >= 0 or not use_table:
                     e = nd[node, 1]
                     while e != -1:
                         if ed[e, 3] == 0:
-                            q = mdp_q(k, ed[e, 1], max_depth - depth, st_off, st_nt, ta, tn,
-                                      tr, tw, vtab, gamma)  # fmt: skip
+                            a = ed[e, 1]
+                            if use_table:
+                                q = mdp_q(k, a, max_depth - depth, st_off, st_nt, ta, tn, tr,
+                                          tw, vtab, gamma)  # fmt: skip
+                            else:  # no table: the reward of one probe step (s2 is scratch)
+                                _o, q, _d = step(s, a, s2, rng)
                             if not np.isnan(q):
                                 eq[e] = q
                                 ed[e, 3] = n0
@@ -620,6 +686,9 @@ def search(
             obs, r, done = step(s, a, s2, rng)
             s, s2 = s2, s
             _seen(fp, r)
+            if blind and not u_done:
+                _o, _r, u_done = step(u, a, u2, rng)
+                u, u2 = u2, u
             path_e[depth] = e
             path_r[depth] = r
             depth += 1
@@ -642,6 +711,37 @@ def search(
                 roll = True
                 break
             node = child
+        if roll and blind and state_index(s, skey, sidx) >= 0:
+            # the table's policy for the other particle ``u``, acted out in the true state:
+            # a policy that does not know the hidden state (information in the tree is worth
+            # what it is); when u's policy stops first, the true state's table value ends it
+            left = max_depth - depth
+            disc = 1.0
+            t_b = 0
+            fin = False
+            while t_b < left and not u_done:
+                ku = state_index(u, skey, sidx)
+                if ku < 0:
+                    break
+                a = mdp_best(ku, left - t_b, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)
+                if a < 0:
+                    break
+                obs, r, done = step(s, a, s2, rng)
+                s, s2 = s2, s
+                leaf += disc * r
+                disc *= gamma
+                t_b += 1
+                if done:
+                    fin = True
+                    break
+                _o, _r, u_done = step(u, a, u2, rng)
+                u, u2 = u2, u
+            if not fin and t_b < left:
+                k = state_index(s, skey, sidx)
+                if k >= 0:
+                    rest = left - t_b
+                    leaf += disc * vtab[k, rest if rest < v_cols else v_cols - 1]
+            roll = False
         if roll and leaf_table:
             k = state_index(s, skey, sidx)
             if k >= 0:
@@ -669,6 +769,7 @@ def search(
                 cnt,
                 fp,
                 noop,
+                seen,
             )
         if depth > cnt[C_DEPTH]:
             cnt[C_DEPTH] = depth
