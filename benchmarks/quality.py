@@ -14,6 +14,11 @@ printed in the same run.
     .venv/bin/python benchmarks/quality.py --domain tag --episodes 200 --time 1.0
     .venv/bin/python benchmarks/quality.py --domain all --episodes 4 --time 0.2   # smoke run
     .venv/bin/python benchmarks/quality.py --help        # every planner config field as a flag
+    .venv/bin/python benchmarks/quality.py --merge a.json b.json   # one table from chunked runs
+
+Long runs can be split into chunks of seeds (``--seed 0 --episodes 25``, ``--seed 25 ...``),
+each with its own ``--json``; ``--merge`` checks that the chunks ran the same settings on
+distinct seeds and prints the table of them all.
 
 Planner settings: every ``SolverConfig`` field is a flag, ``--solver-<field>``, e.g.
 ``--solver-ucb-c 10 --solver-rollout random``. The episode settings are ``--time``/``--sims``,
@@ -452,6 +457,10 @@ def build_parser() -> argparse.ArgumentParser:
         "(default: a temporary folder)",
     )
     ap.add_argument("--json", type=Path, default=None, help="write every episode + summary")
+    ap.add_argument(
+        "--merge", type=Path, nargs="+", default=None, metavar="JSON",
+        help="print one table from --json files of runs with the same settings; runs nothing",
+    )  # fmt: skip
     ap.add_argument("--quiet", action="store_true", help="no per-episode progress on stderr")
     g = ap.add_argument_group("planner config (rospomdp.solvers.SolverConfig, one flag a field)")
     from rospomdp.solvers.base import SolverConfig
@@ -512,9 +521,54 @@ def report(rows: Sequence[Summary]) -> str:
     return text
 
 
+def run_settings(ns: argparse.Namespace) -> dict[str, Any]:
+    """What must agree between chunks of one result (``--merge``)."""
+    return {
+        "time": ns.time, "sims": ns.sims, "particles": ns.particles, "horizon": ns.horizon,
+        "planner": ns.planner, "solver": solver_overrides(ns),
+    }  # fmt: skip
+
+
+def merge(paths: Sequence[Path]) -> str:
+    """The report of several ``--json`` files; refuses mixed settings or repeated seeds."""
+    records: list[EpisodeRecord] = []
+    settings: dict[str, Any] | None = None
+    seen: dict[tuple[str, str, int], Path] = {}
+    for path in paths:
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise SystemExit(f"quality.py --merge: cannot read {path}: {exc}") from exc
+        got = data.get("settings")
+        if got is None:
+            raise SystemExit(f"quality.py --merge: {path} has no 'settings' (an older run?)")
+        if settings is None:
+            settings = got
+        elif got != settings:
+            raise SystemExit(
+                f"quality.py --merge: {path} ran other settings:\n  {got}\nthan {paths[0]}:"
+                f"\n  {settings}"
+            )
+        for d in data["episodes"]:
+            rec = EpisodeRecord.from_dict(d)
+            key = (rec.domain, rec.planner, rec.seed)
+            if key in seen:
+                raise SystemExit(
+                    f"quality.py --merge: seed {rec.seed} of {rec.domain} ({rec.planner}) is in "
+                    f"both {seen[key]} and {path}"
+                )
+            seen[key] = path
+            records.append(rec)
+    rows = [summarize_records(rs) for rs in group(records).values()]
+    return report(rows) + f"\n\n{len(records)} episodes from {len(paths)} file(s); {settings}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ns = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if ns.merge:
+        print(merge(ns.merge))
+        return 0
     domains = list(DOMAINS) if "all" in ns.domain else list(dict.fromkeys(ns.domain))
     for d in domains:
         if d not in DOMAINS + VARIANTS:
@@ -551,6 +605,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if ns.json is not None:
             ns.json.write_text(json.dumps({
                 "argv": list(argv) if argv is not None else sys.argv[1:],
+                "settings": run_settings(ns),
                 "summaries": [s.as_dict() for s in rows],
                 "episodes": [r.as_dict() for r in records],
             }, indent=1, default=_json_default))  # fmt: skip

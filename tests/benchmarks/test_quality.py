@@ -226,3 +226,27 @@ def test_pomdp_py_side_runs_the_same_worlds(tmp_path: Path) -> None:
     compiled = quality.compiled_model(quality.D.committed_models()[quality.POMDP_PY_DOMAIN])
     goods = [quality.true_rock_qualities(compiled, s) for s in (0, 1, 2, 3)]
     assert all(len(g) == 8 for g in goods) and len({tuple(g) for g in goods}) > 1
+
+
+def test_merge_pools_chunks_and_refuses_mixed_settings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Two chunks of seeds print one row of all their episodes; a chunk with other settings
+    or a repeated seed is refused with the reason."""
+
+    def chunk(name: str, seeds: list[int], settings: dict) -> Path:
+        recs = [fake("tag", "rospomdp", s, -float(s), [10], [0.1]) for s in seeds]
+        p = tmp_path / name
+        p.write_text(json.dumps({"settings": settings, "episodes": [r.as_dict() for r in recs]}))
+        return p
+
+    same = {"time": 1.0, "solver": {"prior_visits": 10}}
+    a, b = chunk("a.json", [0, 1], same), chunk("b.json", [2, 3], same)
+    assert quality.main(["--merge", str(a), str(b)]) == 0
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("tag"))
+    assert row.split()[2] == "4" and "-1.50" in row
+    other = chunk("c.json", [4], {"time": 0.5, "solver": {}})
+    with pytest.raises(SystemExit, match="other settings"):
+        quality.main(["--merge", str(a), str(other)])
+    with pytest.raises(SystemExit, match="seed 1 of tag"):
+        quality.main(["--merge", str(a), str(chunk("d.json", [1], same))])
