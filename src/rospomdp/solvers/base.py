@@ -66,15 +66,15 @@ class SolverConfig:
     """Planner settings; every field maps one for one onto a CLI flag.
 
     * ``ucb_c`` / ``ucb_c_scale``: UCB1 exploration constant on the return scale. ``None``
-      (default) is scale-aware: ``ucb_c_scale * (Rmax - Rmin)``, with Rmin/Rmax the smallest and largest
-      one-step rewards seen so far in simulation (so ARMadillo's -3400..+1300 gives c ~ 4700, a
-      unit-reward model c ~ 1), which makes one default fit models of any reward scale.
-    * ``ucb_c_mode``: what the automatic c is scaled to. ``"reward"``: the spread of one-step
-      rewards (above). ``"return"``: the standard deviation of the discounted returns of the
+      (default) is scale-aware: ``ucb_c_scale`` (default 0.2) times a spread of the model's
+      values chosen by ``ucb_c_mode``, which makes one default fit models of any reward scale.
+    * ``ucb_c_mode``: what the automatic c is scaled to. ``"reward"``: ``Rmax - Rmin``, the
+      smallest and largest one-step rewards seen so far in simulation (ARMadillo's
+      -3400..+1300 gives 4700). ``"return"``: the standard deviation of the discounted returns of the
       simulations so far (from the root; the reward spread until 32 were seen). A rare huge
       penalty (RockSample's -100 moves) sets the reward spread for good, but barely moves the
       spread of returns once the search avoids it; but it shrinks as the search concentrates
-      (self-reinforcing), so it is not the default. ``"value"``: the spread (max - min) of the
+      (self-reinforcing). ``"value"`` (default): the spread (max - min) of the
       fully observable MDP values of the enumerated reachable states (``rollout="mdp"``), a
       model-derived range of achievable returns that a -100 move does not widen and that
       does not collapse; the reward spread while the table is off or unknown.
@@ -86,10 +86,12 @@ class SolverConfig:
       there are more than ``mdp_max_states``).
     * ``mdp_max_states`` / ``mdp_samples``: size limit of that enumeration, and the draws of
       each (state, legal action) used to estimate its outcome distribution.
-    * ``prior_visits``: with the MDP table on, a new tree edge starts with this many virtual
-      visits at the table's Q value for the action (averaged over the root's particles at
-      the root): the model's own prior, so an action the fully observable model prices at
-      -100 is not tried once at every node (0: off, every new edge is tried once first).
+    * ``prior_visits``: a new tree edge starts with this many virtual visits (default 10) at
+      a value from the model itself: the MDP table's Q value for the action when the table
+      is on, else the reward of one probe step of the action (averaged over the root's
+      particles at the root, up to 256 probes without a table). So an action the model
+      prices at -100 is not tried once at every node (0: off, every new edge is tried once
+      first, plain POMCP).
     * ``mdp_leaf``: with ``rollout="mdp"``, how the table values a new leaf, one of
       ``MDP_LEAVES``: ``value``, the leaf state's own value (it knows the hidden state, so
       below the leaf information looks free: QMDP-like, optimistic); ``blind``, the return
@@ -99,7 +101,9 @@ class SolverConfig:
       first); ``rollout``, random-legal rollouts, the table kept for ``prior_visits``.
     * ``rollout_noop_redraws``: a rollout action that leaves the state unchanged with reward
       <= 0 (a free sensing action, a move into a wall) is redrawn up to this many times per
-      step; a rollout sees no observations, so such a step can only delay and cost (0: off).
+      step; a rollout sees no observations, so such a step can only delay and cost. So is
+      a step back to any state the rollout has been in: it walks in no circles (default 8;
+      0: off, plain uniform rollouts).
     * ``candidates``: which actions a tree node considers, one of ``CANDIDATES``.
     * ``max_nodes`` / ``max_edges``: tree capacity (nodes; (node, action) pairs, default
       ``4 * max_nodes``). A full tree keeps searching with rollouts from its frontier.
@@ -126,8 +130,8 @@ class SolverConfig:
     """
 
     ucb_c: float | None = None
-    ucb_c_scale: float = 1.0
-    ucb_c_mode: str = "reward"
+    ucb_c_scale: float = 0.2
+    ucb_c_mode: str = "value"
     max_depth: int | None = None
     rollout: str = "mdp"
     candidates: str = "union"
@@ -144,9 +148,9 @@ class SolverConfig:
     legal_cache: int = 1 << 16
     mdp_max_states: int = 1 << 15
     mdp_samples: int = 16
-    prior_visits: int = 0
+    prior_visits: int = 10
     mdp_leaf: str = "value"
-    rollout_noop_redraws: int = 0
+    rollout_noop_redraws: int = 8
     seed: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
