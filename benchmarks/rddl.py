@@ -8,7 +8,8 @@ On sysadmin_pomdp, elevators_pomdp, traffic_pomdp and crossing_traffic_pomdp, in
   written into ``subs`` first (``PyRDDLSim.set_state``; its cost is printed separately).
 Target: compiled >= 1,000 x pyRDDLGym on every instance.
 
-    .venv/bin/python benchmarks/rddl.py [--samples 1000000] [--pyrddl-steps 300]
+    .venv/bin/python benchmarks/rddl.py [--samples 1000000] [--pyrddl-steps 300] \
+        [--only sysadmin:10 traffic:1]
 """
 
 from __future__ import annotations
@@ -62,12 +63,16 @@ def main() -> int:
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--pyrddl-steps", type=int, default=300)
     ap.add_argument("--pairs", type=int, default=256)
+    ap.add_argument("--only", nargs="*", default=None, metavar="NAME:K",
+                    help="run only these cases, e.g. sysadmin:10 traffic:1 (default: all 8)")
     args = ap.parse_args()
+    cases = CASES if not args.only else [(x.split(":")[0], int(x.split(":")[1]))
+                                         for x in args.only]
     logging.basicConfig(level=logging.ERROR)
     print(f"{'instance':26} {'S':>4} {'A':>4} {'compiled steps/s':>17} "
           f"{'pyRDDLGym steps/s':>18} {'(+set_state)':>13} {'ratio':>8}")
     worst = None
-    for name, k in CASES:
+    for name, k in cases:
         p = problem(name)
         m = read_rddl(p.folder, k)
         c = compile_model(m)

@@ -24,6 +24,7 @@ from rospomdp.compile.lower import (
     _in_range_guard,
     binding_of,
     conjuncts,
+    disjuncts,
     free_vars,
     freshen,
     param_var,
@@ -51,6 +52,8 @@ from rospomdp.model.expr import (
     Var,
     and_,
     is_stochastic,
+    not_,
+    or_,
     to_text,
 )
 from rospomdp.model.ground import value_count
@@ -59,12 +62,16 @@ from rospomdp.model.simplify import apply_op, partial_eval
 
 #: Bump when the generated code's meaning changes; the hashes of this package's sources are
 #: mixed in as well (``generator_hash``), so edits invalidate the disk cache (pitfall g).
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"  # 2: sparse iteration of constant-guarded aggregates
 
 _HASH_SOURCES = ("codegen.py", "lower.py", "rng.py", "api.py")
 
 #: Largest lookup table built for a constant aggregate (entries).
 TABLE_LIMIT = 1 << 16
+#: Largest (outer binding x aggregate tuple) space searched for a constant guard's lists.
+SPARSE_LIMIT = 1 << 18
+#: A guard with no outer variables that holds for at most this many tuples is unrolled.
+UNROLL_LIMIT = 8
 #: Observation ids are mixed radix while the product of radices stays below this.
 RADIX_LIMIT = 1 << 62
 _FNV_PRIME = 0x100000001B3
@@ -224,8 +231,12 @@ _CMP = ("==", "!=", "<", "<=", ">", ">=")
 class Codegen:
     """Generates the module text for one model."""
 
-    def __init__(self, model: Model):
+    def __init__(self, model: Model, sparse: bool = True):
         self.m = model
+        #: iterate constant-guarded aggregates over the tuples where the guard holds
+        self.sparse = sparse
+        self.guard_memo: dict[tuple[Any, ...], list[list[tuple[int, ...]]] | None] = {}
+        self.csr_names: dict[tuple[Any, ...], tuple[str, str]] = {}
         self.g = model.grounding
         self.tmp = 0
         self.nf_tables: dict[str, str] = {}  # nonfluent name -> table name
@@ -336,6 +347,11 @@ class Codegen:
         if isinstance(e, Op):
             return self.gen_op(e, ctx, blk)
         if isinstance(e, If):
+            if isinstance(e.then, Bernoulli) and isinstance(e.else_, Bernoulli) and not (
+                    is_stochastic(e.cond) or is_stochastic(e.then.p)
+                    or is_stochastic(e.else_.p)):
+                # one draw either way: the same stream, and a select instead of a branch
+                return self.gen(Bernoulli(If(e.cond, e.then.p, e.else_.p), e.src), ctx, blk)
             c = self.as_bool(e.cond, ctx, blk)
             tt = self.etype(e)
             bt, bf = Block(), Block()
@@ -570,6 +586,10 @@ class Codegen:
         raise TypeError(type(e).__name__)
 
     def gen_agg(self, e: Agg, ctx: Ctx, blk: Block) -> str:
+        if self.sparse:
+            code = self.try_sparse(e, ctx, blk)
+            if code is not None:
+                return code
         t = self.new()
         bt = self.etype(e.body)
         if e.op == "exists":
@@ -614,6 +634,207 @@ class Codegen:
             blk.emit(f"{t} *= {c}", ind)
         else:
             blk.emit(f"{t} = {e.op}({t}, {c})", ind)
+        return t
+
+    # ---- sparse aggregates -----------------------------------------------------------------
+    def is_const(self, x: Expr, bound: set[str]) -> bool:
+        """``x`` is deterministic, state- and action-free and reads only ``bound`` variables
+        (so its value per binding is known at generation time)."""
+        for n in x.walk():
+            if isinstance(n, Action) or isinstance(n, Bernoulli | Discrete | Normal | Uniform):
+                return False
+            if isinstance(n, Fluent) and self.m.fluents[n.name].kind != "nonfluent":
+                return False
+        return free_vars(x) <= bound
+
+    def sparse_split(self, e: Agg, ok: Any) -> tuple[Expr, Expr, str] | None:
+        """``(guard, rest, form)`` with ``guard`` the body's constant part: ``filter`` when
+        the body equals the aggregate's identity wherever the guard is false (so only the
+        guard's tuples count: ``sum [G ^ B]``, ``exists [G ^ B]``, ``forall [G => B]``,
+        ``prod [if G then X else 1]``, ``sum [G * X]``), ``absorb`` when it equals the
+        absorbing value there (``forall [G ^ B]``, ``prod [G ^ B]``, ``exists [~G | B]``)."""
+        op, body = e.op, e.body
+        ident = {"sum": 0, "exists": 0, "prod": 1, "forall": 1}.get(op)
+        if ident is None:
+            return None
+
+        def part(items: list[Expr]) -> tuple[list[Expr], list[Expr]]:
+            return [c for c in items if ok(c)], [c for c in items if not ok(c)]
+
+        if isinstance(body, If) and isinstance(body.else_, Const) and body.else_.value == ident:
+            g, r = part(conjuncts(body.cond))
+            if g:
+                rest = If(and_(*r), body.then, body.else_) if r else body.then
+                return and_(*g), rest, "filter"
+        if self.etype(body) == "bool":
+            if op in ("exists", "sum"):
+                g, r = part(conjuncts(body))
+                if g:
+                    return and_(*g), and_(*r), "filter"
+            if op == "forall":
+                if isinstance(body, Op) and body.op == "=>":
+                    g, r = part(conjuncts(body.args[0]))
+                    if g:
+                        rest = Op("=>", (and_(*r), body.args[1])) if r else body.args[1]
+                        return and_(*g), rest, "filter"
+                g, r = part(disjuncts(body))
+                if g:
+                    return not_(or_(*g)), or_(*r), "filter"
+            if op in ("forall", "prod"):
+                g, r = part(conjuncts(body))
+                if g:
+                    return and_(*g), and_(*r), "absorb"
+            if op == "exists":
+                g, r = part(disjuncts(body))
+                if g:
+                    return not_(or_(*g)), or_(*r), "absorb"
+        if op == "sum" and isinstance(body, Op) and body.op == "*":
+            consts = [k for k, f in enumerate(body.args) if ok(f)]
+            if consts:
+                guard = and_(*(body.args[k] if self.etype(body.args[k]) == "bool"
+                               else Op("!=", (body.args[k], Const(0))) for k in consts))
+                keep = [f for k, f in enumerate(body.args)
+                        if k not in consts or self.etype(f) != "bool"]
+                rest = Const(1) if not keep else keep[0] if len(keep) == 1 else Op("*", tuple(
+                    keep))
+                return guard, rest, "filter"
+        return None
+
+    def guard_lists(self, guard: Expr, outer: list[str], otypes: list[str], avars: list[str],
+                    atypes: list[str]) -> tuple[tuple[Any, ...], list[list[tuple[int, ...]]]] | None:
+        """Per outer binding (row-major), the aggregate tuples where ``guard`` holds (memo
+        key, lists); memoised per guard up to variable names."""
+        ren = {v: Var(f"#o{j}") for j, v in enumerate(outer)}
+        ren.update({v: Var(f"#a{j}") for j, v in enumerate(avars)})
+        key = (subst(guard, ren), tuple(otypes), tuple(atypes))
+        if key in self.guard_memo:
+            got = self.guard_memo[key]
+            return None if got is None else (key, got)
+        lists: list[list[tuple[int, ...]]] | None = []
+        tuples = list(self.m.ground_args(tuple(atypes)))
+        try:
+            for row in self.m.ground_args(tuple(otypes)):
+                b = dict(zip(outer, row, strict=True))
+                hits = []
+                for tup in tuples:
+                    b.update(zip(avars, tup, strict=True))
+                    if self.const_value(guard, b):
+                        hits.append(tup)
+                lists.append(hits)  # type: ignore[union-attr]
+        except (TypeError, ValueError, ZeroDivisionError, OverflowError, KeyError):
+            lists = None
+        self.guard_memo[key] = lists
+        return None if lists is None else (key, lists)
+
+    def csr_tables(self, key: tuple[Any, ...], lists: list[list[tuple[int, ...]]]
+                   ) -> tuple[str, str]:
+        """Names of the module constants (offsets, indices) holding ``lists`` as CSR."""
+        if key in self.csr_names:
+            return self.csr_names[key]
+        off = [0]
+        flat: list[int] = []
+        for hits in lists:
+            off.append(off[-1] + len(hits))
+            for tup in hits:
+                flat.extend(tup)
+        nv = len(key[2])  # the aggregate's variables
+        texts = (_arr(off), _arr(flat) + (f".reshape({off[-1]}, {nv})" if nv > 1 else ""))
+        names = []
+        for stem, text in zip(("SPO", "SPI"), texts, strict=True):
+            name = next((k for k, v in self.tables.items() if v == text),
+                        f"{stem}_{len(self.tables)}")
+            self.tables[name] = text
+            names.append(name)
+        self.csr_names[key] = (names[0], names[1])
+        return self.csr_names[key]
+
+    def try_sparse(self, e: Agg, ctx: Ctx, blk: Block) -> str | None:
+        """``e`` iterated only over the tuples where its body's constant guard holds (CSR
+        lists per binding of the guard's outer variables, or unrolled when there are none and
+        few tuples); None when the body has no such guard or it is not worth it."""
+        avars = [v for v, _ in e.vars]
+        atypes = [t for _, t in e.vars]
+        bound = set(avars) | {v for v in ctx.vars if v in ctx.tenv}
+        split = self.sparse_split(e, lambda c: self.is_const(c, bound))
+        if split is None:
+            return None
+        guard, rest, form = split
+        outer = sorted(free_vars(guard) - set(avars))
+        otypes = [ctx.tenv[v] for v in outer]
+        n_rows = math.prod(self.sizes(tuple(otypes)))
+        total = math.prod(self.sizes(tuple(atypes)))
+        if n_rows * total > SPARSE_LIMIT or total == 0:
+            return None
+        got = self.guard_lists(guard, outer, otypes, avars, atypes)
+        if got is None:
+            return None
+        key, lists = got
+        if all(len(h) == total for h in lists):
+            return None  # the guard always holds: nothing to skip
+        op = e.op
+        bt = self.etype(e.body)
+        rt = "bool" if op in ("exists", "forall") else ("int" if bt == "bool" else bt)
+        if op in ("exists", "forall"):
+            init, absorbing = _lit(op == "forall"), _lit(op == "exists")
+        else:
+            init = ("0" if op == "sum" else "1") if rt == "int" else (
+                "0.0" if op == "sum" else "1.0")
+            absorbing = "0" if rt == "int" else "0.0"
+        tenv = dict(zip(avars, atypes, strict=True))
+
+        def value(x: Expr, c: Ctx, b: Block) -> str:
+            if rt == "bool":
+                return self.as_bool(x, c, b)
+            return _cast(_cast(self.gen(x, c, b), self.etype(x), bt), bt, rt)
+
+        if not outer and (len(lists[0]) <= UNROLL_LIMIT or (form == "absorb"
+                                                            and len(lists[0]) < total)):
+            hits = lists[0]
+            if form == "absorb" and len(hits) < total:
+                return absorbing
+            items = [simplify(subst(rest, {v: Const(i) for v, i in zip(avars, tup,
+                                                                          strict=True)}),
+                              self.m, ctx.tenv) for tup in hits]
+            if not items:
+                return init
+            if op == "exists":
+                return self.as_bool(or_(*items), ctx, blk)
+            if op == "forall":
+                return self.as_bool(and_(*items), ctx, blk)
+            codes = [value(x, ctx, blk) for x in items]
+            return "(" + (" + " if op == "sum" else " * ").join(codes) + ")"
+        if form == "filter" and all(not h for h in lists):
+            return init
+        off_name, idx_name = self.csr_tables(key, lists)
+        t = self.new()
+        blk.emit(f"{t} = {init}")
+        row = self.index_code(0, tuple(otypes), [ctx.vars[v] for v in outer])
+        ind = 0
+        if form == "absorb":
+            blk.emit(f"if {off_name}[{row} + 1] - {off_name}[{row}] < {total}:")
+            blk.emit(f"{t} = {absorbing}", 1)
+            blk.emit("else:")
+            ind = 1
+        k = self.new("k")
+        blk.emit(f"for {k} in range({off_name}[{row}], {off_name}[{row} + 1]):", ind)
+        vm = {}
+        for j, v in enumerate(avars):
+            lv = self.new("i")
+            vm[v] = lv
+            blk.emit(f"{lv} = {idx_name}[{k}]" if len(avars) == 1
+                     else f"{lv} = {idx_name}[{k}, {j}]", ind + 1)
+        inner = ctx.child(vm, tenv)
+        body = Block()
+        c = value(rest, inner, body)
+        blk.splice(body, ind + 1)
+        if op in ("exists", "forall"):
+            blk.emit(f"if {c}:" if op == "exists" else f"if not {c}:", ind + 1)
+            blk.emit(f"{t} = {_lit(op == 'exists')}", ind + 2)
+            blk.emit("break", ind + 2)
+        elif op == "sum":
+            blk.emit(f"{t} += {c}", ind + 1)
+        else:
+            blk.emit(f"{t} *= {c}", ind + 1)
         return t
 
     def gen_discrete(self, e: Discrete, ctx: Ctx, blk: Block) -> str:
@@ -1190,6 +1411,7 @@ _INIT_BODY = """    for i in range(N_STATE):
 """
 
 
-def generate(model: Model) -> str:
-    """The generated module's source text (deterministic for a given model)."""
-    return Codegen(model).module()
+def generate(model: Model, sparse: bool = True) -> str:
+    """The generated module's source text (deterministic for a given model). ``sparse=False``
+    loops constant-guarded aggregates over every tuple (the reference for tests)."""
+    return Codegen(model, sparse).module()

@@ -224,15 +224,19 @@ def math_prod(xs: tuple[int, ...]) -> int:
     return out
 
 
-def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None
-                  ) -> CompiledModel:
+def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None,
+                  sparse: bool = True) -> CompiledModel:
     """Generate (or find in the disk cache) and load the numba simulator of ``model``.
 
     ``cache_dir`` defaults to ``$ROSPOMDP_CACHE`` or ``~/.cache/rospomdp/compiled``.
+    ``sparse=False`` generates the dense reference loops for constant-guarded aggregates
+    (for differential tests; a separate cache entry).
     """
     t0 = time.perf_counter()
     root = cache_root(cache_dir)
-    key = hashlib.sha256(f"{model.content_hash}:{generator_hash()}".encode()).hexdigest()[:20]
+    tag = "" if sparse else ":dense"
+    key = hashlib.sha256(f"{model.content_hash}:{generator_hash()}{tag}".encode()
+                         ).hexdigest()[:20]
     path = module_path(root, f"rospomdp_{key}")
     g = model.grounding
     codings: list[ObsCoding] = []
@@ -245,7 +249,7 @@ def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None
     if path.exists():
         os.utime(path)  # recently used (``prune_cache`` keeps these)
     else:
-        text = generate(model)
+        text = generate(model, sparse)
         generated = write_if_absent(path, text)
         log.info("generated %s for model %s", path.name, model.name)
     try:
