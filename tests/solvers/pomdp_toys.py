@@ -125,6 +125,11 @@ def sparse_step(s, a, out, rng):  # pragma: no cover - compiled
     return 0, 0.0, False
 
 
+#: SolverConfig fields of plain POMCP (no model priors, c from the one-step reward spread,
+#: uniform rollouts), for the tests that check its exact mechanics
+PLAIN = {"prior_visits": 0, "ucb_c_mode": "reward", "ucb_c_scale": 1.0, "rollout_noop_redraws": 0}
+
+
 @dataclass
 class Toy:
     """The ``CompiledLike`` face of a hand-written model."""

@@ -42,7 +42,7 @@ def test_tiger_listens_and_root_value_is_close_to_exact(rollout):
     m = T.tiger(horizon=4)
     exact = T.tiger_exact_q(0.5, 4, m.discount)
     assert exact.argmax() == LISTEN
-    cfg = SolverConfig(sims_per_move=200_000, seed=1, rollout=rollout)
+    cfg = SolverConfig(sims_per_move=200_000, seed=1, rollout=rollout, **T.PLAIN)
     p = make_planner("pomcp", m, cfg)
     a, info = p.plan(tiger_belief())
     assert a == LISTEN and info.action_name == "listen"
@@ -55,7 +55,7 @@ def test_tiger_listens_and_root_value_is_close_to_exact(rollout):
 def test_backups_are_exact_on_one_step():
     """Horizon 1, three sims: each root action once (untried first) with its exact reward."""
     m = T.tiger(horizon=1)
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=3, seed=0))
+    p = make_planner("pomcp", m, SolverConfig(sims_per_move=3, seed=0, **T.PLAIN))
     a, info = p.plan(tiger_belief(1.0, 10))  # tiger surely right
     assert list(info.n) == [1, 1, 1]
     assert info.q.tolist() == [-1.0, 10.0, -100.0]

@@ -171,7 +171,7 @@ def test_blind_leaves_act_on_another_particle_and_senses_first():
     a policy blind to it would pick at random, so the planner senses first."""
     m = T.findcan()
     sure = ParticleBelief(m, np.array([[1, 1, 0]] * 40, np.int64))
-    cfg = SolverConfig(sims_per_move=3000, mdp_leaf="blind", prior_visits=0, seed=3)
+    cfg = SolverConfig(sims_per_move=3000, mdp_leaf="blind", seed=3, **T.PLAIN)
     p = make_planner("pomcp", m, cfg)
     a, info = p.plan(sure)
     assert a == T.FC_PICK and info.q[a] == pytest.approx(T.FC_GOAL - T.FC_COST)

@@ -69,7 +69,7 @@ def test_value_mode_uses_the_mdp_value_spread():
     spread = p.mdp.spread()
     assert 0 < spread < 1000
     assert info.ucb_c == pytest.approx(0.5 * spread)
-    _, info_r = make_planner("pomcp", m, SolverConfig(sims_per_move=2000, seed=0)).plan(b)
+    _, info_r = make_planner("pomcp", m, SolverConfig(sims_per_move=2000, seed=0, **T.PLAIN)).plan(b)
     assert info_r.ucb_c > 1000  # the invalid pick (-1000) and the goal (+100) set it
 
 
@@ -78,7 +78,7 @@ def test_return_mode_follows_the_returns_spread():
     seen; on a one-step tiger with a known tiger the returns are -1, 10, -100, 10, ..."""
     m = T.tiger(horizon=1)
     b = ParticleBelief(m, np.ones((10, 1), np.int64))
-    cfg = SolverConfig(sims_per_move=3, seed=0, ucb_c_mode="return")
+    cfg = SolverConfig(sims_per_move=3, seed=0, **{**T.PLAIN, "ucb_c_mode": "return"})
     _, info = make_planner("pomcp", m, cfg).plan(b)
     assert info.ucb_c == pytest.approx(110.0)  # fewer than 32 returns: the reward spread
     p = make_planner("pomcp", m, cfg)
