@@ -118,6 +118,10 @@ class SolverConfig:
     * ``time_per_move`` / ``sims_per_move``: the default budget; when both are set the first
       reached stops the search; when neither is, 1 s. ``sims_per_move`` alone makes plans
       fully deterministic.
+    * ``budget_clock``: what a seconds budget counts: ``"wall"`` (default: what a robot
+      waits) or ``"cpu"``, the planning thread's CPU time (``time.thread_time``), so a
+      benchmark on a shared machine charges each planner the compute it actually got;
+      ``PlanInfo.wall_time`` is then CPU seconds.
     * ``reuse_tree``: keep the subtree under the executed (action, observation) child.
     * ``fallback``: ``"raise"`` (``PlanningError``) or the name of a safe action to return
       when no root action was simulated.
@@ -141,6 +145,7 @@ class SolverConfig:
     root_particles: int = 0
     root_replay_tries: int = 20_000
     time_per_move: float | None = None
+    budget_clock: str = "wall"
     sims_per_move: int | None = None
     reuse_tree: bool = True
     fallback: str = "raise"
@@ -189,6 +194,9 @@ class SolverConfig:
             raise bad("particles", "an int >= 1")
         if self.time_per_move is not None and not self.time_per_move > 0:
             raise bad("time_per_move", "seconds > 0 or None")
+        if self.budget_clock not in ("wall", "cpu"):
+            hint = did_you_mean(self.budget_clock, ("wall", "cpu"))
+            raise bad("budget_clock", "'wall' or 'cpu'", hint)
         if self.sims_per_move is not None and self.sims_per_move < 1:
             raise bad("sims_per_move", "an int >= 1 or None")
         if self.legal_tries is not None and self.legal_tries < 0:

@@ -177,7 +177,8 @@ class POMCP:
         depth: int | None = None,
     ) -> tuple[int, PlanInfo]:
         """Search from ``belief`` (a ``ParticleBelief`` or an int64 [n, state_size] array)."""
-        t_top = time.perf_counter()
+        clock = time.thread_time if self.config.budget_clock == "cpu" else time.perf_counter
+        t_top = clock()
         bud = Budget.of(budget, self.config)
         particles = np.ascontiguousarray(getattr(belief, "particles", belief), dtype=np.int64)
         if particles.ndim != 2 or particles.shape[1] != self.compiled.state_size:
@@ -188,7 +189,7 @@ class POMCP:
         if particles.shape[0] == 0:
             raise PlanningError("plan: the belief has no particles")
         particles = self._root_sample(belief, particles)
-        t_top = time.perf_counter() - t_top  # the top-up counts against the time budget
+        t_top = clock() - t_top  # the top-up counts against the time budget
         t = self.tree
         if self.mdp is not None and self.ip[K.I_LEAF] >= 1:
             gamma = float(self.compiled.discount)
@@ -211,7 +212,7 @@ class POMCP:
         t.cnt[K.C_FULL] = 0
         step, legal = self.compiled.step, self.compiled.legal
         # the mdp table is built once per model region and is not charged (as before)
-        t0 = time.perf_counter() - t_top
+        t0 = clock() - t_top
         done = 0
         batch = _FIRST_BATCH
         while True:
@@ -237,7 +238,7 @@ class POMCP:
                 self.rng,
                 *table,
             )
-            elapsed = time.perf_counter() - t0  # includes the root top-up
+            elapsed = clock() - t0  # includes the root top-up
             if bud.sims is not None and done >= bud.sims:
                 break
             if bud.seconds is not None:
@@ -248,7 +249,7 @@ class POMCP:
                 batch = int(min(max(rate * min(_BATCH_SECONDS, left), 16), 1 << 22))
             else:
                 batch = min(batch * 4, 1 << 16)
-        wall = time.perf_counter() - t0
+        wall = clock() - t0
         if t.cnt[K.C_FULL]:
             log.debug("pomcp: tree full (%d refused expansions)", int(t.cnt[K.C_FULL]))
         q = np.full(self.n_actions, np.nan)
