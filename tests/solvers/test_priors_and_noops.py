@@ -180,3 +180,19 @@ def test_blind_leaves_act_on_another_particle_and_senses_first():
     assert p.plan(unsure)[0] == T.FC_SENSE
     with pytest.raises(Exception, match="mdp_leaf"):
         SolverConfig(mdp_leaf="blnd")
+
+
+def test_cpu_budget_clock_charges_the_planning_thread():
+    """budget_clock='cpu': the search stops after its budget of this thread's CPU time,
+    however long the wall clock takes on a busy machine."""
+    import time
+
+    m = T.findcan()
+    b = ParticleBelief.from_initial(m, 100, seed_stream(1))
+    p = make_planner("pomcp", m, SolverConfig(time_per_move=0.2, budget_clock="cpu"))
+    c0, w0 = time.thread_time(), time.perf_counter()
+    _, info = p.plan(b)
+    cpu, wall = time.thread_time() - c0, time.perf_counter() - w0
+    assert 0.2 <= info.wall_time <= cpu <= wall + 0.05
+    with pytest.raises(Exception, match="did you mean 'cpu'"):
+        SolverConfig(budget_clock="cpus")
