@@ -549,10 +549,15 @@ class Codegen:
             text = "np.array([" + ", ".join(_lit(float(v)) for v in vals) + "], dtype=np.float64)"
         else:
             text = _arr([int(v) for v in vals])
-        name = next((k for k, v in self.tables.items() if v == text), f"TAB_{len(self.tables)}")
+        name = next((k for k, v in self.tables.items() if v == text), None) or self.table_name(
+            "TAB")
         self.tables[name] = text
         code = f"{name}[{self.index_code(0, tuple(types), [ctx.vars[v] for v in free])}]"
         return f"({code} != 0)" if tt == "bool" else code
+
+    def table_name(self, stem: str) -> str:
+        """A fresh module-constant name ``STEM_k`` (numbered per stem)."""
+        return f"{stem}_{sum(k.startswith(stem + '_') for k in self.tables)}"
 
     def const_value(self, e: Expr, b: dict[str, int]) -> Any:
         """The value of a state-free, deterministic expression under variable bindings."""
@@ -742,7 +747,7 @@ class Codegen:
         names = []
         for stem, text in zip(("SPO", "SPI"), texts, strict=True):
             name = next((k for k, v in self.tables.items() if v == text),
-                        f"{stem}_{len(self.tables)}")
+                        None) or self.table_name(stem)
             self.tables[name] = text
             names.append(name)
         self.csr_names[key] = (names[0], names[1])
