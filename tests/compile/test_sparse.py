@@ -19,7 +19,8 @@ from rospomdp.model.expr import Agg, Const, Fluent, If, Op, Var, and_
 from tests.compile.harness import differential, reachable_states
 
 # node n1 is linked from every node (``forall [LINK ^ on]`` can hold), n4 from none (the
-# empty list: exists -> false, forall -> true, sum -> 0, prod -> 1), NEVER holds nowhere.
+# empty list: exists -> false, forall -> true, sum -> 0, prod -> 1), NEVER holds nowhere;
+# NEXT is functional (one successor, none for n5; one predecessor, none for n1): index tables.
 DOMAIN = """domain sparse_guard {
   types { node : object; };
   pvariables {
@@ -27,6 +28,7 @@ DOMAIN = """domain sparse_guard {
     SOURCE(node) : { non-fluent, bool, default = false };
     NEVER(node) : { non-fluent, bool, default = false };
     W(node) : { non-fluent, real, default = 0.0 };
+    NEXT(node, node) : { non-fluent, bool, default = false };
     on(node) : { state-fluent, bool, default = false };
     any(node) : { state-fluent, bool, default = false };
     all(node) : { state-fluent, bool, default = false };
@@ -34,6 +36,8 @@ DOMAIN = """domain sparse_guard {
     some(node) : { state-fluent, bool, default = false };
     noisy(node) : { state-fluent, bool, default = false };
     weak(node) : { state-fluent, bool, default = false };
+    ahead(node) : { state-fluent, bool, default = false };
+    behind(node) : { state-fluent, bool, default = false };
     seen(node) : { observ-fluent, bool };
     flip(node) : { action-fluent, bool, default = false };
   };
@@ -47,6 +51,8 @@ DOMAIN = """domain sparse_guard {
     noisy'(?x) = exists_{?y : node} [LINK(?y, ?x) ^ Bernoulli(0.3)];
     weak'(?x) = Bernoulli(prod_{?y : node} [if (LINK(?y, ?x))
                                             then (if (on(?y)) then 0.9 else 0.6) else 1.0]);
+    ahead'(?x) = exists_{?y : node} [NEXT(?x, ?y) ^ on(?y)];
+    behind'(?x) = Bernoulli(0.2 + 0.5 * [sum_{?y : node} [NEXT(?y, ?x) ^ on(?y)]]);
     seen(?x) = if (on'(?x)) then Bernoulli(0.9) else Bernoulli(0.2);
   };
   reward = [sum_{?y : node} [SOURCE(?y) ^ on(?y)]]
@@ -65,6 +71,7 @@ INSTANCE = """non-fluents sparse_guard_nf {
     LINK(n1, n1) = true; LINK(n2, n1) = true; LINK(n3, n1) = true; LINK(n4, n1) = true;
     LINK(n5, n1) = true; LINK(n1, n2) = true; LINK(n3, n2) = true; LINK(n2, n3) = true;
     LINK(n4, n5) = true;
+    NEXT(n1, n2) = true; NEXT(n2, n3) = true; NEXT(n3, n4) = true; NEXT(n4, n5) = true;
     SOURCE(n2) = true; SOURCE(n5) = true;
     W(n3) = 0.5; W(n5) = -0.25;
   };
@@ -132,13 +139,16 @@ def test_hand_model_is_generated_sparse(hand: Path) -> None:
     m = read_rddl(hand)
     sparse, dense = generate(m), generate(m, sparse=False)
     step, dstep = sparse[sparse.index("def step"):], dense[dense.index("def step"):]
-    # 2 schemas (flip, noop) x 8 aggregates with the outer ?x: CSR loops
+    # 2 schemas (flip, noop) x 8 aggregates with the outer ?x: CSR loops, x 2 over NEXT:
+    # one index per row
     assert step.count("range(SPO_") == 2 * 8
-    assert "SPO_" not in dense
-    # left over all 5 nodes: the 7 CPF loops, the observation's and the reward's sum over ?x;
-    # the 8 CSR aggregates and the 5 of the reward without outer variables (unrolled) are gone
-    assert step.count("in range(5)") == 2 * 9
-    assert dstep.count("in range(5)") == 2 * (9 + 8 + 5)
+    assert step.count("= SP1_") == 2 * 2
+    assert "SPO_" not in dense and "SP1_" not in dense
+    # left over all 5 nodes: the 9 CPF loops, the observation's and the reward's sum over ?x;
+    # the 10 sparse aggregates and the 5 of the reward without outer variables (unrolled) are
+    # gone
+    assert step.count("in range(5)") == 2 * 11
+    assert dstep.count("in range(5)") == 2 * (11 + 10 + 5)
 
 
 @pytest.mark.slow
@@ -168,7 +178,8 @@ def test_ippc_sparse_matches_dense_draw_for_draw(name: str, k: int, cache_dir: P
 
     m = read_rddl(problem(name).folder, k)
     sp = compile_model(m, cache_dir=cache_dir)
-    assert "SPO_" in Path(sp.path).read_text()
+    text = Path(sp.path).read_text()
+    assert "range(SPO_" in text or "= SP1_" in text
     de = compile_model(m, cache_dir=cache_dir, sparse=False)
     states = reachable_states(m, n_walks=4, depth=6, seed=5)
     assert draw_for_draw(sp, de, states, 3000, seed=3) == 0

@@ -8,7 +8,8 @@ fluents, write only the state instances the schema can change (indexed writes; l
 CPF cases that bind no instance), compute the observation id and the reward; then goal and
 terminal on ``s'``. Observation ids are mixed radix over the fluents the action observes
 (``ActionDef.observes``; all observation fluents when None), or a 63-bit hash when that would
-not fit (see ``ObsCoding``).
+not fit (see ``ObsCoding``). Aggregates whose body has a part known at generation time (a
+non-fluent guard) iterate only the tuples where it holds (``Codegen.try_sparse``).
 """
 
 from __future__ import annotations
@@ -810,10 +811,27 @@ class Codegen:
             return "(" + (" + " if op == "sum" else " * ").join(codes) + ")"
         if form == "filter" and all(not h for h in lists):
             return init
+        if form == "absorb" and all(len(h) < total for h in lists):
+            return absorbing
+        row = self.index_code(0, tuple(otypes), [ctx.vars[v] for v in outer])
+        if form == "filter" and len(avars) == 1 and all(len(h) <= 1 for h in lists):
+            # a functional guard (a grid's NORTH, a cell's successor): one index or -1 per row
+            text = _arr([h[0][0] if h else -1 for h in lists])
+            one = next((k for k, v in self.tables.items() if v == text),
+                       None) or self.table_name("SP1")
+            self.tables[one] = text
+            t, lv = self.new(), self.new("i")
+            blk.emit(f"{t} = {init}")
+            blk.emit(f"{lv} = {one}[{row}]")
+            blk.emit(f"if {lv} >= 0:")
+            body = Block()
+            c = value(rest, ctx.child({avars[0]: lv}, tenv), body)
+            blk.splice(body, 1)
+            blk.emit(f"{t} = {c}", 1)
+            return t
         off_name, idx_name = self.csr_tables(key, lists)
         t = self.new()
         blk.emit(f"{t} = {init}")
-        row = self.index_code(0, tuple(otypes), [ctx.vars[v] for v in outer])
         ind = 0
         if form == "absorb":
             blk.emit(f"if {off_name}[{row} + 1] - {off_name}[{row}] < {total}:")
