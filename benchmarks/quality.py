@@ -251,10 +251,13 @@ def run_ours(
             compiled_model(model_folder(job.domain, job.seed, job.workdir, job.horizon))
     ctx = mp.get_context("spawn")
     counter = ctx.Value("i", 0)
-    cpus = available_cpus()
+    workers = max(1, min(workers, len(jobs)))
+    # one worker has nothing to spread: leave it to the scheduler, so that chunks run
+    # side by side (separate runners) do not all pin their worker to the same first core;
+    # to give concurrent runners their own cores, start each under ``taskset -c``
+    cpus = available_cpus() if workers > 1 else []
     out: list[EpisodeRecord] = []
     order = {(j.domain, j.seed): i for i, j in enumerate(jobs)}
-    workers = max(1, min(workers, len(jobs)))
     with ctx.Pool(workers, initializer=_init_worker, initargs=(counter, cpus)) as pool:
         for rec in pool.imap_unordered(run_episode, jobs):
             out.append(rec)
