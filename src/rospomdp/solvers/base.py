@@ -66,15 +66,15 @@ class SolverConfig:
     """Planner settings; every field maps one for one onto a CLI flag.
 
     * ``ucb_c`` / ``ucb_c_scale``: UCB1 exploration constant on the return scale. ``None``
-      (default) is scale-aware: ``ucb_c_scale`` (default 0.2) times a spread of the model's
+      (default) is scale-aware: ``ucb_c_scale`` (default 1) times a spread of the model's
       values chosen by ``ucb_c_mode``, which makes one default fit models of any reward scale.
     * ``ucb_c_mode``: what the automatic c is scaled to. ``"reward"``: ``Rmax - Rmin``, the
       smallest and largest one-step rewards seen so far in simulation (ARMadillo's
-      -3400..+1300 gives 4700). ``"return"``: the standard deviation of the discounted returns of the
+      -3400..+1300 gives 4700; default). ``"return"``: the standard deviation of the discounted returns of the
       simulations so far (from the root; the reward spread until 32 were seen). A rare huge
       penalty (RockSample's -100 moves) sets the reward spread for good, but barely moves the
       spread of returns once the search avoids it; but it shrinks as the search concentrates
-      (self-reinforcing). ``"value"`` (default): the spread (max - min) of the
+      (self-reinforcing). ``"value"``: the spread (max - min) of the
       fully observable MDP values of the enumerated reachable states (``rollout="mdp"``), a
       model-derived range of achievable returns that a -100 move does not widen and that
       does not collapse; the reward spread while the table is off or unknown.
@@ -86,12 +86,15 @@ class SolverConfig:
       there are more than ``mdp_max_states``).
     * ``mdp_max_states`` / ``mdp_samples``: size limit of that enumeration, and the draws of
       each (state, legal action) used to estimate its outcome distribution.
-    * ``prior_visits``: a new tree edge starts with this many virtual visits (default 10) at
+    * ``prior_visits``: a new tree edge starts with this many virtual visits (default 0) at
       a value from the model itself: the MDP table's Q value for the action when the table
       is on, else the reward of one probe step of the action (averaged over the root's
       particles at the root, up to 256 probes without a table). So an action the model
       prices at -100 is not tried once at every node (0: off, every new edge is tried once
-      first, plain POMCP).
+      first, plain POMCP). Not the default: a deep node's prior comes from the one state
+      that created it, so with hidden state it is overconfident (ARMadillo world 2 at 1 s:
+      5 invalid picks in 30 episodes with 10, against 13 in 200 without). RockSample and Tag
+      run with ``prior_visits=10, ucb_c_mode="value", ucb_c_scale=0.2``.
     * ``mdp_leaf``: with ``rollout="mdp"``, how the table values a new leaf, one of
       ``MDP_LEAVES``: ``value``, the leaf state's own value (it knows the hidden state, so
       below the leaf information looks free: QMDP-like, optimistic); ``blind``, the return
@@ -134,8 +137,8 @@ class SolverConfig:
     """
 
     ucb_c: float | None = None
-    ucb_c_scale: float = 0.2
-    ucb_c_mode: str = "value"
+    ucb_c_scale: float = 1.0
+    ucb_c_mode: str = "reward"
     max_depth: int | None = None
     rollout: str = "mdp"
     candidates: str = "union"
@@ -153,7 +156,7 @@ class SolverConfig:
     legal_cache: int = 1 << 16
     mdp_max_states: int = 1 << 15
     mdp_samples: int = 16
-    prior_visits: int = 10
+    prior_visits: int = 0
     mdp_leaf: str = "value"
     rollout_noop_redraws: int = 8
     seed: int = 0
