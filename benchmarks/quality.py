@@ -496,6 +496,12 @@ def make_jobs(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> l
     if t is None and ns.sims is None:
         raise SystemExit("quality.py: give --time > 0 or --sims")
     solver = solver_overrides(ns)
+    from rospomdp.solvers.base import SolverConfig, SolverConfigError
+
+    try:  # refuse bad flags now, not in a worker after the models compiled
+        SolverConfig(**solver, time_per_move=t, sims_per_move=ns.sims, particles=ns.particles)
+    except SolverConfigError as exc:
+        raise SystemExit(f"quality.py: {exc}") from None
     return [
         EpisodeJob(domain=d, seed=ns.seed + i, planner=ns.planner, solver=solver,
                    time_per_move=t, sims_per_move=ns.sims, particles=ns.particles,

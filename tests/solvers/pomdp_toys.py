@@ -107,6 +107,25 @@ def stuck_init(out, rng):  # pragma: no cover - compiled
     out[0] = 0
 
 
+# ---- Boxed: one state; every action keeps it (check 0, bump -100, sense -1) --------------
+BOXED_R = (0.0, -100.0, -1.0)
+
+
+@njit(LEGAL_SIG, cache=True)
+def boxed_legal(s, a):  # pragma: no cover - compiled
+    return True
+
+
+@njit(STEP_SIG, cache=True)
+def boxed_step(s, a, out, rng):  # pragma: no cover - compiled
+    out[0] = s[0]
+    if a == 0:
+        return 0, 0.0, False
+    if a == 1:
+        return 0, -100.0, False
+    return 0, -1.0, False
+
+
 # ---- Sparse: 8 actions, legal ones depend on the state (rollout sampler test) --------------
 # state [mode, last action]; the step records the action it was given.
 @njit(LEGAL_SIG, cache=True)
@@ -198,6 +217,11 @@ def tiger_exact_q(b_right: float, horizon: int, gamma: float) -> np.ndarray:
         return out
 
     return q(b_right, horizon)
+
+
+def boxed() -> Toy:
+    return Toy("boxed", boxed_step, boxed_legal, stuck_init, 3, 1, 0.95, 5,
+               ("check", "bump", "sense"))  # fmt: skip
 
 
 def stuck() -> Toy:

@@ -307,6 +307,7 @@ def test_random_legal_rollout_policy_is_uniform_over_legal_actions(tries, state)
         t.lpool,
         t.cnt,
         out,
+        np.empty(len(out)),
     )
     counts = np.bincount(out[:, 1], minlength=n_act)
     assert set(np.flatnonzero(counts)) == set(legal)
@@ -331,6 +332,7 @@ def test_random_rollout_policy_is_uniform_over_all_actions():
         t.lpool,
         t.cnt,
         out,
+        np.empty(len(out)),
     )
     counts = np.bincount(out[:, 1], minlength=8)
     assert stats.chisquare(counts).pvalue > 1e-3

@@ -156,13 +156,40 @@ def test_noop_redraws_make_the_rollout_uniform_over_state_changing_actions():
     s0 = np.array([1, 1, 0], np.int64)
     args = (t.lkey, t.lidx, t.lmask, t.loff, t.lpool, t.cnt)
     out = np.empty((30_000, 3), np.int64)
-    K.rollout_successors(m.step, m.legal, s0, m.n_actions, 1, 0, seed_stream(5), *args, out, 30)
+    rets = np.empty(len(out))
+    K.rollout_successors(
+        m.step, m.legal, s0, m.n_actions, 1, 0, seed_stream(5), *args, out, rets, 30
+    )
     kinds = {(0, 1, 0): 0, (2, 1, 0): 1, (1, 1, 1): 2}
     counts = np.bincount([kinds[tuple(r)] for r in out.tolist()], minlength=3)
     assert counts.sum() == len(out) and stats.chisquare(counts).pvalue > 1e-3
-    K.rollout_successors(m.step, m.legal, s0, m.n_actions, 1, 0, seed_stream(5), *args, out, 0)
+    K.rollout_successors(
+        m.step, m.legal, s0, m.n_actions, 1, 0, seed_stream(5), *args, out, rets, 0
+    )
     stay = int((out == s0).all(axis=1).sum())
     assert stats.binomtest(stay, len(out), 0.25).pvalue > 1e-3
+
+
+def test_out_of_redraws_the_best_draw_of_the_step_stands():
+    """Boxed in (every action keeps the one state: check 0, bump -100, sense -1), a step
+    that spends its 4 redraws takes the best of its 5 draws, not the last: the step is a
+    check unless no draw was one (p (2/3)^5), then sense unless all five were bumps."""
+    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree
+    m = T.boxed()
+    s0 = np.zeros(1, np.int64)
+    args = (t.lkey, t.lidx, t.lmask, t.loff, t.lpool, t.cnt)
+    out = np.empty((30_000, 1), np.int64)
+    rets = np.empty(len(out))
+    K.rollout_successors(m.step, m.legal, s0, 3, 0, 0, seed_stream(8), *args, out, rets, 4)
+    counts = [int((rets == r).sum()) for r in T.BOXED_R]
+    p_bump = (1 / 3) ** 5
+    p_check = 1 - (2 / 3) ** 5
+    expected = np.array([p_check, p_bump, 1 - p_check - p_bump]) * len(rets)
+    assert sum(counts) == len(rets)
+    assert stats.chisquare(counts, expected).pvalue > 1e-3
+    K.rollout_successors(m.step, m.legal, s0, 3, 0, 0, seed_stream(8), *args, out, rets, 0)
+    counts = [int((rets == r).sum()) for r in T.BOXED_R]  # no redraws: uniform
+    assert stats.chisquare(counts).pvalue > 1e-3
 
 
 def test_blind_leaves_act_on_another_particle_and_senses_first():

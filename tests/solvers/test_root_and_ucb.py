@@ -69,7 +69,9 @@ def test_value_mode_uses_the_mdp_value_spread():
     spread = p.mdp.spread()
     assert 0 < spread < 1000
     assert info.ucb_c == pytest.approx(0.5 * spread)
-    _, info_r = make_planner("pomcp", m, SolverConfig(sims_per_move=2000, seed=0, **T.PLAIN)).plan(b)
+    _, info_r = make_planner("pomcp", m, SolverConfig(sims_per_move=2000, seed=0, **T.PLAIN)).plan(
+        b
+    )
     assert info_r.ucb_c > 1000  # the invalid pick (-1000) and the goal (+100) set it
 
 

@@ -22,9 +22,9 @@ from rospomdp.solvers.pomcp_kernel import (
     M_STATUS,
     N_MC,
     mdp_extend,
-    mdp_q_py as mdp_q,
     state_index,
 )
+from rospomdp.solvers.pomcp_kernel import mdp_q_py as mdp_q
 
 
 class MDPHeuristic:

@@ -26,7 +26,7 @@ from numba import njit, types
 from rospomdp.compile.api import LEGAL_FT, RNG, STEP_FT
 from rospomdp.compile.rng import randint
 
-KERNEL_VERSION = "pomcp-3"  # bump when the arrays' meaning changes
+KERNEL_VERSION = "pomcp-4"  # bump when the arrays' meaning changes
 
 I64_1D = types.Array(types.int64, 1, "C")
 I64_2D = types.Array(types.int64, 2, "C")
@@ -383,8 +383,10 @@ def _rollout(
     ``noop`` > 0: a drawn action that leads back to a state this rollout has already been
     in (the current one included: a check, a move into a wall) with reward <= 0 is redrawn,
     up to ``noop`` times per step: a rollout sees no observations, so walking in a circle
-    can only delay and cost; the last draw stands. ``seen`` is the visited set (all zeros
-    on entry and on return).
+    can only delay and cost. When the redraws run out, the draw of this step with the best
+    reward stands (stepped again): a rollout boxed in by states it has seen takes a free
+    revisit rather than the last draw's penalty. ``seen`` is the visited set (all zeros on
+    entry and on return).
 
     code 0 "random": uniform over all actions (illegal ones pay the penalty). code 1
     "random-legal": uniform over the actions legal in the simulated state: ``tries``
@@ -393,6 +395,8 @@ def _rollout(
     g = 0.0
     disc = 1.0
     redraws = 0
+    best_a = -1  # the best-rewarded redrawn action of this step
+    best_r = _NEG_INF
     smask = seen.shape[0] - 1
     n_seen = 0
     if noop > 0:  # record the start state
@@ -425,13 +429,28 @@ def _rollout(
             i = h & smask
             while seen[i] != 0 and seen[i] != h:
                 i = (i + 1) & smask
-            if seen[i] == h and r <= 0.0 and redraws < noop:
-                redraws += 1
-                continue
-            if seen[i] == 0 and 2 * (n_seen + 1) <= seen.shape[0]:
+            if seen[i] == h and r <= 0.0:
+                if redraws < noop:
+                    redraws += 1
+                    if r > best_r:
+                        best_r = r
+                        best_a = a
+                    continue
+                if best_r > r:  # out of redraws: the best draw of this step stands
+                    a = best_a
+                    obs, r, done = step(s, a, s2, rng)
+                    _seen(fp, r)
+                    if not done:
+                        h = _hash_state(s2) | 1
+                        i = h & smask
+                        while seen[i] != 0 and seen[i] != h:
+                            i = (i + 1) & smask
+            if not done and seen[i] == 0 and 2 * (n_seen + 1) <= seen.shape[0]:
                 seen[i] = h
                 n_seen += 1
         redraws = 0
+        best_a = -1
+        best_r = _NEG_INF
         s, s2 = s2, s
         g += disc * r
         disc *= gamma
@@ -445,10 +464,25 @@ def _rollout(
 
 @njit  # lazy and uncached: only the tests call it, so users never pay its compile
 def rollout_successors(
-    step, legal, s0, n_act, code, tries, rng, lkey, lidx, lmask, loff, lpool, cnt, out, noop=0
+    step,
+    legal,
+    s0,
+    n_act,
+    code,
+    tries,
+    rng,
+    lkey,
+    lidx,
+    lmask,
+    loff,
+    lpool,
+    cnt,
+    out,
+    rets,
+    noop=0,
 ):  # pragma: no cover - compiled
-    """``out.shape[0]`` one-step rollouts from ``s0``, successor states in ``out`` (drives the
-    real rollout code, for the policy's statistical test)."""
+    """``out.shape[0]`` one-step rollouts from ``s0``, successor states in ``out`` and rewards
+    in ``rets`` (drives the real rollout code, for the policy's statistical tests)."""
     fp = np.zeros(N_FP, np.float64)
     seen = np.zeros(ROLLOUT_SEEN, np.int64)
     s = np.empty(s0.shape[0], np.int64)
@@ -457,7 +491,7 @@ def rollout_successors(
         for j in range(s0.shape[0]):
             s[j] = s0[j]
             s2[j] = s0[j]
-        _rollout(
+        rets[i] = _rollout(
             step,
             legal,
             s,
