@@ -106,7 +106,8 @@ class SolverConfig:
       <= 0 (a free sensing action, a move into a wall) is redrawn up to this many times per
       step; a rollout sees no observations, so such a step can only delay and cost. So is
       a step back to any state the rollout has been in: it walks in no circles (default 8;
-      0: off, plain uniform rollouts).
+      0: off, plain uniform rollouts). A step out of redraws takes its best-rewarded draw
+      (a boxed-in rollout revisits for free rather than paying a wall's penalty).
     * ``candidates``: which actions a tree node considers, one of ``CANDIDATES``.
     * ``max_nodes`` / ``max_edges``: tree capacity (nodes; (node, action) pairs, default
       ``4 * max_nodes``). A full tree keeps searching with rollouts from its frontier.
