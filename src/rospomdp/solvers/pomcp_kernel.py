@@ -180,10 +180,11 @@ def mdp_q(k, a, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no
 
 
 @njit(inline="always")
-def mdp_best(k, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
-    """The table's best action in state k with ``left`` steps to go (-1: none legal)."""
+def _q_best(k, col, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
+    """The best action of table state k and its Q, successors valued by ``vtab[:, col]``
+    (col 0: the last step, no successor value); action -1 when none is legal. Transitions
+    of one action are contiguous: the shared core of value iteration and ``mdp_best``."""
     base = st_off[k]
-    col = left - 1 if left - 1 < vtab.shape[1] else vtab.shape[1] - 1
     best = -np.inf
     ba = -1
     cur = -1
@@ -201,8 +202,16 @@ def mdp_best(k, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no
             v += gamma * vtab[nx, col]
         acc += tw[idx] * v
     if cur >= 0 and acc > best:
+        best = acc
         ba = cur
-    return ba
+    return best, ba
+
+
+@njit(inline="always")
+def mdp_best(k, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
+    """The table's best action in state k with ``left`` steps to go (-1: none legal)."""
+    col = left - 1 if left - 1 < vtab.shape[1] else vtab.shape[1] - 1
+    return _q_best(k, col, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)[1]
 
 
 @njit
@@ -1053,24 +1062,8 @@ def mdp_extend(
         vtab[k, 0] = 0.0
     for h in range(1, horizon + 1):
         for k in range(n):
-            best = -np.inf
-            cur = -1
-            acc = 0.0
-            base = st_off[k]
-            for idx in range(base, base + st_nt[k]):
-                if ta[idx] != cur:
-                    if cur >= 0 and acc > best:
-                        best = acc
-                    cur = ta[idx]
-                    acc = 0.0
-                nx = tn[idx]
-                v = tr[idx]
-                if nx >= 0:
-                    v += gamma * vtab[nx, h - 1]
-                acc += tw[idx] * v
-            if cur >= 0 and acc > best:
-                best = acc
-            vtab[k, h] = best if cur >= 0 else 0.0
+            best, ba = _q_best(k, h - 1, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)
+            vtab[k, h] = best if ba >= 0 else 0.0
     return n
 
 
