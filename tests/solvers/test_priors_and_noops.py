@@ -223,3 +223,26 @@ def test_cpu_budget_clock_charges_the_planning_thread():
     assert 0.2 <= info.wall_time <= cpu <= wall + 0.05
     with pytest.raises(Exception, match="did you mean 'cpu'"):
         SolverConfig(budget_clock="cpus")
+
+
+def test_auto_priors_are_on_exactly_when_the_model_has_no_mdp_table():
+    """prior_visits / ucb_c_scale None resolve to 0 / 1 with the MDP table and to 10 / 0.2
+    without one (here: random-legal rollouts; RockSample(15,15): too many states); the
+    searches are the explicit settings' searches, simulation for simulation."""
+    assert SolverConfig().priors_and_scale(True) == (0, 1.0)
+    assert SolverConfig().priors_and_scale(False) == (10, 0.2)
+    assert SolverConfig(prior_visits=3).priors_and_scale(True) == (3, 0.2)
+    assert SolverConfig(prior_visits=0, ucb_c_scale=2.0).priors_and_scale(False) == (0, 2.0)
+    m = T.findcan()
+    b = ParticleBelief.from_initial(m, 200, seed_stream(4))
+    for rollout, explicit in (("mdp", (0, 1.0)), ("random-legal", (10, 0.2))):
+        base = dict(sims_per_move=4000, seed=5, rollout=rollout)
+        auto = make_planner("pomcp", m, SolverConfig(**base))
+        n0, scale = explicit
+        same = make_planner("pomcp", m, SolverConfig(prior_visits=n0, ucb_c_scale=scale, **base))
+        a1, i1 = auto.plan(b)
+        a2, i2 = same.plan(b)
+        assert a1 == a2 and np.array_equal(i1.n, i2.n)
+        assert np.array_equal(i1.q, i2.q, equal_nan=True) and i1.ucb_c == i2.ucb_c
+    with pytest.raises(Exception, match="prior_visits"):
+        SolverConfig(prior_visits=-1)

@@ -33,6 +33,10 @@ UCB_MODES: dict[str, int] = {"reward": 0, "return": 1, "value": 2}
 
 #: search time per move when the config sets no budget
 DEFAULT_SECONDS = 1.0
+#: ``prior_visits=None`` (auto): virtual visits of a new edge when the model has no MDP table
+AUTO_PRIOR_VISITS = 10
+#: ``ucb_c_scale=None`` (auto): the scale of the automatic c when priors are on (else 1)
+AUTO_C_SCALE_WITH_PRIORS = 0.2
 
 
 class SolverError(RospomdpError):
@@ -66,8 +70,10 @@ class SolverConfig:
     """Planner settings; every field maps one for one onto a CLI flag.
 
     * ``ucb_c`` / ``ucb_c_scale``: UCB1 exploration constant on the return scale. ``None``
-      (default) is scale-aware: ``ucb_c_scale`` (default 1) times a spread of the model's
-      values chosen by ``ucb_c_mode``, which makes one default fit models of any reward scale.
+      (default) is scale-aware: ``ucb_c_scale`` times a spread of the model's values chosen
+      by ``ucb_c_mode``, which makes one default fit models of any reward scale.
+      ``ucb_c_scale=None`` (default) is 0.2 when ``prior_visits`` is on and 1 when it is
+      off: the priors' values are sharper, so less exploration finds the same actions.
     * ``ucb_c_mode``: what the automatic c is scaled to. ``"reward"``: ``Rmax - Rmin``, the
       smallest and largest one-step rewards seen so far in simulation (ARMadillo's
       -3400..+1300 gives 4700; default). ``"return"``: the standard deviation of the discounted returns of the
@@ -86,15 +92,19 @@ class SolverConfig:
       there are more than ``mdp_max_states``).
     * ``mdp_max_states`` / ``mdp_samples``: size limit of that enumeration, and the draws of
       each (state, legal action) used to estimate its outcome distribution.
-    * ``prior_visits``: a new tree edge starts with this many virtual visits (default 0) at
-      a value from the model itself: the MDP table's Q value for the action when the table
-      is on, else the reward of one probe step of the action (averaged over the root's
-      particles at the root, up to 256 probes without a table). So an action the model
-      prices at -100 is not tried once at every node (0: off, every new edge is tried once
-      first, plain POMCP). Not the default: a deep node's prior comes from the one state
-      that created it, so with hidden state it is overconfident (ARMadillo world 2 at 1 s:
-      5 invalid picks in 30 episodes with 10, against 13 in 200 without). RockSample and Tag
-      run with ``prior_visits=10, ucb_c_mode="value", ucb_c_scale=0.2``.
+    * ``prior_visits``: a new tree edge starts with this many virtual visits at a value from
+      the model itself: the MDP table's Q value for the action when the table is on, else
+      the reward of one probe step of the action (averaged over the root's particles at the
+      root, up to 256 probes without a table). So an action the model prices at -100 is not
+      tried once at every node (0: off, every new edge is tried once first, plain POMCP).
+      ``None`` (default, auto): 0 while the MDP table is on, 10 when the model has none
+      (too many states, or another ``rollout``). With a table its leaf values already price
+      such moves, and a deep node's table prior comes from the one state that created it,
+      so with hidden state it is overconfident (ARMadillo world 2 at 1 s: 5 invalid picks
+      in 30 episodes with 10, against 13 in 200 without). Without one, nothing else keeps
+      the tree from trying every -100 move at every node (RockSample(15,15): 0.00 in 100
+      steps without priors). RockSample with a table runs with ``prior_visits=10,
+      ucb_c_mode="value"``.
     * ``mdp_leaf``: with ``rollout="mdp"``, how the table values a new leaf, one of
       ``MDP_LEAVES``: ``value``, the leaf state's own value (it knows the hidden state, so
       below the leaf information looks free: QMDP-like, optimistic); ``blind``, the return
@@ -138,7 +148,7 @@ class SolverConfig:
     """
 
     ucb_c: float | None = None
-    ucb_c_scale: float = 1.0
+    ucb_c_scale: float | None = None
     ucb_c_mode: str = "reward"
     max_depth: int | None = None
     rollout: str = "mdp"
@@ -157,11 +167,22 @@ class SolverConfig:
     legal_cache: int = 1 << 16
     mdp_max_states: int = 1 << 15
     mdp_samples: int = 16
-    prior_visits: int = 0
+    prior_visits: int | None = None
     mdp_leaf: str = "value"
     rollout_noop_redraws: int = 8
     seed: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
+
+    def priors_and_scale(self, table: bool) -> tuple[int, float]:
+        """The prior visits and c scale in force, with the MDP table on (``table``) or off:
+        the auto values (``None``) resolved."""
+        n0 = self.prior_visits
+        if n0 is None:
+            n0 = 0 if table else AUTO_PRIOR_VISITS
+        scale = self.ucb_c_scale
+        if scale is None:
+            scale = AUTO_C_SCALE_WITH_PRIORS if n0 > 0 else 1.0
+        return n0, scale
 
     def __post_init__(self) -> None:
         def bad(name: str, expected: str, hint: str | None = None) -> SolverConfigError:
@@ -171,8 +192,10 @@ class SolverConfig:
 
         if self.ucb_c is not None and not (math.isfinite(self.ucb_c) and self.ucb_c >= 0):
             raise bad("ucb_c", "a finite number >= 0 or None (scale-aware)")
-        if not (math.isfinite(self.ucb_c_scale) and self.ucb_c_scale >= 0):
-            raise bad("ucb_c_scale", "a finite number >= 0")
+        if self.ucb_c_scale is not None and not (
+            math.isfinite(self.ucb_c_scale) and self.ucb_c_scale >= 0
+        ):
+            raise bad("ucb_c_scale", "a finite number >= 0 or None (auto)")
         if self.ucb_c_mode not in UCB_MODES:
             hint = did_you_mean(self.ucb_c_mode, UCB_MODES)
             raise bad("ucb_c_mode", f"one of {sorted(UCB_MODES)}", hint)
@@ -209,8 +232,8 @@ class SolverConfig:
             raise bad("mdp_max_states", "an int >= 1")
         if self.mdp_samples < 1:
             raise bad("mdp_samples", "an int >= 1")
-        if self.prior_visits < 0:
-            raise bad("prior_visits", "an int >= 0 (0: off)")
+        if self.prior_visits is not None and self.prior_visits < 0:
+            raise bad("prior_visits", "an int >= 0 (0: off) or None (auto)")
         if self.rollout_noop_redraws < 0:
             raise bad("rollout_noop_redraws", "an int >= 0 (0: off)")
         if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):

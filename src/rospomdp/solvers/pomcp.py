@@ -117,7 +117,6 @@ class POMCP:
         self.fp = np.zeros(K.N_FP, np.float64)
         self.ip = np.zeros(K.N_IP, np.int64)
         self.fp[K.F_C] = -1.0 if config.ucb_c is None else config.ucb_c
-        self.fp[K.F_CSCALE] = config.ucb_c_scale
         self.fp[K.F_GAMMA] = float(compiled.discount)
         self.ip[K.I_ROLLOUT] = ROLLOUTS[config.rollout]
         self.ip[K.I_NACT] = self.n_actions
@@ -125,8 +124,8 @@ class POMCP:
         self.ip[K.I_TRIES] = self._auto_tries() if tries is None else tries
         self.ip[K.I_CAND] = CANDIDATES[config.candidates]
         self.ip[K.I_CMODE] = UCB_MODES[config.ucb_c_mode]
-        self.ip[K.I_PRIOR] = config.prior_visits
         self.ip[K.I_NOOP] = config.rollout_noop_redraws
+        self._set_priors(config.rollout == "mdp")  # again per plan, once the table is known
         self.rng = seed_stream(config.seed)
         self._reused = False
         self.mdp: MDPHeuristic | None = None
@@ -144,6 +143,12 @@ class POMCP:
             np.zeros(16, np.int64), np.full(16, -1, np.int64), np.zeros((1, 1)), z, z, z, z, zf, zf
         )  # fmt: skip
         self.reset()
+
+    def _set_priors(self, table: bool) -> None:
+        """Prior visits and c scale for the kernel, auto values resolved (``SolverConfig``)."""
+        n0, scale = self.config.priors_and_scale(table)
+        self.ip[K.I_PRIOR] = n0
+        self.fp[K.F_CSCALE] = scale
 
     def _auto_tries(self, n_states: int = 8, n_probe: int = 64) -> int:
         """Rejection tries worth making: expected cost 1/f legal calls for legal fraction f,
@@ -205,6 +210,7 @@ class POMCP:
         if self.mdp is not None and self.ip[K.I_LEAF] >= 1:
             table = self.mdp.kernel_tables()
             self.fp[K.F_VSPREAD] = self.mdp.spread()
+        self._set_priors(table is not self._no_table)
         self.ip[K.I_MAXDEPTH] = max(1, int(depth if depth is not None else self.depth))
         self.ip[K.I_MERGE] = 1
         t.cnt[K.C_SIMS] = 0
