@@ -7,7 +7,12 @@ from scipy.stats import chisquare
 from rospomdp.errors import ModelCheckError
 from rospomdp.model import INVALID, check_model
 from rospomdp.model.interpreter import (
-    array_to_state, initial_worlds, is_legal, sample_initial_state, state_to_array, step,
+    array_to_state,
+    initial_worlds,
+    is_legal,
+    sample_initial_state,
+    state_to_array,
+    step,
 )
 from tests.model.toy import toy_model
 

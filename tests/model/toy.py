@@ -2,10 +2,30 @@
 
 from rospomdp.errors import SourceRef
 from rospomdp.model.expr import (
-    FALSE, TRUE, Action, Agg, Bernoulli, Const, Discrete, Fluent, If, Obj, Op, Var, and_,
+    FALSE,
+    TRUE,
+    Action,
+    Agg,
+    Bernoulli,
+    Const,
+    Discrete,
+    Fluent,
+    If,
+    Obj,
+    Op,
+    Var,
+    and_,
 )
 from rospomdp.model.pomdp import (
-    CPF, ActionDef, Assignment, Choice, ChoiceOption, FluentDef, Goal, InitialBelief, Model,
+    CPF,
+    ActionDef,
+    Assignment,
+    Choice,
+    ChoiceOption,
+    FluentDef,
+    Goal,
+    InitialBelief,
+    Model,
     TypeDef,
 )
 
@@ -16,7 +36,7 @@ def toy_model(penalty: float = -50.0) -> Model:
         "loc": TypeDef("loc", ("a", "b", "c")),
         "sense_obs": TypeDef("sense_obs", ("none", "seen", "unseen"), enum=True),
     }
-    l, x = Var("?l"), Var("?x")
+    loc, x = Var("?l"), Var("?x")
     fluents = {
         "conn": FluentDef("conn", ("loc", "loc"), "nonfluent", src=src),
         "at": FluentDef("at", ("loc",), "state", cpf=CPF(("?x",), If(
@@ -43,10 +63,10 @@ def toy_model(penalty: float = -50.0) -> Model:
     }
     actions = {
         "move": ActionDef("move", (("?l", "loc"),), Agg("exists", (("?x", "loc"),), and_(
-            Fluent("at", (Var("?x"),)), Fluent("conn", (Var("?x"), l))))),
-        "sense": ActionDef("sense", (("?l", "loc"),), Fluent("at", (l,)), observes=("seen",)),
+            Fluent("at", (Var("?x"),)), Fluent("conn", (Var("?x"), loc))))),
+        "sense": ActionDef("sense", (("?l", "loc"),), Fluent("at", (loc,)), observes=("seen",)),
         "pick": ActionDef("pick", (("?l", "loc"),),
-                          and_(Fluent("at", (l,)), Fluent("can_at", (l,)))),
+                          and_(Fluent("at", (loc,)), Fluent("can_at", (loc,)))),
     }
     reward = Op("+", (
         If(Agg("exists", (("?l", "loc"),), Action("move", (Var("?l"),))), Const(-1.0), Const(0.0)),
