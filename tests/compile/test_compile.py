@@ -61,7 +61,8 @@ def test_second_process_loads_from_cache(toy, cache_dir):
         f"cm = compile_model(toy_model(), cache_dir={str(cache_dir)!r}); "
         "print(json.dumps([cm.generated, cm.cache_hits, cm.path]))"
     )
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # this tree's sources first (a worktree's child must not import the editable install)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), str(ROOT)])}
     res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
                          text=True, timeout=300, check=True)
     generated, hits, path = __import__("json").loads(res.stdout.strip().splitlines()[-1])

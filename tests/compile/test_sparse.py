@@ -137,7 +137,8 @@ def test_hand_model_is_generated_sparse(hand: Path) -> None:
     """Every aggregate of the hand model takes a sparse path (CSR loop or unrolled list);
     the dense reference keeps the loops over all nodes."""
     m = read_rddl(hand)
-    sparse, dense = generate(m), generate(m, sparse=False)
+    # the plain sampling form: the fast one adds a draw pass per Bernoulli CPF loop
+    sparse, dense = generate(m, fast=False), generate(m, sparse=False, fast=False)
     step, dstep = sparse[sparse.index("def step"):], dense[dense.index("def step"):]
     # 2 schemas (flip, noop) x 8 aggregates with the outer ?x: CSR loops, x 2 over NEXT:
     # one index per row

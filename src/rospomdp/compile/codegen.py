@@ -10,6 +10,15 @@ terminal on ``s'``. Observation ids are mixed radix over the fluents the action 
 (``ActionDef.observes``; all observation fluents when None), or a 63-bit hash when that would
 not fit (see ``ObsCoding``). Aggregates whose body has a part known at generation time (a
 non-fluent guard) iterate only the tuples where it holds (``Codegen.try_sparse``).
+
+Fast sampling (``fast=True``, the default; ``fast=False`` is the plain reference for tests):
+a looped Bernoulli CPF of a bool state fluent is written in two passes (each instance's
+threshold ``bern_threshold(p)`` into ``out``, then one branch-free, vectorisable pass of
+counter-based draws ``u53_at(x, j) < out[j]``); a looped observation CPF with one unconditional
+draw takes it counter-based (``rand01_at``) and adds its digit times a place-value table, so the
+loop has no loop-carried state; ``step`` is compiled with ``fastmath={'reassoc', 'nsz'}`` so
+float sums (rewards) vectorise. Same stream, same draw order: results equal the plain form's
+up to the 2**-53 resolution of the thresholds and float reassociation.
 """
 
 from __future__ import annotations
@@ -63,9 +72,9 @@ from rospomdp.model.simplify import apply_op, partial_eval
 
 #: Bump when the generated code's meaning changes; the hashes of this package's sources are
 #: mixed in as well (``generator_hash``), so edits invalidate the disk cache (pitfall g).
-GENERATOR_VERSION = "2"  # 2: sparse iteration of constant-guarded aggregates
+GENERATOR_VERSION = "3"  # 2: sparse iteration of constant-guarded aggregates; 3: fast draws
 
-_HASH_SOURCES = ("codegen.py", "lower.py", "rng.py", "api.py")
+_HASH_SOURCES = ("codegen.py", "lower.py", "rng.py", "api.py", "bits.py")
 
 #: Largest lookup table built for a constant aggregate (entries).
 TABLE_LIMIT = 1 << 16
@@ -73,8 +82,13 @@ TABLE_LIMIT = 1 << 16
 SPARSE_LIMIT = 1 << 18
 #: A guard with no outer variables that holds for at most this many tuples is unrolled.
 UNROLL_LIMIT = 8
+#: A bool fluent with at most this many instances can be a one-word bit mask (fast form).
+MASK_LIMIT = 63
 #: Observation ids are mixed radix while the product of radices stays below this.
 RADIX_LIMIT = 1 << 62
+#: floating-point freedom of the fast ``step``: reassociation (so sums vectorise), no signed
+#: zeros; no "finite math" assumptions (NaN/inf still behave)
+_FASTMATH = ", fastmath={'reassoc', 'nsz'}"
 _FNV_PRIME = 0x100000001B3
 _FNV_OFFSET = 0x4BF29CE484222325  # < 2**63 (numba: uint64 literals turn float)
 
@@ -232,8 +246,14 @@ _CMP = ("==", "!=", "<", "<=", ">", ">=")
 class Codegen:
     """Generates the module text for one model."""
 
-    def __init__(self, model: Model, sparse: bool = True):
+    def __init__(self, model: Model, sparse: bool = True, fast: bool = True):
         self.m = model
+        #: two-pass Bernoulli writes, counter-based observation draws, fastmath step, bit masks
+        self.fast = fast
+        #: generating ``step``'s schema branches (where ``s`` is fixed: bit masks may be used)
+        self.in_step = False
+        #: bool state fluent -> (local name, base, count) of its bit mask over ``s``
+        self.bitmasks: dict[str, tuple[str, int, int]] = {}
         #: iterate constant-guarded aggregates over the tuples where the guard holds
         self.sparse = sparse
         self.guard_memo: dict[tuple[Any, ...], list[list[tuple[int, ...]]] | None] = {}
@@ -829,6 +849,9 @@ class Codegen:
             blk.splice(body, 1)
             blk.emit(f"{t} = {c}", 1)
             return t
+        bits = self.try_bitmask(op, form, rest, avars, atypes, ctx, lists, row)
+        if bits is not None:
+            return bits
         off_name, idx_name = self.csr_tables(key, lists)
         t = self.new()
         blk.emit(f"{t} = {init}")
@@ -859,6 +882,37 @@ class Codegen:
         else:
             blk.emit(f"{t} *= {c}", ind + 1)
         return t
+
+    def try_bitmask(self, op: str, form: str, rest: Expr, avars: list[str], atypes: list[str],
+                    ctx: Ctx, lists: list[list[tuple[int, ...]]], row: str) -> str | None:
+        """A filtered ``sum``/``exists``/``forall`` of one small bool state fluent (or its
+        negation) over constant per-row sets, as ``popcount``/compare of the fluent's bit
+        mask (computed once per step) with a per-row set mask: no data-dependent loop."""
+        if not (self.fast and self.in_step and ctx.cur == "s" and form == "filter"
+                and len(avars) == 1 and op in ("sum", "exists", "forall")):
+            return None
+        x, neg = rest, False
+        if isinstance(x, Op) and x.op == "not":
+            x, neg = x.args[0], True
+        if not (isinstance(x, Fluent) and not x.primed and x.args == (Var(avars[0]),)):
+            return None
+        f = self.m.fluents.get(x.name)
+        if (f is None or f.kind != "state" or f.range != "bool" or f.params != tuple(atypes)
+                or len(self.m.types[atypes[0]].objects) > MASK_LIMIT):
+            return None
+        text = _arr([sum(1 << tup[0] for tup in hits) for hits in lists])
+        nm = next((k for k, v in self.tables.items() if v == text), None)
+        if nm is None:
+            nm = self.table_name("NM")
+            self.tables[nm] = text
+        if f.name not in self.bitmasks:
+            self.bitmasks[f.name] = (f"bm{len(self.bitmasks)}", self.g.state.base[f.name],
+                                     len(self.m.types[atypes[0]].objects))
+        bm = self.bitmasks[f.name][0]
+        code = f"({'~' if neg else ''}{bm} & {nm}[{row}])"
+        if op == "sum":
+            return f"popcount({code})"
+        return f"({code} != 0)" if op == "exists" else f"({code} == {nm}[{row}])"
 
     def gen_discrete(self, e: Discrete, ctx: Ctx, blk: Block) -> str:
         tt = self.etype(e)
@@ -1050,6 +1104,10 @@ class Codegen:
         inner = [c for c in rest if free_vars(c) & set(unbound)]
         if and_(*outer) == FALSE or and_(*inner) == FALSE:
             return
+        p = _bernoulli_p(val) if self.fast and f.range == "bool" else None
+        if p is not None and not outer and not inner and not bound and unbound:
+            self.emit_bernoulli_loop(f, p, ctx, blk, ind)
+            return
         if outer:
             c = self.as_bool(and_(*outer), ctx, blk_ := Block())
             blk.splice(blk_, ind)
@@ -1077,6 +1135,28 @@ class Codegen:
         idx = self.index_code(self.g.state.base[f.name], f.params, args)
         blk.emit(f"out[{idx}] = {code}", ind)
 
+    def emit_bernoulli_loop(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int
+                            ) -> None:
+        """Every instance of bool fluent ``f`` ~ Bernoulli(``p``), in two passes: thresholds into
+        ``out`` (any draws inside ``p`` come first, in order), then one branch-free pass of
+        counter-based draws over the fluent's contiguous slots (same numbers as ``rand01``)."""
+        assert f.cpf is not None
+        cvars = list(f.cpf.vars)
+        vm, te, i2 = self.loops(list(zip(cvars, f.params, strict=True)), blk, ind)
+        b = Block()
+        pc = _cast(self.gen(p, ctx.child(vm, te), b), self.etype(p), "real")
+        blk.splice(b, i2)
+        base = self.g.state.base[f.name]
+        blk.emit(f"out[{self.index_code(base, f.params, [vm[v] for v in cvars])}] = "
+                 f"bern_threshold({pc})", i2)
+        n = math.prod(self.sizes(f.params))
+        x, j = self.new("x"), self.new("j")
+        at = f"{base} + {j}" if base else j
+        blk.emit(f"{x} = rng[0]", ind)
+        blk.emit(f"for {j} in range({n}):", ind)
+        blk.emit(f"out[{at}] = np.int64(u53_at({x}, {j}) < out[{at}])", ind + 1)
+        blk.emit(f"rng[0] = skip({x}, {n})", ind)
+
     def gen_obs(self, coding: ObsCoding, obs: list[tuple[FluentDef, Expr | None]], base: Ctx,
                 blk: Block, ind: int, a: ActionDef) -> None:
         """``oid`` = mixed radix (or hash) over the observed ground fluents in layout order."""
@@ -1090,16 +1170,44 @@ class Codegen:
             k += math.prod(self.sizes(f.params))
             ctx = base.child({}, {})
             ctx.where = f"observation CPF of '{f.name}' under action '{a.name}'"
-            vm, te, i2 = self.loops(list(zip(f.cpf.vars, f.params, strict=True)), blk, ind)
+            lb = Block()
+            vm, te, i2 = self.loops(list(zip(f.cpf.vars, f.params, strict=True)), lb, 0)
             ctx = ctx.child(vm, te)
             b = Block()
             code = _cast(self.gen(e, ctx, b), self.etype(e), "int")
-            blk.splice(b, i2)
+            n = math.prod(self.sizes(f.params))
+            flat = self.index_code(0, f.params, [vm[v] for v in f.cpf.vars])
+            # a loop whose body takes exactly one draw, unconditionally: counter-based
+            uses = [k for k, ln in enumerate(b.lines) if "rng" in ln]
+            x = None
+            if (self.fast and f.params and len(uses) == 1
+                    and b.lines[uses[0]].count("rng") == 1
+                    and "rand01(rng)" in b.lines[uses[0]]
+                    and not b.lines[uses[0]].startswith(" ")):
+                x = self.new("x")
+                blk.emit(f"{x} = rng[0]", ind)
+                b.lines[uses[0]] = b.lines[uses[0]].replace("rand01(rng)",
+                                                            f"rand01_at({x}, {flat})")
+            place = self.fast and bool(f.params) and not coding.hashed and n > 1
+            if place:  # oid * radix**n + sum digit_j * radix**(n-1-j): no loop-carried chain
+                text = _arr([radix ** (n - 1 - q) for q in range(n)])
+                pw = next((k for k, v in self.tables.items() if v == text), None)
+                if pw is None:
+                    pw = self.table_name("PW")
+                    self.tables[pw] = text
+                blk.emit(f"oid = oid * {radix ** n}", ind)
+            blk.splice(lb, ind)
+            blk.splice(b, ind + i2)
             if coding.hashed:
-                blk.emit(f"hsh = _mix(hsh, {code})", i2)
+                blk.emit(f"hsh = _mix(hsh, {code})", ind + i2)
             else:
                 d = code if low == 0 else f"({code} - {low})"
-                blk.emit(f"oid = oid * {radix} + {d}", i2)
+                if place:
+                    blk.emit(f"oid += {d} * {pw}[{flat}]", ind + i2)
+                else:
+                    blk.emit(f"oid = oid * {radix} + {d}", ind + i2)
+            if x is not None:
+                blk.emit(f"rng[0] = skip({x}, {n})", ind)
         if coding.hashed:
             blk.emit("oid = np.int64(hsh >> np.uint64(1))", ind)
 
@@ -1214,14 +1322,23 @@ class Codegen:
         st.emit("sch = ACT_SCHEMA[a]")
         st.emit("oid = np.int64(0)")
         st.emit("r = 0.0")
+        branches: list[tuple[int, Block]] = []
+        self.in_step = True
         for si, a in enumerate(self.schemas):
             if si not in act_schema:
                 continue
-            st.emit(f"{'if' if si == min(act_schema) else 'elif'} sch == {si}:")
             b = Block()
             self.gen_schema(a, b, 0)
             if not b.lines:
                 b.emit("pass")
+            branches.append((si, b))
+        self.in_step = False
+        for bm, base, cnt in self.bitmasks.values():  # bit j = instance j is true in ``s``
+            st.emit(f"{bm} = np.int64(0)")
+            st.emit(f"for jm in range({cnt}):")
+            st.emit(f"{bm} |= np.int64(s[{f'{base} + jm' if base else 'jm'}] != 0) << jm", 1)
+        for si, b in branches:
+            st.emit(f"{'if' if si == min(act_schema) else 'elif'} sch == {si}:")
             st.splice(b, 1)
         st.emit("done = False")
         after = Ctx({}, {}, cur="out", primed="out", where="goal")
@@ -1252,7 +1369,8 @@ class Codegen:
             "import numpy as np",
             "from numba import njit",
             "from rospomdp.compile.api import INIT_SIG, LEGAL_SIG, STEP_SIG",
-            "from rospomdp.compile.rng import rand01",
+            "from rospomdp.compile.bits import popcount",
+            "from rospomdp.compile.rng import bern_threshold, rand01, rand01_at, skip, u53_at",
             f"GENERATOR = {generator_hash()!r}",
             f"MODEL_HASH = {m.content_hash!r}",
             f"N_STATE = {n}",
@@ -1273,7 +1391,8 @@ class Codegen:
         parts = ["\n".join(head), "", _HELPERS,
                  "@njit(cache=True)\ndef _legal(s, a):\n" + lg.text(1),
                  "@njit(LEGAL_SIG, cache=True)\ndef legal(s, a):\n    return _legal(s, a)\n",
-                 "@njit(STEP_SIG, cache=True)\ndef step(s, a, out, rng):\n" + st.text(1),
+                 f"@njit(STEP_SIG{_FASTMATH if self.fast else ''}, cache=True)\n"
+                 "def step(s, a, out, rng):\n" + st.text(1),
                  "@njit(INIT_SIG, cache=True)\ndef init(out, rng):\n" + _INIT_BODY]
         text = "\n\n".join(parts)
         if not self.allocates:
@@ -1352,6 +1471,19 @@ class Codegen:
 def _frame(f: FluentDef) -> Fluent:
     assert f.cpf is not None
     return Fluent(f.name, tuple(Var(v) for v in f.cpf.vars))
+
+
+def _bernoulli_p(e: Expr) -> Expr | None:
+    """``p`` if ``e`` is one Bernoulli draw whatever happens: a Bernoulli, or an ``if`` tree
+    with deterministic conditions and Bernoulli leaves of deterministic ``p`` (then ``p`` is
+    the same tree over the leaves' probabilities); else None."""
+    if isinstance(e, Bernoulli):
+        return None if is_stochastic(e.p) else e.p
+    if isinstance(e, If) and not is_stochastic(e.cond):
+        a, b = _bernoulli_p(e.then), _bernoulli_p(e.else_)
+        if a is not None and b is not None:
+            return If(e.cond, a, b, e.src)
+    return None
 
 
 def _is_frame(f: FluentDef, e: Expr) -> bool:
@@ -1434,7 +1566,8 @@ _INIT_BODY = """    for i in range(N_STATE):
 """
 
 
-def generate(model: Model, sparse: bool = True) -> str:
+def generate(model: Model, sparse: bool = True, fast: bool = True) -> str:
     """The generated module's source text (deterministic for a given model). ``sparse=False``
-    loops constant-guarded aggregates over every tuple (the reference for tests)."""
-    return Codegen(model, sparse).module()
+    loops constant-guarded aggregates over every tuple, ``fast=False`` draws every sample in
+    place with ``rand01`` (the references for tests)."""
+    return Codegen(model, sparse, fast).module()

@@ -225,16 +225,17 @@ def math_prod(xs: tuple[int, ...]) -> int:
 
 
 def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None,
-                  sparse: bool = True) -> CompiledModel:
+                  sparse: bool = True, fast: bool = True) -> CompiledModel:
     """Generate (or find in the disk cache) and load the numba simulator of ``model``.
 
     ``cache_dir`` defaults to ``$ROSPOMDP_CACHE`` or ``~/.cache/rospomdp/compiled``.
     ``sparse=False`` generates the dense reference loops for constant-guarded aggregates
-    (for differential tests; a separate cache entry).
+    (for differential tests; a separate cache entry). ``fast=False`` generates the plain
+    sampling code (every draw in place, no fastmath; the reference for the fast form's tests).
     """
     t0 = time.perf_counter()
     root = cache_root(cache_dir)
-    tag = "" if sparse else ":dense"
+    tag = ("" if sparse else ":dense") + ("" if fast else ":plain")
     key = hashlib.sha256(f"{model.content_hash}:{generator_hash()}{tag}".encode()
                          ).hexdigest()[:20]
     path = module_path(root, f"rospomdp_{key}")
@@ -249,7 +250,7 @@ def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None,
     if path.exists():
         os.utime(path)  # recently used (``prune_cache`` keeps these)
     else:
-        text = generate(model, sparse)
+        text = generate(model, sparse, fast)
         generated = write_if_absent(path, text)
         log.info("generated %s for model %s", path.name, model.name)
     try:

@@ -3,6 +3,11 @@
 Every compiled sampler takes its stream as an argument (no hidden global state), so the same
 seed replays the same episode in any process or thread, and parallel workers get independent
 streams (``seed_stream(seed, worker)``). About 1 ns per draw (shared/notes/numba.md §3).
+
+SplitMix64 is counter-based: draw ``k`` (0-based) after state ``x`` is ``mix64(x + (k+1)*G)``.
+``rand01_at``/``u53_at`` + ``skip`` let generated loops take their ``n`` draws without a
+loop-carried state (so LLVM can vectorise them), giving exactly the numbers ``n`` successive
+``rand01`` calls would.
 """
 
 from __future__ import annotations
@@ -20,19 +25,57 @@ _S11 = np.uint64(11)
 _INV53 = 1.0 / 9007199254740992.0
 
 
+_U53 = 9007199254740992.0  # 2**53
+_U53_2 = 18014398509481984  # 2**54: a threshold above every 53-bit draw
+
+
 @njit(inline="always", cache=True)
-def next_u64(st):  # pragma: no cover - compiled
-    z = st[0] + _GOLDEN
-    st[0] = z
+def mix64(z):  # pragma: no cover - compiled
+    """SplitMix64's output function of the counter value ``z``."""
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
 
 
 @njit(inline="always", cache=True)
+def next_u64(st):  # pragma: no cover - compiled
+    z = st[0] + _GOLDEN
+    st[0] = z
+    return mix64(z)
+
+
+@njit(inline="always", cache=True)
 def rand01(st):  # pragma: no cover - compiled
     """A uniform float in [0, 1) with 53 random bits."""
     return (next_u64(st) >> _S11) * _INV53
+
+
+@njit(inline="always", cache=True)
+def u53_at(x, k):  # pragma: no cover - compiled
+    """The 53 random bits (as int64) of draw ``k`` (0-based) of a stream whose state is ``x``."""
+    return np.int64(mix64(x + np.uint64(k + 1) * _GOLDEN) >> _S11)
+
+
+@njit(inline="always", cache=True)
+def rand01_at(x, k):  # pragma: no cover - compiled
+    """Draw ``k`` of the stream at state ``x`` as ``rand01`` would give it, without a state."""
+    return np.float64(u53_at(x, k)) * _INV53
+
+
+@njit(inline="always", cache=True)
+def skip(x, n):  # pragma: no cover - compiled
+    """The stream state after ``n`` draws from state ``x``."""
+    return x + np.uint64(n) * _GOLDEN
+
+
+@njit(inline="always", cache=True)
+def bern_threshold(p):  # pragma: no cover - compiled
+    """An int64 ``t`` with ``u53_at(x, k) < t`` true with probability ``p`` to within 2**-53:
+    ``floor(p * 2**53)`` for ``p`` in [0, 2), 2**54 (always) above, 0 (never) for NaN, and
+    negative (never) below 0. The Bernoulli's 53-bit resolution is that of ``rand01() < p``."""
+    if p < 2.0:
+        return np.int64((p if p > -1.0 else -1.0) * _U53)
+    return np.int64(_U53_2) if p >= 2.0 else np.int64(0)
 
 
 @njit(inline="always", cache=True)

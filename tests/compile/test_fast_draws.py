@@ -1,0 +1,128 @@
+"""The fast sampling form of generated code (``generate(fast=True)``, the default): counter-based
+draws, two-pass Bernoulli writes, bit-mask counts, fastmath. Its stream helpers must give the
+sequential stream's numbers and be uniform (chi-square, fixed seeds); its steps must equal the
+plain form's step for step from the same seed (same draws in the same order; thresholds differ
+from ``rand01() < p`` only with probability 2**-53 per draw, floats by reassociation)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numba import njit
+from scipy.stats import binomtest, chi2_contingency, chisquare
+
+from rospomdp.compile import compile_model
+from rospomdp.compile.codegen import generate
+from rospomdp.compile.rng import bern_threshold, rand01, rand01_at, seed_stream, skip, u53_at
+from rospomdp.io.rddl import read_rddl
+from rospomdp.io.rddl.corpus import problem
+from tests.compile.harness import reachable_states
+from tests.compile.test_sparse import DOMAIN, INSTANCE
+
+TWO53 = 2**53
+
+
+@njit(cache=True)
+def _u53_run(x, n):  # pragma: no cover - compiled
+    out = np.empty(n, np.int64)
+    for k in range(n):
+        out[k] = u53_at(x, k)
+    return out
+
+
+@njit(cache=True)
+def _bern_count(x, n, p):  # pragma: no cover - compiled
+    t = bern_threshold(p)
+    c = 0
+    for k in range(n):
+        c += u53_at(x, k) < t
+    return c
+
+
+def test_counter_draws_are_the_sequential_stream() -> None:
+    st = seed_stream(123)
+    x = np.uint64(st[0])
+    seq = [rand01(st) for _ in range(500)]
+    assert [rand01_at(x, k) for k in range(500)] == seq
+    assert [u53_at(x, k) for k in range(500)] == [int(u * TWO53) for u in seq]
+    assert skip(x, 500) == st[0]  # the state n sequential draws leave
+
+
+def test_u53_uniform_and_serially_independent() -> None:
+    u = _u53_run(np.uint64(seed_stream(7)[0]), 160_000)
+    assert u.min() >= 0 and u.max() < TWO53
+    for bins in (u >> 49, u & 15, (u >> 24) & 15):  # high, low and middle bits
+        assert chisquare(np.bincount(bins, minlength=16)).pvalue > 1e-3
+    a, b = u[:-1] >> 51, u[1:] >> 51  # successive draws: 4 x 4 contingency
+    table = np.zeros((4, 4), np.int64)
+    np.add.at(table, (a, b), 1)
+    assert chi2_contingency(table)[1] > 1e-3
+
+
+@pytest.mark.parametrize("p", [0.002, 0.05, 0.3, 0.5, 0.95])
+def test_bernoulli_threshold_frequency(p: float) -> None:
+    n = 100_000
+    c = _bern_count(np.uint64(seed_stream(11, int(p * 1000))[0]), n, p)
+    assert binomtest(int(c), n, p).pvalue > 1e-3
+
+
+def test_bernoulli_threshold_edges() -> None:
+    assert bern_threshold(0.0) == 0
+    assert bern_threshold(1.0) == TWO53  # above every 53-bit draw: always
+    assert bern_threshold(0.5) == TWO53 // 2
+    assert bern_threshold(1.5) >= TWO53 and bern_threshold(1e300) >= TWO53
+    assert bern_threshold(-0.5) <= 0 and bern_threshold(-1e300) <= 0
+    assert bern_threshold(math.nan) == 0  # u < nan is false: never
+    # 53-bit resolution: P(u53 < t) = t / 2**53 is within 2**-53 below p
+    for p in (0.1, 0.123456789, 0.95):
+        assert 0 <= p - bern_threshold(p) / TWO53 < 2.0**-53
+
+
+def _hand(tmp: Path) -> Path:
+    (tmp / "domain.rddl").write_text(DOMAIN)
+    (tmp / "instance.rddl").write_text(INSTANCE)
+    return tmp
+
+
+def _models(tmp: Path):  # type: ignore[no-untyped-def]
+    return [("sysadmin:10", read_rddl(problem("sysadmin").folder, 10)),
+            ("sysadmin:1", read_rddl(problem("sysadmin").folder, 1)),
+            ("hand", read_rddl(_hand(tmp)))]
+
+
+def test_fast_form_uses_the_fast_paths(tmp_path: Path) -> None:
+    """Guards the step-for-step test below against comparing two plain forms."""
+    for name, m in _models(tmp_path):
+        fast, plain = generate(m), generate(m, fast=False)
+        step = fast[fast.index("def step"):fast.index("def init")]
+        pstep = plain[plain.index("def step"):plain.index("def init")]
+        assert "fastmath" in fast and "fastmath" not in plain
+        for token in ("bern_threshold(", "u53_at(", "rand01_at(", "popcount("):
+            assert token in step, (name, token)
+            assert token not in pstep, (name, token)
+        assert "rand01(rng)" in pstep
+        if name.startswith("sysadmin"):  # every draw counter-based, no data-dependent loop
+            assert "rand01(rng)" not in step and "range(SPO_" not in step, name
+
+
+def test_fast_equals_plain_step_for_step(tmp_path: Path, cache_dir: Path) -> None:
+    for name, m in _models(tmp_path):
+        fast = compile_model(m, cache_dir=cache_dir)
+        plain = compile_model(m, cache_dir=cache_dir, fast=False)
+        assert fast.path != plain.path
+        states = reachable_states(m, n_walks=8, depth=12, seed=3)
+        rf, rp = seed_stream(5), seed_stream(5)
+        of, op = fast.new_state(), plain.new_state()
+        g = np.random.default_rng(1)
+        for k in range(3000):
+            s = states[k % len(states)]
+            a = int(g.integers(fast.n_actions))
+            obs_f, r_f, d_f = fast.step(s, a, of, rf)
+            obs_p, r_p, d_p = plain.step(s, a, op, rp)
+            assert (obs_f, d_f) == (obs_p, d_p), (name, k)
+            assert np.array_equal(of, op), (name, k)
+            assert math.isclose(r_f, r_p, rel_tol=1e-12, abs_tol=1e-12), (name, k)
+            assert rf[0] == rp[0], (name, k)  # the same number of draws taken
