@@ -180,7 +180,8 @@ def test_ippc_sparse_matches_dense_draw_for_draw(name: str, k: int, cache_dir: P
     m = read_rddl(problem(name).folder, k)
     sp = compile_model(m, cache_dir=cache_dir)
     text = Path(sp.path).read_text()
-    assert "range(SPO_" in text or "= SP1_" in text
+    # a CSR loop, an index table, or (fast form, small bool fluents) a bit-mask count
+    assert "range(SPO_" in text or "= SP1_" in text or "popcount(" in text
     de = compile_model(m, cache_dir=cache_dir, sparse=False)
     states = reachable_states(m, n_walks=4, depth=6, seed=5)
     assert draw_for_draw(sp, de, states, 3000, seed=3) == 0
