@@ -15,10 +15,11 @@ from numba import njit
 from scipy.stats import binomtest, chi2_contingency, chisquare
 
 from rospomdp.compile import compile_model
-from rospomdp.compile.codegen import generate
+from rospomdp.compile.codegen import Codegen, Ctx, _speculable, generate
 from rospomdp.compile.rng import bern_threshold, rand01, rand01_at, seed_stream, skip, u53_at
 from rospomdp.io.rddl import read_rddl
 from rospomdp.io.rddl.corpus import problem
+from rospomdp.model.expr import Agg, Bernoulli, Const, Fluent, Op, Var, and_
 from tests.compile.harness import reachable_states
 from tests.compile.test_sparse import DOMAIN, INSTANCE
 
@@ -106,6 +107,35 @@ def test_fast_form_uses_the_fast_paths(tmp_path: Path) -> None:
         assert "rand01(rng)" in pstep
         if name.startswith("sysadmin"):  # every draw counter-based, no data-dependent loop
             assert "rand01(rng)" not in step and "range(SPO_" not in step, name
+            # running ? f(neighbours) : p is a select; 1 / (1 + degree) a reciprocal table
+            assert "select((s[" in step and "RCP_" in step and " / " not in step, name
+            assert " if " in pstep and " / " in pstep, name
+
+
+def test_speculable_arms() -> None:
+    """Which ``if`` arms ``select`` may compute where their condition is false."""
+    x = Var("?x")
+    run = Fluent("running", (x,))
+    assert _speculable(Op("+", (Const(0.45), Op("*", (Const(0.5), run)))), "(0.45 + (0.5 * a))")
+    assert not _speculable(Op("/", (Const(1.0), run)), "(1.0 / a)")  # may divide by zero
+    assert not _speculable(Op("mod", (Const(3), run)), "(3 % a)")
+    assert not _speculable(Op("ln", (run,)), "math.log(a)")
+    assert not _speculable(Bernoulli(Const(0.5)), "t1")  # a draw
+    assert not _speculable(Fluent("running", (Op("+", (x, Const(1))),)), "s[i1 + 1]")
+    assert not _speculable(Const(1.0), "x" * 200)  # too long to be worth computing always
+
+
+def test_reciprocal_table_only_when_never_zero() -> None:
+    m = read_rddl(problem("sysadmin").folder, 1)
+    cg = Codegen(m)
+    ctx = Ctx({"?x": "i1"}, {"?x": "computer"})
+    y = Var("?y")
+    degree = Agg("sum", (("?y", "computer"),), Fluent("CONNECTED", (y, Var("?x"))))
+    assert cg.reciprocal(Op("+", (Const(1), degree)), ctx) == "RCP_0[i1]"
+    with_zero = Agg("sum", (("?y", "computer"),), and_(Fluent("CONNECTED", (y, Var("?x"))),
+                                                       Op("==", (y, Var("?x")))))
+    assert cg.reciprocal(with_zero, ctx) is None  # nobody is connected to itself: 1 / 0
+    assert cg.reciprocal(Fluent("running", (Var("?x"),)), ctx) is None  # state: not constant
 
 
 def test_fast_equals_plain_step_for_step(tmp_path: Path, cache_dir: Path) -> None:

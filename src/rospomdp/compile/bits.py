@@ -1,11 +1,13 @@
-"""Bit tricks for generated code: ``popcount`` (LLVM's ``ctpop``, one instruction on x86-64
-with POPCNT), used to count a bool fluent's true instances over a constant set as
-``popcount(mask & SET)`` instead of a data-dependent loop."""
+"""Branch-free helpers for generated code: ``popcount`` (LLVM's ``ctpop``, one instruction on
+x86-64 with POPCNT), used to count a bool fluent's true instances over a constant set as
+``popcount(mask & SET)`` instead of a data-dependent loop; ``select(c, a, b)``, an ``if`` whose
+arms are both computed (call arguments), so LLVM emits a select instead of a branch."""
 
 from __future__ import annotations
 
 from typing import Any
 
+from numba import njit
 from numba.core import types
 from numba.extending import intrinsic
 
@@ -20,3 +22,9 @@ def popcount(typingctx: Any, x: Any) -> Any:  # pragma: no cover - typed by numb
         return builder.ctpop(args[0])
 
     return x(x), codegen
+
+
+@njit(inline="always", cache=True)
+def select(c, a, b):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``a if c else b`` with both already computed (the caller guarantees both are safe)."""
+    return a if c else b

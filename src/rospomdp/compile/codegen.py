@@ -379,6 +379,8 @@ class Codegen:
             ct = _cast(self.gen(e.then, ctx, bt), self.etype(e.then), tt)
             cf = _cast(self.gen(e.else_, ctx, bf), self.etype(e.else_), tt)
             if not bt.lines and not bf.lines:
+                if self.fast and _speculable(e.then, ct) and _speculable(e.else_, cf):
+                    return f"select({c}, {ct}, {cf})"  # both computed: no branch to mispredict
                 return f"({ct} if {c} else {cf})"
             t = self.new()
             blk.emit(f"if {c}:")
@@ -459,6 +461,11 @@ class Codegen:
             return f"(not {self.as_bool(e.args[0], ctx, blk)})"
         if op == "<=>":
             return f"({self.as_bool(e.args[0], ctx, blk)} == {self.as_bool(e.args[1], ctx, blk)})"
+        if op == "/" and self.fast:
+            rcp = self.reciprocal(e.args[1], ctx)
+            if rcp is not None:  # no division (and no zero check) on every step
+                num = _cast(self.gen(e.args[0], ctx, blk), self.etype(e.args[0]), "real")
+                return f"({num} * {rcp})"
         types = [self.etype(a) for a in e.args]
         codes = [self.gen(a, ctx, blk) for a in e.args]
         if op in _CMP:
@@ -575,6 +582,36 @@ class Codegen:
         self.tables[name] = text
         code = f"{name}[{self.index_code(0, tuple(types), [ctx.vars[v] for v in free])}]"
         return f"({code} != 0)" if tt == "bool" else code
+
+    def reciprocal(self, den: Expr, ctx: Ctx) -> str | None:
+        """``1 / den`` as a lookup table when ``den`` depends only on constants and enclosing
+        loop variables and is never zero (e.g. ``1 + degree(?x)``); None otherwise."""
+        if is_stochastic(den) or not free_vars(den):
+            return None
+        for x in den.walk():
+            if isinstance(x, Action) or (isinstance(x, Fluent)
+                                         and self.m.fluents[x.name].kind != "nonfluent"):
+                return None
+        free = sorted(free_vars(den))
+        if any(v not in ctx.tenv or v not in ctx.vars for v in free):
+            return None
+        types = [ctx.tenv[v] for v in free]
+        if math.prod(self.sizes(tuple(types))) > TABLE_LIMIT:
+            return None
+        vals = []
+        for combo in self.m.ground_args(tuple(types)):
+            try:
+                v = float(self.const_value(den, dict(zip(free, combo, strict=True))))
+            except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+                return None
+            if v == 0.0 or not math.isfinite(v):
+                return None
+            vals.append(1.0 / v)
+        text = "np.array([" + ", ".join(_lit(x) for x in vals) + "], dtype=np.float64)"
+        name = next((k for k, t in self.tables.items() if t == text), None) or self.table_name(
+            "RCP")
+        self.tables[name] = text
+        return f"{name}[{self.index_code(0, tuple(types), [ctx.vars[v] for v in free])}]"
 
     def table_name(self, stem: str) -> str:
         """A fresh module-constant name ``STEM_k`` (numbered per stem)."""
@@ -1369,7 +1406,7 @@ class Codegen:
             "import numpy as np",
             "from numba import njit",
             "from rospomdp.compile.api import INIT_SIG, LEGAL_SIG, STEP_SIG",
-            "from rospomdp.compile.bits import popcount",
+            "from rospomdp.compile.bits import popcount, select",
             "from rospomdp.compile.rng import bern_threshold, rand01, rand01_at, skip, u53_at",
             f"GENERATOR = {generator_hash()!r}",
             f"MODEL_HASH = {m.content_hash!r}",
@@ -1471,6 +1508,28 @@ class Codegen:
 def _frame(f: FluentDef) -> Fluent:
     assert f.cpf is not None
     return Fluent(f.name, tuple(Var(v) for v in f.cpf.vars))
+
+
+#: longest pair of ``if`` arms (code characters) computed both, branch-free, by ``select``
+SELECT_LIMIT = 240
+_SAFE_OPS = frozenset({"+", "-", "*", "/", "neg", "not", "and", "or", "=>", "<=>", "min", "max",
+                       "abs", "==", "!=", "<", "<=", ">", ">="})
+
+
+def _speculable(e: Expr, code: str) -> bool:
+    """Whether an ``if`` arm may be computed even where its condition is false: no draws, no
+    operation that can fail or fault (division, modulo, powers, logs, roots; fluent reads at
+    computed indices), and short (``SELECT_LIMIT``)."""
+    if len(code) > SELECT_LIMIT // 2 or is_stochastic(e):
+        return False
+    for x in e.walk():
+        if isinstance(x, Op) and x.op not in _SAFE_OPS:
+            return False
+        if isinstance(x, Fluent | Action) and not all(isinstance(a, Var | Obj) for a in x.args):
+            return False
+        if isinstance(x, Discrete | Normal | Uniform | Bernoulli):
+            return False
+    return not any(tok in code for tok in (" / ", " // ", " % ", " ** ", "math."))
 
 
 def _bernoulli_p(e: Expr) -> Expr | None:
