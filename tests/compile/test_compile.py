@@ -107,7 +107,9 @@ def test_passable_as_function_pointers(which, sink, flaky):
     sink = {"sink": sink, "flaky": flaky}[which]
     text = Path(sink.path).read_text()
     assert ("_nrt=False" in text) == (which == "sink")
-    assert "TAB_0[" in text  # the in-degree sum became a lookup table
+    # the in-degree sum became a lookup table (in the fast form, as the denominator it is,
+    # a table of its reciprocals)
+    assert "TAB_0[" in text or "RCP_0[" in text
     s0 = sink.new_state()
     sink.init(s0, seed_stream(1))
     a = _rollouts(sink.step, sink.legal, s0, sink.n_actions, 5000, seed_stream(9))
