@@ -118,6 +118,8 @@ def test_speculable_arms() -> None:
     run = Fluent("running", (x,))
     assert _speculable(Op("+", (Const(0.45), Op("*", (Const(0.5), run)))), "(0.45 + (0.5 * a))")
     assert not _speculable(Op("/", (Const(1.0), run)), "(1.0 / a)")  # may divide by zero
+    # a division generated as a reciprocal table lookup cannot fail
+    assert _speculable(Op("/", (run, Fluent("DEGREE", (x,)))), "(a * RCP_0[i1])")
     assert not _speculable(Op("mod", (Const(3), run)), "(3 % a)")
     assert not _speculable(Op("ln", (run,)), "math.log(a)")
     assert not _speculable(Bernoulli(Const(0.5)), "t1")  # a draw
