@@ -1,8 +1,9 @@
 """The fast sampling form of generated code (``generate(fast=True)``, the default): counter-based
-draws, two-pass Bernoulli writes, bit-mask counts, fastmath. Its stream helpers must give the
-sequential stream's numbers and be uniform (chi-square, fixed seeds); its steps must equal the
-plain form's step for step from the same seed (same draws in the same order; thresholds differ
-from ``rand01() < p`` only with probability 2**-53 per draw, floats by reassociation)."""
+draws (two 32-bit Bernoulli draws per SplitMix64 output), two-pass Bernoulli writes, bit-mask
+counts, selects, reciprocal tables, fastmath. Its stream helpers must give the specified
+numbers of the sequential stream and be uniform (chi-square, fixed seeds); its steps must equal
+the plain form's (draws in place, branches, loops) step for step from the same seed (floats up
+to reassociation and reciprocals)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,16 @@ from scipy.stats import binomtest, chi2_contingency, chisquare
 
 from rospomdp.compile import compile_model
 from rospomdp.compile.codegen import Codegen, Ctx, _speculable, generate
-from rospomdp.compile.rng import bern_threshold, rand01, rand01_at, seed_stream, skip, u53_at
+from rospomdp.compile.rng import (
+    bern_threshold32,
+    next_u64,
+    rand01,
+    rand01_at,
+    seed_stream,
+    skip,
+    u32_at,
+    u53_at,
+)
 from rospomdp.io.rddl import read_rddl
 from rospomdp.io.rddl.corpus import problem
 from rospomdp.model.expr import Agg, Bernoulli, Const, Fluent, Op, Var, and_
@@ -24,22 +34,23 @@ from tests.compile.harness import reachable_states
 from tests.compile.test_sparse import DOMAIN, INSTANCE
 
 TWO53 = 2**53
+TWO32 = 2**32
 
 
 @njit(cache=True)
-def _u53_run(x, n):  # pragma: no cover - compiled
+def _u32_run(x, n):  # pragma: no cover - compiled
     out = np.empty(n, np.int64)
-    for k in range(n):
-        out[k] = u53_at(x, k)
+    for j in range(n):
+        out[j] = u32_at(x, j, n // 2)
     return out
 
 
 @njit(cache=True)
 def _bern_count(x, n, p):  # pragma: no cover - compiled
-    t = bern_threshold(p)
+    t = bern_threshold32(p)
     c = 0
-    for k in range(n):
-        c += u53_at(x, k) < t
+    for j in range(n):
+        c += u32_at(x, j, n // 2) < t
     return c
 
 
@@ -52,15 +63,29 @@ def test_counter_draws_are_the_sequential_stream() -> None:
     assert skip(x, 500) == st[0]  # the state n sequential draws leave
 
 
-def test_u53_uniform_and_serially_independent() -> None:
-    u = _u53_run(np.uint64(seed_stream(7)[0]), 160_000)
-    assert u.min() >= 0 and u.max() < TWO53
-    for bins in (u >> 49, u & 15, (u >> 24) & 15):  # high, low and middle bits
+@pytest.mark.parametrize("n", [1, 2, 5, 50])
+def test_u32_blocks_are_the_halves_of_the_sequential_outputs(n: int) -> None:
+    st = seed_stream(99, n)
+    x = np.uint64(st[0])
+    outs = [int(next_u64(st)) for _ in range((n + 1) // 2)]
+    m = n // 2
+    want = ([o >> 32 for o in outs[:m]] + [o & 0xFFFFFFFF for o in outs[:m]]
+            + ([outs[m] >> 32] if n % 2 else []))
+    assert [u32_at(x, j, m) for j in range(n)] == want
+    assert skip(x, (n + 1) // 2) == st[0]
+
+
+@pytest.mark.parametrize("n", [160_000, 160_001])
+def test_u32_uniform_and_serially_independent(n: int) -> None:
+    u = _u32_run(np.uint64(seed_stream(7)[0]), n)
+    assert u.min() >= 0 and u.max() < TWO32
+    for bins in (u >> 28, u & 15, (u >> 14) & 15):  # high, low and middle bits
         assert chisquare(np.bincount(bins, minlength=16)).pvalue > 1e-3
-    a, b = u[:-1] >> 51, u[1:] >> 51  # successive draws: 4 x 4 contingency
-    table = np.zeros((4, 4), np.int64)
-    np.add.at(table, (a, b), 1)
-    assert chi2_contingency(table)[1] > 1e-3
+    for a, b in ((u[:-1], u[1:]), (u[: n // 2], u[n // 2: 2 * (n // 2)])):
+        # successive draws, and the two halves of one output: 4 x 4 contingency
+        table = np.zeros((4, 4), np.int64)
+        np.add.at(table, (a >> 30, b >> 30), 1)
+        assert chi2_contingency(table)[1] > 1e-3
 
 
 @pytest.mark.parametrize("p", [0.002, 0.05, 0.3, 0.5, 0.95])
@@ -71,15 +96,15 @@ def test_bernoulli_threshold_frequency(p: float) -> None:
 
 
 def test_bernoulli_threshold_edges() -> None:
-    assert bern_threshold(0.0) == 0
-    assert bern_threshold(1.0) == TWO53  # above every 53-bit draw: always
-    assert bern_threshold(0.5) == TWO53 // 2
-    assert bern_threshold(1.5) >= TWO53 and bern_threshold(1e300) >= TWO53
-    assert bern_threshold(-0.5) <= 0 and bern_threshold(-1e300) <= 0
-    assert bern_threshold(math.nan) == 0  # u < nan is false: never
-    # 53-bit resolution: P(u53 < t) = t / 2**53 is within 2**-53 below p
+    assert bern_threshold32(0.0) == 0
+    assert bern_threshold32(1.0) == TWO32  # above every 32-bit draw: always
+    assert bern_threshold32(0.5) == TWO32 // 2
+    assert bern_threshold32(1.5) >= TWO32 and bern_threshold32(1e300) >= TWO32
+    assert bern_threshold32(-0.5) <= 0 and bern_threshold32(-1e300) <= 0
+    assert bern_threshold32(math.nan) == 0  # u < nan is false: never
+    # 32-bit resolution: P(u32 < t) = t / 2**32 is within 2**-32 below p
     for p in (0.1, 0.123456789, 0.95):
-        assert 0 <= p - bern_threshold(p) / TWO53 < 2.0**-53
+        assert 0 <= p - bern_threshold32(p) / TWO32 < 2.0**-32
 
 
 def _hand(tmp: Path) -> Path:
@@ -101,10 +126,11 @@ def test_fast_form_uses_the_fast_paths(tmp_path: Path) -> None:
         step = fast[fast.index("def step"):fast.index("def init")]
         pstep = plain[plain.index("def step"):plain.index("def init")]
         assert "fastmath" in fast and "fastmath" not in plain
-        for token in ("bern_threshold(", "u53_at(", "rand01_at(", "popcount("):
+        for token in ("out_at(", "hi32(", "lo32(", "popcount(", "select("):
             assert token in step, (name, token)
             assert token not in pstep, (name, token)
-        assert "rand01(rng)" in pstep
+        assert "u32_at(" in pstep and "u32_at(" not in step, name
+        assert "bern_threshold32(" in step and "bern_threshold32(" in pstep, name
         if name.startswith("sysadmin"):  # every draw counter-based, no data-dependent loop
             assert "rand01(rng)" not in step and "range(SPO_" not in step, name
             # running ? f(neighbours) : p is a select; 1 / (1 + degree) a reciprocal table

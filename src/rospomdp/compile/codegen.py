@@ -1141,7 +1141,7 @@ class Codegen:
         inner = [c for c in rest if free_vars(c) & set(unbound)]
         if and_(*outer) == FALSE or and_(*inner) == FALSE:
             return
-        p = _bernoulli_p(val) if self.fast and f.range == "bool" else None
+        p = _bernoulli_p(val) if f.range == "bool" else None
         if p is not None and not outer and not inner and not bound and unbound:
             self.emit_bernoulli_loop(f, p, ctx, blk, ind)
             return
@@ -1174,25 +1174,87 @@ class Codegen:
 
     def emit_bernoulli_loop(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int
                             ) -> None:
-        """Every instance of bool fluent ``f`` ~ Bernoulli(``p``), in two passes: thresholds into
-        ``out`` (any draws inside ``p`` come first, in order), then one branch-free pass of
-        counter-based draws over the fluent's contiguous slots (same numbers as ``rand01``)."""
+        """Every instance of bool fluent ``f`` ~ Bernoulli(``p``) (deterministic ``p``), with
+        32-bit draws ``u32_at(x, j, n // 2)``: in place (plain form), or (fast) in two passes,
+        thresholds into ``out`` then one branch-free pass over the fluent's contiguous slots
+        taking the pair of draws ``(k, k + n // 2)`` from output ``k``: the same numbers."""
         assert f.cpf is not None
         cvars = list(f.cpf.vars)
+        n = math.prod(self.sizes(f.params))
+        m = n // 2
+        base = self.g.state.base[f.name]
+        x = self.new("x")
+        blk.emit(f"{x} = rng[0]", ind)
         vm, te, i2 = self.loops(list(zip(cvars, f.params, strict=True)), blk, ind)
         b = Block()
         pc = _cast(self.gen(p, ctx.child(vm, te), b), self.etype(p), "real")
         blk.splice(b, i2)
-        base = self.g.state.base[f.name]
-        blk.emit(f"out[{self.index_code(base, f.params, [vm[v] for v in cvars])}] = "
-                 f"bern_threshold({pc})", i2)
+        flat = self.index_code(0, f.params, [vm[v] for v in cvars])
+        idx = self.index_code(base, f.params, [vm[v] for v in cvars])
+        if not self.fast:
+            blk.emit(f"out[{idx}] = np.int64(u32_at({x}, {flat}, {m}) < bern_threshold32({pc}))",
+                     i2)
+        else:
+            blk.emit(f"out[{idx}] = bern_threshold32({pc})", i2)
+            k, z = self.new("k"), self.new("z")
+            if m:
+                lo, hi = (f"{base} + {k}" if base else k), f"{base + m} + {k}"
+                blk.emit(f"for {k} in range({m}):", ind)
+                blk.emit(f"{z} = out_at({x}, {k})", ind + 1)
+                blk.emit(f"out[{lo}] = np.int64(hi32({z}) < out[{lo}])", ind + 1)
+                blk.emit(f"out[{hi}] = np.int64(lo32({z}) < out[{hi}])", ind + 1)
+            if n % 2:
+                last = base + 2 * m
+                blk.emit(f"out[{last}] = np.int64(hi32(out_at({x}, {m})) < out[{last}])", ind)
+        blk.emit(f"rng[0] = skip({x}, {(n + 1) // 2})", ind)
+
+    def gen_obs_bernoulli(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int
+                          ) -> None:
+        """``oid`` digits of a one-parameter bool observation fluent ~ Bernoulli(``p``) with
+        32-bit draws ``u32_at(x, j, n // 2)`` (as ``emit_bernoulli_loop``): in place (plain), or
+        (fast) instances ``k`` and ``k + n // 2`` from output ``k`` in one loop, digits added
+        at their place values (no loop-carried chain)."""
+        assert f.cpf is not None
+        v, ty = f.cpf.vars[0], f.params[0]
         n = math.prod(self.sizes(f.params))
-        x, j = self.new("x"), self.new("j")
-        at = f"{base} + {j}" if base else j
+        m = n // 2
+        x = self.new("x")
         blk.emit(f"{x} = rng[0]", ind)
-        blk.emit(f"for {j} in range({n}):", ind)
-        blk.emit(f"out[{at}] = np.int64(u53_at({x}, {j}) < out[{at}])", ind + 1)
-        blk.emit(f"rng[0] = skip({x}, {n})", ind)
+
+        def prob(at: str, sub: Block) -> str:
+            code = self.gen(p, ctx.child({v: at}, {v: ty}), sub)
+            return f"bern_threshold32({_cast(code, self.etype(p), 'real')})"
+
+        if not self.fast:
+            vm, te, i2 = self.loops([(v, ty)], blk, ind)
+            b = Block()
+            t = prob(vm[v], b)
+            blk.splice(b, i2)
+            blk.emit(f"oid = oid * 2 + np.int64(u32_at({x}, {vm[v]}, {m}) < {t})", i2)
+        else:
+            text = _arr([2 ** (n - 1 - q) for q in range(n)])
+            pw = next((k for k, t in self.tables.items() if t == text), None)
+            if pw is None:
+                pw = self.table_name("PW")
+                self.tables[pw] = text
+            blk.emit(f"oid = oid * {2 ** n}", ind)
+            if m:
+                k, z = self.new("k"), self.new("z")
+                blk.emit(f"for {k} in range({m}):", ind)
+                b = Block()
+                ta = prob(k, b)
+                tb = prob(f"({k} + {m})", b)
+                blk.splice(b, ind + 1)
+                blk.emit(f"{z} = out_at({x}, {k})", ind + 1)
+                blk.emit(f"oid += np.int64(hi32({z}) < {ta}) * {pw}[{k}]", ind + 1)
+                blk.emit(f"oid += np.int64(lo32({z}) < {tb}) * {pw}[{k} + {m}]", ind + 1)
+            if n % 2:
+                b = Block()
+                tc = prob(str(2 * m), b)
+                blk.splice(b, ind)
+                blk.emit(f"oid += np.int64(hi32(out_at({x}, {m})) < {tc}) * {pw}[{2 * m}]",
+                         ind)
+        blk.emit(f"rng[0] = skip({x}, {(n + 1) // 2})", ind)
 
     def gen_obs(self, coding: ObsCoding, obs: list[tuple[FluentDef, Expr | None]], base: Ctx,
                 blk: Block, ind: int, a: ActionDef) -> None:
@@ -1207,6 +1269,11 @@ class Codegen:
             k += math.prod(self.sizes(f.params))
             ctx = base.child({}, {})
             ctx.where = f"observation CPF of '{f.name}' under action '{a.name}'"
+            bp = _bernoulli_p(e) if f.range == "bool" else None
+            if (bp is not None and len(f.params) == 1 and not coding.hashed and radix == 2
+                    and low == 0):
+                self.gen_obs_bernoulli(f, bp, ctx, blk, ind)
+                continue
             lb = Block()
             vm, te, i2 = self.loops(list(zip(f.cpf.vars, f.params, strict=True)), lb, 0)
             ctx = ctx.child(vm, te)
@@ -1407,7 +1474,8 @@ class Codegen:
             "from numba import njit",
             "from rospomdp.compile.api import INIT_SIG, LEGAL_SIG, STEP_SIG",
             "from rospomdp.compile.bits import popcount, select",
-            "from rospomdp.compile.rng import bern_threshold, rand01, rand01_at, skip, u53_at",
+            "from rospomdp.compile.rng import (bern_threshold32, hi32, lo32, out_at, rand01,"
+            " rand01_at, skip, u32_at)",
             f"GENERATOR = {generator_hash()!r}",
             f"MODEL_HASH = {m.content_hash!r}",
             f"N_STATE = {n}",

@@ -4,10 +4,11 @@ Every compiled sampler takes its stream as an argument (no hidden global state),
 seed replays the same episode in any process or thread, and parallel workers get independent
 streams (``seed_stream(seed, worker)``). About 1 ns per draw (shared/notes/numba.md §3).
 
-SplitMix64 is counter-based: draw ``k`` (0-based) after state ``x`` is ``mix64(x + (k+1)*G)``.
-``rand01_at``/``u53_at`` + ``skip`` let generated loops take their ``n`` draws without a
-loop-carried state (so LLVM can vectorise them), giving exactly the numbers ``n`` successive
-``rand01`` calls would.
+SplitMix64 is counter-based: output ``k`` (0-based) after state ``x`` is
+``mix64(x + (k+1)*G)``. ``rand01_at``/``u53_at``/``out_at`` + ``skip`` let generated loops take
+their draws without a loop-carried state (so LLVM can vectorise them): ``rand01_at`` gives
+exactly the numbers successive ``rand01`` calls would; Bernoulli loops take two 32-bit draws
+from each output (``u32_at``, ``bern_threshold32``: probabilities to within 2**-32).
 """
 
 from __future__ import annotations
@@ -25,8 +26,10 @@ _S11 = np.uint64(11)
 _INV53 = 1.0 / 9007199254740992.0
 
 
-_U53 = 9007199254740992.0  # 2**53
-_U53_2 = 18014398509481984  # 2**54: a threshold above every 53-bit draw
+_S32 = np.uint64(32)
+_M32 = np.uint64(0xFFFFFFFF)
+_U32 = 4294967296.0  # 2**32
+_U32_2 = 8589934592  # 2**33: a threshold above every 32-bit draw
 
 
 @njit(inline="always", cache=True)
@@ -69,13 +72,45 @@ def skip(x, n):  # pragma: no cover - compiled
 
 
 @njit(inline="always", cache=True)
-def bern_threshold(p):  # pragma: no cover - compiled
-    """An int64 ``t`` with ``u53_at(x, k) < t`` true with probability ``p`` to within 2**-53:
-    ``floor(p * 2**53)`` for ``p`` in [0, 2), 2**54 (always) above, 0 (never) for NaN, and
-    negative (never) below 0. The Bernoulli's 53-bit resolution is that of ``rand01() < p``."""
+def out_at(x, k):  # pragma: no cover - compiled
+    """The 64-bit output ``k`` (0-based) of the stream at state ``x``."""
+    return mix64(x + np.uint64(k + 1) * _GOLDEN)
+
+
+@njit(inline="always", cache=True)
+def hi32(z):  # pragma: no cover - compiled
+    """The high 32 bits of an output, as int64 in [0, 2**32)."""
+    return np.int64(z >> _S32)
+
+
+@njit(inline="always", cache=True)
+def lo32(z):  # pragma: no cover - compiled
+    """The low 32 bits of an output, as int64 in [0, 2**32)."""
+    return np.int64(z & _M32)
+
+
+@njit(inline="always", cache=True)
+def u32_at(x, j, m):  # pragma: no cover - compiled
+    """32-bit draw ``j`` of a block of ``n`` (``m = n // 2``) taken from the first
+    ``(n + 1) // 2`` outputs at state ``x``: for ``j < m`` the high half of output ``j``, for
+    ``m <= j < 2m`` the low half of output ``j - m``, for ``j = 2m`` (odd ``n``) the high half
+    of output ``m``. Generated loops take the pairs ``(k, k + m)`` from one output each."""
+    if j < m:
+        return hi32(out_at(x, j))
+    if j < 2 * m:
+        return lo32(out_at(x, j - m))
+    return hi32(out_at(x, m))
+
+
+@njit(inline="always", cache=True)
+def bern_threshold32(p):  # pragma: no cover - compiled
+    """An int64 ``t`` with ``u < t`` (``u`` a 32-bit draw) true with probability
+    ``floor(p * 2**32) / 2**32``, i.e. ``p`` to within 2**-32 below, for ``p`` in [0, 1];
+    ``p >= 1`` -> always (2**32 or more), ``p <= 0`` or NaN -> never. This 32-bit resolution
+    (not ``rand01``'s 53 bits) is what Bernoulli draws in generated loops get."""
     if p < 2.0:
-        return np.int64((p if p > -1.0 else -1.0) * _U53)
-    return np.int64(_U53_2) if p >= 2.0 else np.int64(0)
+        return np.int64((p if p > -1.0 else -1.0) * _U32)
+    return np.int64(_U32_2) if p >= 2.0 else np.int64(0)
 
 
 @njit(inline="always", cache=True)
