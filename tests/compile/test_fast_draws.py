@@ -17,23 +17,13 @@ from scipy.stats import binomtest, chi2_contingency, chisquare
 
 from rospomdp.compile import compile_model
 from rospomdp.compile.codegen import Codegen, Ctx, _speculable, generate
-from rospomdp.compile.rng import (
-    bern_threshold32,
-    next_u64,
-    rand01,
-    rand01_at,
-    seed_stream,
-    skip,
-    u32_at,
-    u53_at,
-)
+from rospomdp.compile.rng import bern_threshold32, next_u64, out_at, seed_stream, skip, u32_at
 from rospomdp.io.rddl import read_rddl
 from rospomdp.io.rddl.corpus import problem
 from rospomdp.model.expr import Agg, Bernoulli, Const, Fluent, Op, Var, and_
 from tests.compile.harness import reachable_states
 from tests.compile.test_sparse import DOMAIN, INSTANCE
 
-TWO53 = 2**53
 TWO32 = 2**32
 
 
@@ -54,12 +44,11 @@ def _bern_count(x, n, p):  # pragma: no cover - compiled
     return c
 
 
-def test_counter_draws_are_the_sequential_stream() -> None:
+def test_counter_outputs_are_the_sequential_stream() -> None:
     st = seed_stream(123)
     x = np.uint64(st[0])
-    seq = [rand01(st) for _ in range(500)]
-    assert [rand01_at(x, k) for k in range(500)] == seq
-    assert [u53_at(x, k) for k in range(500)] == [int(u * TWO53) for u in seq]
+    seq = [int(next_u64(st)) for _ in range(500)]
+    assert [int(out_at(x, k)) for k in range(500)] == seq
     assert skip(x, 500) == st[0]  # the state n sequential draws leave
 
 

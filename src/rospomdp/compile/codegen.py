@@ -11,14 +11,17 @@ terminal on ``s'``. Observation ids are mixed radix over the fluents the action 
 not fit (see ``ObsCoding``). Aggregates whose body has a part known at generation time (a
 non-fluent guard) iterate only the tuples where it holds (``Codegen.try_sparse``).
 
-Fast sampling (``fast=True``, the default; ``fast=False`` is the plain reference for tests):
-a looped Bernoulli CPF of a bool state fluent is written in two passes (each instance's
-threshold ``bern_threshold(p)`` into ``out``, then one branch-free, vectorisable pass of
-counter-based draws ``u53_at(x, j) < out[j]``); a looped observation CPF with one unconditional
-draw takes it counter-based (``rand01_at``) and adds its digit times a place-value table, so the
-loop has no loop-carried state; ``step`` is compiled with ``fastmath={'reassoc', 'nsz'}`` so
-float sums (rewards) vectorise. Same stream, same draw order: results equal the plain form's
-up to the 2**-53 resolution of the thresholds and float reassociation.
+Bernoulli loops (every instance of a bool fluent whose CPF is one draw with deterministic
+``p``: state CPFs, one-parameter observation CPFs) take 32-bit draws, two per SplitMix64
+output (``rng.u32_at``, ``bern_threshold32``), in both forms. The fast form (``fast=True``,
+the default; ``fast=False`` is the plain reference for tests) writes state Bernoulli loops in
+two passes (thresholds into ``out``, then one branch-free, vectorisable pass taking instances
+``k`` and ``k + n // 2`` from output ``k``), takes observation Bernoulli loops the same way
+with digits added at place values (no loop-carried chain), counts small bool fluents over
+constant sets as ``popcount`` of bit masks (``try_bitmask``), multiplies by reciprocal tables
+instead of dividing by never-zero constants, computes short safe ``if`` arms both and
+``select``s, and compiles ``step`` with ``fastmath={'reassoc', 'nsz'}`` (sums vectorise). Both
+forms draw the same numbers: results agree step for step, floats up to that rounding.
 """
 
 from __future__ import annotations
@@ -1274,44 +1277,16 @@ class Codegen:
                     and low == 0):
                 self.gen_obs_bernoulli(f, bp, ctx, blk, ind)
                 continue
-            lb = Block()
-            vm, te, i2 = self.loops(list(zip(f.cpf.vars, f.params, strict=True)), lb, 0)
+            vm, te, i2 = self.loops(list(zip(f.cpf.vars, f.params, strict=True)), blk, ind)
             ctx = ctx.child(vm, te)
             b = Block()
             code = _cast(self.gen(e, ctx, b), self.etype(e), "int")
-            n = math.prod(self.sizes(f.params))
-            flat = self.index_code(0, f.params, [vm[v] for v in f.cpf.vars])
-            # a loop whose body takes exactly one draw, unconditionally: counter-based
-            uses = [k for k, ln in enumerate(b.lines) if "rng" in ln]
-            x = None
-            if (self.fast and f.params and len(uses) == 1
-                    and b.lines[uses[0]].count("rng") == 1
-                    and "rand01(rng)" in b.lines[uses[0]]
-                    and not b.lines[uses[0]].startswith(" ")):
-                x = self.new("x")
-                blk.emit(f"{x} = rng[0]", ind)
-                b.lines[uses[0]] = b.lines[uses[0]].replace("rand01(rng)",
-                                                            f"rand01_at({x}, {flat})")
-            place = self.fast and bool(f.params) and not coding.hashed and n > 1
-            if place:  # oid * radix**n + sum digit_j * radix**(n-1-j): no loop-carried chain
-                text = _arr([radix ** (n - 1 - q) for q in range(n)])
-                pw = next((k for k, v in self.tables.items() if v == text), None)
-                if pw is None:
-                    pw = self.table_name("PW")
-                    self.tables[pw] = text
-                blk.emit(f"oid = oid * {radix ** n}", ind)
-            blk.splice(lb, ind)
-            blk.splice(b, ind + i2)
+            blk.splice(b, i2)
             if coding.hashed:
-                blk.emit(f"hsh = _mix(hsh, {code})", ind + i2)
+                blk.emit(f"hsh = _mix(hsh, {code})", i2)
             else:
                 d = code if low == 0 else f"({code} - {low})"
-                if place:
-                    blk.emit(f"oid += {d} * {pw}[{flat}]", ind + i2)
-                else:
-                    blk.emit(f"oid = oid * {radix} + {d}", ind + i2)
-            if x is not None:
-                blk.emit(f"rng[0] = skip({x}, {n})", ind)
+                blk.emit(f"oid = oid * {radix} + {d}", i2)
         if coding.hashed:
             blk.emit("oid = np.int64(hsh >> np.uint64(1))", ind)
 
@@ -1474,8 +1449,8 @@ class Codegen:
             "from numba import njit",
             "from rospomdp.compile.api import INIT_SIG, LEGAL_SIG, STEP_SIG",
             "from rospomdp.compile.bits import popcount, select",
-            "from rospomdp.compile.rng import (bern_threshold32, hi32, lo32, out_at, rand01,"
-            " rand01_at, skip, u32_at)",
+            "from rospomdp.compile.rng import bern_threshold32, hi32, lo32, out_at, rand01, skip,"
+            " u32_at",
             f"GENERATOR = {generator_hash()!r}",
             f"MODEL_HASH = {m.content_hash!r}",
             f"N_STATE = {n}",

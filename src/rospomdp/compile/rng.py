@@ -5,10 +5,9 @@ seed replays the same episode in any process or thread, and parallel workers get
 streams (``seed_stream(seed, worker)``). About 1 ns per draw (shared/notes/numba.md §3).
 
 SplitMix64 is counter-based: output ``k`` (0-based) after state ``x`` is
-``mix64(x + (k+1)*G)``. ``rand01_at``/``u53_at``/``out_at`` + ``skip`` let generated loops take
-their draws without a loop-carried state (so LLVM can vectorise them): ``rand01_at`` gives
-exactly the numbers successive ``rand01`` calls would; Bernoulli loops take two 32-bit draws
-from each output (``u32_at``, ``bern_threshold32``: probabilities to within 2**-32).
+``mix64(x + (k+1)*G)``. ``out_at`` + ``skip`` let generated loops take their draws without a
+loop-carried state (so LLVM can vectorise them); Bernoulli loops take two 32-bit draws from
+each output (``u32_at``, ``bern_threshold32``: probabilities to within 2**-32).
 """
 
 from __future__ import annotations
@@ -51,18 +50,6 @@ def next_u64(st):  # pragma: no cover - compiled
 def rand01(st):  # pragma: no cover - compiled
     """A uniform float in [0, 1) with 53 random bits."""
     return (next_u64(st) >> _S11) * _INV53
-
-
-@njit(inline="always", cache=True)
-def u53_at(x, k):  # pragma: no cover - compiled
-    """The 53 random bits (as int64) of draw ``k`` (0-based) of a stream whose state is ``x``."""
-    return np.int64(mix64(x + np.uint64(k + 1) * _GOLDEN) >> _S11)
-
-
-@njit(inline="always", cache=True)
-def rand01_at(x, k):  # pragma: no cover - compiled
-    """Draw ``k`` of the stream at state ``x`` as ``rand01`` would give it, without a state."""
-    return np.float64(u53_at(x, k)) * _INV53
 
 
 @njit(inline="always", cache=True)
