@@ -61,7 +61,8 @@ def test_second_process_loads_from_cache(toy, cache_dir):
         f"cm = compile_model(toy_model(), cache_dir={str(cache_dir)!r}); "
         "print(json.dumps([cm.generated, cm.cache_hits, cm.path]))"
     )
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # this tree's sources first (a worktree's child must not import the editable install)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), str(ROOT)])}
     res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
                          text=True, timeout=300, check=True)
     generated, hits, path = __import__("json").loads(res.stdout.strip().splitlines()[-1])
@@ -106,7 +107,9 @@ def test_passable_as_function_pointers(which, sink, flaky):
     sink = {"sink": sink, "flaky": flaky}[which]
     text = Path(sink.path).read_text()
     assert ("_nrt=False" in text) == (which == "sink")
-    assert "TAB_0[" in text  # the in-degree sum became a lookup table
+    # the in-degree sum became a lookup table (in the fast form, as the denominator it is,
+    # a table of its reciprocals)
+    assert "TAB_0[" in text or "RCP_0[" in text
     s0 = sink.new_state()
     sink.init(s0, seed_stream(1))
     a = _rollouts(sink.step, sink.legal, s0, sink.n_actions, 5000, seed_stream(9))

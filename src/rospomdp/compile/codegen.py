@@ -10,6 +10,18 @@ terminal on ``s'``. Observation ids are mixed radix over the fluents the action 
 (``ActionDef.observes``; all observation fluents when None), or a 63-bit hash when that would
 not fit (see ``ObsCoding``). Aggregates whose body has a part known at generation time (a
 non-fluent guard) iterate only the tuples where it holds (``Codegen.try_sparse``).
+
+Bernoulli loops (every instance of a bool fluent whose CPF is one draw with deterministic
+``p``: state CPFs, one-parameter observation CPFs) take 32-bit draws, two per SplitMix64
+output (``rng.u32_at``, ``bern_threshold32``), in both forms. The fast form (``fast=True``,
+the default; ``fast=False`` is the plain reference for tests) writes state Bernoulli loops in
+two passes (thresholds into ``out``, then one branch-free, vectorisable pass taking instances
+``k`` and ``k + n // 2`` from output ``k``), takes observation Bernoulli loops the same way
+with digits added at place values (no loop-carried chain), counts small bool fluents over
+constant sets as ``popcount`` of bit masks (``try_bitmask``), multiplies by reciprocal tables
+instead of dividing by never-zero constants, computes short safe ``if`` arms both and
+``select``s, and compiles ``step`` with ``fastmath={'reassoc', 'nsz'}`` (sums vectorise). Both
+forms draw the same numbers: results agree step for step, floats up to that rounding.
 """
 
 from __future__ import annotations
@@ -63,9 +75,9 @@ from rospomdp.model.simplify import apply_op, partial_eval
 
 #: Bump when the generated code's meaning changes; the hashes of this package's sources are
 #: mixed in as well (``generator_hash``), so edits invalidate the disk cache (pitfall g).
-GENERATOR_VERSION = "2"  # 2: sparse iteration of constant-guarded aggregates
+GENERATOR_VERSION = "3"  # 2: sparse iteration of constant-guarded aggregates; 3: fast draws
 
-_HASH_SOURCES = ("codegen.py", "lower.py", "rng.py", "api.py")
+_HASH_SOURCES = ("codegen.py", "lower.py", "rng.py", "api.py", "bits.py")
 
 #: Largest lookup table built for a constant aggregate (entries).
 TABLE_LIMIT = 1 << 16
@@ -73,8 +85,13 @@ TABLE_LIMIT = 1 << 16
 SPARSE_LIMIT = 1 << 18
 #: A guard with no outer variables that holds for at most this many tuples is unrolled.
 UNROLL_LIMIT = 8
+#: A bool fluent with at most this many instances can be a one-word bit mask (fast form).
+MASK_LIMIT = 63
 #: Observation ids are mixed radix while the product of radices stays below this.
 RADIX_LIMIT = 1 << 62
+#: floating-point freedom of the fast ``step``: reassociation (so sums vectorise), no signed
+#: zeros; no "finite math" assumptions (NaN/inf still behave)
+_FASTMATH = ", fastmath={'reassoc', 'nsz'}"
 _FNV_PRIME = 0x100000001B3
 _FNV_OFFSET = 0x4BF29CE484222325  # < 2**63 (numba: uint64 literals turn float)
 
@@ -232,8 +249,14 @@ _CMP = ("==", "!=", "<", "<=", ">", ">=")
 class Codegen:
     """Generates the module text for one model."""
 
-    def __init__(self, model: Model, sparse: bool = True):
+    def __init__(self, model: Model, sparse: bool = True, fast: bool = True):
         self.m = model
+        #: two-pass Bernoulli writes, counter-based observation draws, fastmath step, bit masks
+        self.fast = fast
+        #: generating ``step``'s schema branches (where ``s`` is fixed: bit masks may be used)
+        self.in_step = False
+        #: bool state fluent -> (local name, base, count) of its bit mask over ``s``
+        self.bitmasks: dict[str, tuple[str, int, int]] = {}
         #: iterate constant-guarded aggregates over the tuples where the guard holds
         self.sparse = sparse
         self.guard_memo: dict[tuple[Any, ...], list[list[tuple[int, ...]]] | None] = {}
@@ -359,6 +382,8 @@ class Codegen:
             ct = _cast(self.gen(e.then, ctx, bt), self.etype(e.then), tt)
             cf = _cast(self.gen(e.else_, ctx, bf), self.etype(e.else_), tt)
             if not bt.lines and not bf.lines:
+                if self.fast and _speculable(e.then, ct) and _speculable(e.else_, cf):
+                    return f"select({c}, {ct}, {cf})"  # both computed: no branch to mispredict
                 return f"({ct} if {c} else {cf})"
             t = self.new()
             blk.emit(f"if {c}:")
@@ -439,6 +464,11 @@ class Codegen:
             return f"(not {self.as_bool(e.args[0], ctx, blk)})"
         if op == "<=>":
             return f"({self.as_bool(e.args[0], ctx, blk)} == {self.as_bool(e.args[1], ctx, blk)})"
+        if op == "/" and self.fast:
+            rcp = self.reciprocal(e.args[1], ctx)
+            if rcp is not None:  # no division (and no zero check) on every step
+                num = _cast(self.gen(e.args[0], ctx, blk), self.etype(e.args[0]), "real")
+                return f"({num} * {rcp})"
         types = [self.etype(a) for a in e.args]
         codes = [self.gen(a, ctx, blk) for a in e.args]
         if op in _CMP:
@@ -555,6 +585,36 @@ class Codegen:
         self.tables[name] = text
         code = f"{name}[{self.index_code(0, tuple(types), [ctx.vars[v] for v in free])}]"
         return f"({code} != 0)" if tt == "bool" else code
+
+    def reciprocal(self, den: Expr, ctx: Ctx) -> str | None:
+        """``1 / den`` as a lookup table when ``den`` depends only on constants and enclosing
+        loop variables and is never zero (e.g. ``1 + degree(?x)``); None otherwise."""
+        if is_stochastic(den) or not free_vars(den):
+            return None
+        for x in den.walk():
+            if isinstance(x, Action) or (isinstance(x, Fluent)
+                                         and self.m.fluents[x.name].kind != "nonfluent"):
+                return None
+        free = sorted(free_vars(den))
+        if any(v not in ctx.tenv or v not in ctx.vars for v in free):
+            return None
+        types = [ctx.tenv[v] for v in free]
+        if math.prod(self.sizes(tuple(types))) > TABLE_LIMIT:
+            return None
+        vals = []
+        for combo in self.m.ground_args(tuple(types)):
+            try:
+                v = float(self.const_value(den, dict(zip(free, combo, strict=True))))
+            except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+                return None
+            if v == 0.0 or not math.isfinite(v):
+                return None
+            vals.append(1.0 / v)
+        text = "np.array([" + ", ".join(_lit(x) for x in vals) + "], dtype=np.float64)"
+        name = next((k for k, t in self.tables.items() if t == text), None) or self.table_name(
+            "RCP")
+        self.tables[name] = text
+        return f"{name}[{self.index_code(0, tuple(types), [ctx.vars[v] for v in free])}]"
 
     def table_name(self, stem: str) -> str:
         """A fresh module-constant name ``STEM_k`` (numbered per stem)."""
@@ -829,6 +889,9 @@ class Codegen:
             blk.splice(body, 1)
             blk.emit(f"{t} = {c}", 1)
             return t
+        bits = self.try_bitmask(op, form, rest, avars, atypes, ctx, lists, row)
+        if bits is not None:
+            return bits
         off_name, idx_name = self.csr_tables(key, lists)
         t = self.new()
         blk.emit(f"{t} = {init}")
@@ -859,6 +922,37 @@ class Codegen:
         else:
             blk.emit(f"{t} *= {c}", ind + 1)
         return t
+
+    def try_bitmask(self, op: str, form: str, rest: Expr, avars: list[str], atypes: list[str],
+                    ctx: Ctx, lists: list[list[tuple[int, ...]]], row: str) -> str | None:
+        """A filtered ``sum``/``exists``/``forall`` of one small bool state fluent (or its
+        negation) over constant per-row sets, as ``popcount``/compare of the fluent's bit
+        mask (computed once per step) with a per-row set mask: no data-dependent loop."""
+        if not (self.fast and self.in_step and ctx.cur == "s" and form == "filter"
+                and len(avars) == 1 and op in ("sum", "exists", "forall")):
+            return None
+        x, neg = rest, False
+        if isinstance(x, Op) and x.op == "not":
+            x, neg = x.args[0], True
+        if not (isinstance(x, Fluent) and not x.primed and x.args == (Var(avars[0]),)):
+            return None
+        f = self.m.fluents.get(x.name)
+        if (f is None or f.kind != "state" or f.range != "bool" or f.params != tuple(atypes)
+                or len(self.m.types[atypes[0]].objects) > MASK_LIMIT):
+            return None
+        text = _arr([sum(1 << tup[0] for tup in hits) for hits in lists])
+        nm = next((k for k, v in self.tables.items() if v == text), None)
+        if nm is None:
+            nm = self.table_name("NM")
+            self.tables[nm] = text
+        if f.name not in self.bitmasks:
+            self.bitmasks[f.name] = (f"bm{len(self.bitmasks)}", self.g.state.base[f.name],
+                                     len(self.m.types[atypes[0]].objects))
+        bm = self.bitmasks[f.name][0]
+        code = f"({'~' if neg else ''}{bm} & {nm}[{row}])"
+        if op == "sum":
+            return f"popcount({code})"
+        return f"({code} != 0)" if op == "exists" else f"({code} == {nm}[{row}])"
 
     def gen_discrete(self, e: Discrete, ctx: Ctx, blk: Block) -> str:
         tt = self.etype(e)
@@ -1050,6 +1144,10 @@ class Codegen:
         inner = [c for c in rest if free_vars(c) & set(unbound)]
         if and_(*outer) == FALSE or and_(*inner) == FALSE:
             return
+        p = _bernoulli_p(val) if f.range == "bool" else None
+        if p is not None and not outer and not inner and not bound and unbound:
+            self.emit_bernoulli_loop(f, p, ctx, blk, ind)
+            return
         if outer:
             c = self.as_bool(and_(*outer), ctx, blk_ := Block())
             blk.splice(blk_, ind)
@@ -1077,6 +1175,90 @@ class Codegen:
         idx = self.index_code(self.g.state.base[f.name], f.params, args)
         blk.emit(f"out[{idx}] = {code}", ind)
 
+    def emit_bernoulli_loop(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int
+                            ) -> None:
+        """Every instance of bool fluent ``f`` ~ Bernoulli(``p``) (deterministic ``p``), with
+        32-bit draws ``u32_at(x, j, n // 2)``: in place (plain form), or (fast) in two passes,
+        thresholds into ``out`` then one branch-free pass over the fluent's contiguous slots
+        taking the pair of draws ``(k, k + n // 2)`` from output ``k``: the same numbers."""
+        assert f.cpf is not None
+        cvars = list(f.cpf.vars)
+        n = math.prod(self.sizes(f.params))
+        m = n // 2
+        base = self.g.state.base[f.name]
+        x = self.new("x")
+        blk.emit(f"{x} = rng[0]", ind)
+        vm, te, i2 = self.loops(list(zip(cvars, f.params, strict=True)), blk, ind)
+        b = Block()
+        pc = _cast(self.gen(p, ctx.child(vm, te), b), self.etype(p), "real")
+        blk.splice(b, i2)
+        flat = self.index_code(0, f.params, [vm[v] for v in cvars])
+        idx = self.index_code(base, f.params, [vm[v] for v in cvars])
+        if not self.fast:
+            blk.emit(f"out[{idx}] = np.int64(u32_at({x}, {flat}, {m}) < bern_threshold32({pc}))",
+                     i2)
+        else:
+            blk.emit(f"out[{idx}] = bern_threshold32({pc})", i2)
+            k, z = self.new("k"), self.new("z")
+            if m:
+                lo, hi = (f"{base} + {k}" if base else k), f"{base + m} + {k}"
+                blk.emit(f"for {k} in range({m}):", ind)
+                blk.emit(f"{z} = out_at({x}, {k})", ind + 1)
+                blk.emit(f"out[{lo}] = np.int64(hi32({z}) < out[{lo}])", ind + 1)
+                blk.emit(f"out[{hi}] = np.int64(lo32({z}) < out[{hi}])", ind + 1)
+            if n % 2:
+                last = base + 2 * m
+                blk.emit(f"out[{last}] = np.int64(hi32(out_at({x}, {m})) < out[{last}])", ind)
+        blk.emit(f"rng[0] = skip({x}, {(n + 1) // 2})", ind)
+
+    def gen_obs_bernoulli(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int
+                          ) -> None:
+        """``oid`` digits of a one-parameter bool observation fluent ~ Bernoulli(``p``) with
+        32-bit draws ``u32_at(x, j, n // 2)`` (as ``emit_bernoulli_loop``): in place (plain), or
+        (fast) instances ``k`` and ``k + n // 2`` from output ``k`` in one loop, digits added
+        at their place values (no loop-carried chain)."""
+        assert f.cpf is not None
+        v, ty = f.cpf.vars[0], f.params[0]
+        n = math.prod(self.sizes(f.params))
+        m = n // 2
+        x = self.new("x")
+        blk.emit(f"{x} = rng[0]", ind)
+
+        def prob(at: str, sub: Block) -> str:
+            code = self.gen(p, ctx.child({v: at}, {v: ty}), sub)
+            return f"bern_threshold32({_cast(code, self.etype(p), 'real')})"
+
+        if not self.fast:
+            vm, te, i2 = self.loops([(v, ty)], blk, ind)
+            b = Block()
+            t = prob(vm[v], b)
+            blk.splice(b, i2)
+            blk.emit(f"oid = oid * 2 + np.int64(u32_at({x}, {vm[v]}, {m}) < {t})", i2)
+        else:
+            text = _arr([2 ** (n - 1 - q) for q in range(n)])
+            pw = next((k for k, t in self.tables.items() if t == text), None)
+            if pw is None:
+                pw = self.table_name("PW")
+                self.tables[pw] = text
+            blk.emit(f"oid = oid * {2 ** n}", ind)
+            if m:
+                k, z = self.new("k"), self.new("z")
+                blk.emit(f"for {k} in range({m}):", ind)
+                b = Block()
+                ta = prob(k, b)
+                tb = prob(f"({k} + {m})", b)
+                blk.splice(b, ind + 1)
+                blk.emit(f"{z} = out_at({x}, {k})", ind + 1)
+                blk.emit(f"oid += np.int64(hi32({z}) < {ta}) * {pw}[{k}]", ind + 1)
+                blk.emit(f"oid += np.int64(lo32({z}) < {tb}) * {pw}[{k} + {m}]", ind + 1)
+            if n % 2:
+                b = Block()
+                tc = prob(str(2 * m), b)
+                blk.splice(b, ind)
+                blk.emit(f"oid += np.int64(hi32(out_at({x}, {m})) < {tc}) * {pw}[{2 * m}]",
+                         ind)
+        blk.emit(f"rng[0] = skip({x}, {(n + 1) // 2})", ind)
+
     def gen_obs(self, coding: ObsCoding, obs: list[tuple[FluentDef, Expr | None]], base: Ctx,
                 blk: Block, ind: int, a: ActionDef) -> None:
         """``oid`` = mixed radix (or hash) over the observed ground fluents in layout order."""
@@ -1090,6 +1272,11 @@ class Codegen:
             k += math.prod(self.sizes(f.params))
             ctx = base.child({}, {})
             ctx.where = f"observation CPF of '{f.name}' under action '{a.name}'"
+            bp = _bernoulli_p(e) if f.range == "bool" else None
+            if (bp is not None and len(f.params) == 1 and not coding.hashed and radix == 2
+                    and low == 0):
+                self.gen_obs_bernoulli(f, bp, ctx, blk, ind)
+                continue
             vm, te, i2 = self.loops(list(zip(f.cpf.vars, f.params, strict=True)), blk, ind)
             ctx = ctx.child(vm, te)
             b = Block()
@@ -1214,14 +1401,23 @@ class Codegen:
         st.emit("sch = ACT_SCHEMA[a]")
         st.emit("oid = np.int64(0)")
         st.emit("r = 0.0")
+        branches: list[tuple[int, Block]] = []
+        self.in_step = True
         for si, a in enumerate(self.schemas):
             if si not in act_schema:
                 continue
-            st.emit(f"{'if' if si == min(act_schema) else 'elif'} sch == {si}:")
             b = Block()
             self.gen_schema(a, b, 0)
             if not b.lines:
                 b.emit("pass")
+            branches.append((si, b))
+        self.in_step = False
+        for bm, base, cnt in self.bitmasks.values():  # bit j = instance j is true in ``s``
+            st.emit(f"{bm} = np.int64(0)")
+            st.emit(f"for jm in range({cnt}):")
+            st.emit(f"{bm} |= np.int64(s[{f'{base} + jm' if base else 'jm'}] != 0) << jm", 1)
+        for si, b in branches:
+            st.emit(f"{'if' if si == min(act_schema) else 'elif'} sch == {si}:")
             st.splice(b, 1)
         st.emit("done = False")
         after = Ctx({}, {}, cur="out", primed="out", where="goal")
@@ -1252,7 +1448,9 @@ class Codegen:
             "import numpy as np",
             "from numba import njit",
             "from rospomdp.compile.api import INIT_SIG, LEGAL_SIG, STEP_SIG",
-            "from rospomdp.compile.rng import rand01",
+            "from rospomdp.compile.bits import popcount, select",
+            "from rospomdp.compile.rng import bern_threshold32, hi32, lo32, out_at, rand01, skip,"
+            " u32_at",
             f"GENERATOR = {generator_hash()!r}",
             f"MODEL_HASH = {m.content_hash!r}",
             f"N_STATE = {n}",
@@ -1273,7 +1471,8 @@ class Codegen:
         parts = ["\n".join(head), "", _HELPERS,
                  "@njit(cache=True)\ndef _legal(s, a):\n" + lg.text(1),
                  "@njit(LEGAL_SIG, cache=True)\ndef legal(s, a):\n    return _legal(s, a)\n",
-                 "@njit(STEP_SIG, cache=True)\ndef step(s, a, out, rng):\n" + st.text(1),
+                 f"@njit(STEP_SIG{_FASTMATH if self.fast else ''}, cache=True)\n"
+                 "def step(s, a, out, rng):\n" + st.text(1),
                  "@njit(INIT_SIG, cache=True)\ndef init(out, rng):\n" + _INIT_BODY]
         text = "\n\n".join(parts)
         if not self.allocates:
@@ -1352,6 +1551,41 @@ class Codegen:
 def _frame(f: FluentDef) -> Fluent:
     assert f.cpf is not None
     return Fluent(f.name, tuple(Var(v) for v in f.cpf.vars))
+
+
+#: longest pair of ``if`` arms (code characters) computed both, branch-free, by ``select``
+SELECT_LIMIT = 240
+_SAFE_OPS = frozenset({"+", "-", "*", "/", "neg", "not", "and", "or", "=>", "<=>", "min", "max",
+                       "abs", "==", "!=", "<", "<=", ">", ">="})
+
+
+def _speculable(e: Expr, code: str) -> bool:
+    """Whether an ``if`` arm may be computed even where its condition is false: no draws, no
+    operation that can fail or fault (division, modulo, powers, logs, roots; fluent reads at
+    computed indices), and short (``SELECT_LIMIT``)."""
+    if len(code) > SELECT_LIMIT // 2 or is_stochastic(e):
+        return False
+    for x in e.walk():
+        if isinstance(x, Op) and x.op not in _SAFE_OPS:
+            return False
+        if isinstance(x, Fluent | Action) and not all(isinstance(a, Var | Obj) for a in x.args):
+            return False
+        if isinstance(x, Discrete | Normal | Uniform | Bernoulli):
+            return False
+    return not any(tok in code for tok in (" / ", " // ", " % ", " ** ", "math."))
+
+
+def _bernoulli_p(e: Expr) -> Expr | None:
+    """``p`` if ``e`` is one Bernoulli draw whatever happens: a Bernoulli, or an ``if`` tree
+    with deterministic conditions and Bernoulli leaves of deterministic ``p`` (then ``p`` is
+    the same tree over the leaves' probabilities); else None."""
+    if isinstance(e, Bernoulli):
+        return None if is_stochastic(e.p) else e.p
+    if isinstance(e, If) and not is_stochastic(e.cond):
+        a, b = _bernoulli_p(e.then), _bernoulli_p(e.else_)
+        if a is not None and b is not None:
+            return If(e.cond, a, b, e.src)
+    return None
 
 
 def _is_frame(f: FluentDef, e: Expr) -> bool:
@@ -1434,7 +1668,8 @@ _INIT_BODY = """    for i in range(N_STATE):
 """
 
 
-def generate(model: Model, sparse: bool = True) -> str:
+def generate(model: Model, sparse: bool = True, fast: bool = True) -> str:
     """The generated module's source text (deterministic for a given model). ``sparse=False``
-    loops constant-guarded aggregates over every tuple (the reference for tests)."""
-    return Codegen(model, sparse).module()
+    loops constant-guarded aggregates over every tuple, ``fast=False`` draws every sample in
+    place with ``rand01`` (the references for tests)."""
+    return Codegen(model, sparse, fast).module()
