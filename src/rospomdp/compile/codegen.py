@@ -558,6 +558,23 @@ class Codegen:
         sysadmin), instead of a loop run on every step."""
         if is_stochastic(e):
             return None
+        got = self.const_table(e, ctx)
+        if got is None:
+            return None
+        vals, index = got
+        tt = self.etype(e)
+        if tt == "real":
+            text = "np.array([" + ", ".join(_lit(float(v)) for v in vals) + "], dtype=np.float64)"
+        else:
+            text = _arr([int(v) for v in vals])
+        code = f"{self.intern_table('TAB', text)}[{index}]"
+        return f"({code} != 0)" if tt == "bool" else code
+
+    def const_table(self, e: Expr, ctx: Ctx) -> tuple[list[Any], str] | None:
+        """The values of a state-free ``e`` over every binding of its free variables (all
+        enclosing loop variables) and the index expression of the current binding; None when
+        ``e`` reads state or actions, a variable is not a loop variable, the table would be
+        too big, or a value cannot be computed."""
         for x in e.walk():
             if isinstance(x, Action):
                 return None
@@ -566,55 +583,41 @@ class Codegen:
         free = sorted(free_vars(e))
         if any(v not in ctx.tenv or v not in ctx.vars for v in free):
             return None
-        types = [ctx.tenv[v] for v in free]
-        if math.prod(self.sizes(tuple(types))) > TABLE_LIMIT:
+        types = tuple(ctx.tenv[v] for v in free)
+        if math.prod(self.sizes(types)) > TABLE_LIMIT:
             return None
         vals = []
-        for combo in self.m.ground_args(tuple(types)):
+        for combo in self.m.ground_args(types):
             try:
                 vals.append(self.const_value(e, dict(zip(free, combo, strict=True))))
             except (TypeError, ValueError, ZeroDivisionError, OverflowError):
                 return None
-        tt = self.etype(e)
-        if tt == "real":
-            text = "np.array([" + ", ".join(_lit(float(v)) for v in vals) + "], dtype=np.float64)"
-        else:
-            text = _arr([int(v) for v in vals])
-        name = next((k for k, v in self.tables.items() if v == text), None) or self.table_name(
-            "TAB")
+        return vals, self.index_code(0, types, [ctx.vars[v] for v in free])
+
+    def intern_table(self, stem: str, text: str) -> str:
+        """The module constant holding array ``text`` (one per distinct text)."""
+        name = next((k for k, t in self.tables.items() if t == text), None) or self.table_name(
+            stem)
         self.tables[name] = text
-        code = f"{name}[{self.index_code(0, tuple(types), [ctx.vars[v] for v in free])}]"
-        return f"({code} != 0)" if tt == "bool" else code
+        return name
 
     def reciprocal(self, den: Expr, ctx: Ctx) -> str | None:
         """``1 / den`` as a lookup table when ``den`` depends only on constants and enclosing
         loop variables and is never zero (e.g. ``1 + degree(?x)``); None otherwise."""
         if is_stochastic(den) or not free_vars(den):
             return None
-        for x in den.walk():
-            if isinstance(x, Action) or (isinstance(x, Fluent)
-                                         and self.m.fluents[x.name].kind != "nonfluent"):
-                return None
-        free = sorted(free_vars(den))
-        if any(v not in ctx.tenv or v not in ctx.vars for v in free):
+        got = self.const_table(den, ctx)
+        if got is None:
             return None
-        types = [ctx.tenv[v] for v in free]
-        if math.prod(self.sizes(tuple(types))) > TABLE_LIMIT:
+        vals, index = got
+        try:
+            dens = [float(v) for v in vals]
+        except (TypeError, ValueError, OverflowError):
             return None
-        vals = []
-        for combo in self.m.ground_args(tuple(types)):
-            try:
-                v = float(self.const_value(den, dict(zip(free, combo, strict=True))))
-            except (TypeError, ValueError, ZeroDivisionError, OverflowError):
-                return None
-            if v == 0.0 or not math.isfinite(v):
-                return None
-            vals.append(1.0 / v)
-        text = "np.array([" + ", ".join(_lit(x) for x in vals) + "], dtype=np.float64)"
-        name = next((k for k, t in self.tables.items() if t == text), None) or self.table_name(
-            "RCP")
-        self.tables[name] = text
-        return f"{name}[{self.index_code(0, tuple(types), [ctx.vars[v] for v in free])}]"
+        if any(v == 0.0 or not math.isfinite(v) for v in dens):
+            return None
+        text = "np.array([" + ", ".join(_lit(1.0 / v) for v in dens) + "], dtype=np.float64)"
+        return f"{self.intern_table('RCP', text)}[{index}]"
 
     def table_name(self, stem: str) -> str:
         """A fresh module-constant name ``STEM_k`` (numbered per stem)."""
