@@ -352,11 +352,25 @@ def current_c(fp, mode):  # pragma: no cover - compiled
 
 
 @njit(inline="always")
-def _seen(fp, r):  # pragma: no cover - compiled
+def _note_reward(fp, r):  # pragma: no cover - compiled
+    """Widen the observed reward range [F_RMIN, F_RMAX] that scales the UCB constant."""
     if r < fp[F_RMIN]:
         fp[F_RMIN] = r
     if r > fp[F_RMAX]:
         fp[F_RMAX] = r
+
+
+@njit(inline="always")
+def _seen_slot(seen, s):  # pragma: no cover - compiled
+    """(hash, slot) of state ``s`` in a rollout's visited set ``seen`` (open addressing,
+    linear probe; 0 marks an empty slot, hashes are odd): the slot holds ``hash`` if
+    the state was seen, else it is the empty slot where it would go."""
+    h = _hash_state(s) | 1
+    m = seen.shape[0] - 1
+    i = h & m
+    while seen[i] != 0 and seen[i] != h:
+        i = (i + 1) & m
+    return h, i
 
 
 # Hot paths below are written flat, on purpose: any numba function boundary (even an inlined
@@ -406,12 +420,10 @@ def _rollout(
     redraws = 0
     best_a = -1  # the best-rewarded redrawn action of this step
     best_r = _NEG_INF
-    smask = seen.shape[0] - 1
     n_seen = 0
     if noop > 0:  # record the start state
         h = _hash_state(s) | 1
-        i = h & smask
-        seen[i] = h
+        seen[h & (seen.shape[0] - 1)] = h
         n_seen = 1
     while depth < max_depth:
         a = -1
@@ -432,12 +444,9 @@ def _rollout(
                     break  # nothing legal: the rollout ends here
                 a = lpool[loff[ent, 0] + randint(rng, k)]
         obs, r, done = step(s, a, s2, rng)
-        _seen(fp, r)
+        _note_reward(fp, r)
         if noop > 0 and not done:
-            h = _hash_state(s2) | 1
-            i = h & smask
-            while seen[i] != 0 and seen[i] != h:
-                i = (i + 1) & smask
+            h, i = _seen_slot(seen, s2)
             if seen[i] == h and r <= 0.0:
                 if redraws < noop:
                     redraws += 1
@@ -448,12 +457,9 @@ def _rollout(
                 if best_r > r:  # out of redraws: the best draw of this step stands
                     a = best_a
                     obs, r, done = step(s, a, s2, rng)
-                    _seen(fp, r)
+                    _note_reward(fp, r)
                     if not done:
-                        h = _hash_state(s2) | 1
-                        i = h & smask
-                        while seen[i] != 0 and seen[i] != h:
-                            i = (i + 1) & smask
+                        h, i = _seen_slot(seen, s2)
             if not done and seen[i] == 0 and 2 * (n_seen + 1) <= seen.shape[0]:
                 seen[i] = h
                 n_seen += 1
@@ -728,7 +734,7 @@ def search(
             a = ed[e, 1]
             obs, r, done = step(s, a, s2, rng)
             s, s2 = s2, s
-            _seen(fp, r)
+            _note_reward(fp, r)
             if blind and not u_done:
                 _o, _r, u_done = step(u, a, u2, rng)
                 u, u2 = u2, u
