@@ -164,6 +164,7 @@ def test_batching_does_not_change_the_search():
         t.nmask,
         t.ed,
         t.eq,
+        t.pq,
         t.ht,
         t.cnt,
         t.lkey,

@@ -105,6 +105,13 @@ class SolverConfig:
       the tree from trying every -100 move at every node (RockSample(15,15): 0.00 in 100
       steps without priors). RockSample with a table runs with ``prior_visits=10,
       ucb_c_mode="value"``.
+    * ``prior_states``: how many simulated states a node's priors average (default 1: the
+      state that created the node, as above). With m > 1 each of the first m states to
+      reach a node adds its Q values (or probe rewards) to the mean, so a deep node's prior
+      is the fully observable value of the node's belief (QMDP) rather than of one hidden
+      state, and a reused root's priors are re-averaged over the new belief's particles.
+      Each of those visits costs one table lookup per action (one probe step per action
+      without a table).
     * ``mdp_leaf``: with ``rollout="mdp"``, how the table values a new leaf, one of
       ``MDP_LEAVES``: ``value``, the leaf state's own value (it knows the hidden state, so
       below the leaf information looks free: QMDP-like, optimistic); ``blind``, the return
@@ -168,6 +175,7 @@ class SolverConfig:
     mdp_max_states: int = 1 << 15
     mdp_samples: int = 16
     prior_visits: int | None = None
+    prior_states: int = 1
     mdp_leaf: str = "value"
     rollout_noop_redraws: int = 8
     seed: int = 0
@@ -234,6 +242,8 @@ class SolverConfig:
             raise bad("mdp_samples", "an int >= 1")
         if self.prior_visits is not None and self.prior_visits < 0:
             raise bad("prior_visits", "an int >= 0 (0: off) or None (auto)")
+        if self.prior_states < 1:
+            raise bad("prior_states", "an int >= 1 (1: the state that created the node)")
         if self.rollout_noop_redraws < 0:
             raise bad("rollout_noop_redraws", "an int >= 0 (0: off)")
         if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):

@@ -47,10 +47,11 @@ class Tree:
 
     def __init__(self, n_actions: int, max_nodes: int, max_edges: int, legal_cache: int):
         self.words = (n_actions + 63) // 64
-        self.nd = np.empty((max_nodes, 3), np.int64)
+        self.nd = np.empty((max_nodes, 4), np.int64)
         self.nmask = np.zeros((max_nodes, self.words), np.uint64)
-        self.ed = np.empty((max_edges, 4), np.int64)
+        self.ed = np.empty((max_edges, 5), np.int64)
         self.eq = np.empty(max_edges, np.float64)
+        self.pq = np.empty(max_edges, np.float64)
         self.ht = np.empty((_pow2_at_least(2 * max_nodes), 3), np.int64)
         self.cnt = np.zeros(K.N_CNT, np.int64)
         self.nmap = np.empty(max_nodes, np.int64)
@@ -125,6 +126,7 @@ class POMCP:
         self.ip[K.I_CAND] = CANDIDATES[config.candidates]
         self.ip[K.I_CMODE] = UCB_MODES[config.ucb_c_mode]
         self.ip[K.I_NOOP] = config.rollout_noop_redraws
+        self.ip[K.I_PSTATES] = config.prior_states
         self._set_priors(config.rollout == "mdp")  # again per plan, once the table is known
         self.rng = seed_stream(config.seed)
         self._reused = False
@@ -232,6 +234,7 @@ class POMCP:
                 t.nmask,
                 t.ed,
                 t.eq,
+                t.pq,
                 t.ht,
                 t.cnt,
                 t.lkey,
@@ -324,7 +327,7 @@ class POMCP:
             t.reset()
             self._reused = False
             return False
-        K.reroot(child, t.nd, t.nmask, t.ed, t.eq, t.ht, t.cnt, t.nmap, t.emap)
+        K.reroot(child, t.nd, t.nmask, t.ed, t.eq, t.pq, t.ht, t.cnt, t.nmap, t.emap)
         self._reused = True
         return True
 

@@ -4,11 +4,13 @@ The model's ``step``/``legal`` arrive as first-class functions (``types.Function
 shared/notes/numba.md pattern B), so the kernel compiles once and loads from the disk cache in
 milliseconds for any model. The tree is flat arrays (see ``Tree``):
 
-* nodes ``nd[M, 3]`` = (visits, first edge, parent edge) and ``nmask[M, W]``, the bitset of the
-  node's candidate actions (one edge per candidate);
-* edges ``ed[E, 4]`` = (node, action, next edge of the node, visits) and ``eq[E]`` the mean
-  return of taking the action at the node (a linked list per node: a node's candidate set
-  grows as new states reach it);
+* nodes ``nd[M, 4]`` = (visits, first edge, parent edge, states averaged into the node's
+  priors) and ``nmask[M, W]``, the bitset of the node's candidate actions (one edge per
+  candidate);
+* edges ``ed[E, 5]`` = (node, action, next edge of the node, visits, states averaged into the
+  edge's prior), ``eq[E]`` the mean return of taking the action at the node (virtual prior
+  visits included) and ``pq[E]`` the edge's prior value (a linked list per node: a node's
+  candidate set grows as new states reach it);
 * children ``ht[H, 3]`` = (edge, obs, child): open addressing, linear probing, load <= 1/2;
 * a per-state cache of legal-action sets (``lkey``/``lidx`` hash -> entry; ``lmask`` bitset,
   ``loff`` (offset, count) into ``lpool``, the list of legal actions). States are keyed by a
@@ -26,7 +28,7 @@ from numba import njit, types
 from rospomdp.compile.api import LEGAL_FT, RNG, STEP_FT
 from rospomdp.compile.rng import randint
 
-KERNEL_VERSION = "pomcp-4"  # bump when the arrays' meaning changes
+KERNEL_VERSION = "pomcp-5"  # bump when the arrays' meaning changes
 
 I64_1D = types.Array(types.int64, 1, "C")
 I64_2D = types.Array(types.int64, 2, "C")
@@ -50,10 +52,10 @@ N_FP = 9
 # 2 = the spread of the mdp values (``F_VSPREAD``; the reward spread while it is unknown)
 # I_PRIOR: virtual visits a new edge starts with at the MDP table's Q value (0 = off)
 # I_NOOP: rollout redraws of an action that left the state unchanged at no gain (0 = off)
-I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE, I_LEAF, I_CMODE, I_PRIOR, I_NOOP = range(
-    10
-)
-N_IP = 10
+# I_PSTATES: simulated states whose Q values a node's priors average (1 = the creating state)
+(I_MAXDEPTH, I_ROLLOUT, I_NACT, I_TRIES, I_CAND, I_MERGE, I_LEAF, I_CMODE, I_PRIOR, I_NOOP,
+ I_PSTATES) = range(11)  # fmt: skip
+N_IP = 11
 #: simulations whose returns must be seen before the return-based c replaces the reward one
 MIN_RETURNS = 32
 #: root particles probed per action for the one-step priors when there is no MDP table
@@ -258,6 +260,7 @@ def _add_edge(node, a, nd, nmask, ed, eq, cnt):  # pragma: no cover - compiled
     ed[e, 1] = a
     ed[e, 2] = nd[node, 1]
     ed[e, 3] = 0
+    ed[e, 4] = 0
     eq[e] = 0.0
     nd[node, 1] = e
     nmask[node, a >> 6] |= _ONE << np.uint64(a & 63)
@@ -541,6 +544,7 @@ SEARCH_SIG = types.int64(
     U64_2D,
     I64_2D,
     F64_1D,
+    F64_1D,
     I64_2D,
     I64_1D,
     I64_1D,
@@ -573,6 +577,7 @@ def search(
     nmask,
     ed,
     eq,
+    pq,
     ht,
     cnt,
     lkey,
@@ -601,7 +606,10 @@ def search(
     With the table on and ``ip[I_PRIOR]`` = n0 > 0, a new edge starts with n0 visits at the
     table's Q value (the mean over the root's particles at the root; the state that
     created the edge elsewhere), so an action the fully observable model prices at -100
-    is not tried once at every node before the search can tell."""
+    is not tried once at every node before the search can tell. With ``ip[I_PSTATES]`` =
+    m > 1 the prior is the mean over the first m simulated states that reach the node (the
+    node's belief, not one hidden state), and a reused root's priors
+    are re-averaged over the new belief's particles."""
     n_state = particles.shape[1]
     n_part = particles.shape[0]
     n_act = ip[I_NACT]
@@ -616,6 +624,7 @@ def search(
     cmode = ip[I_CMODE]
     v_cols = vtab.shape[1]
     n0 = ip[I_PRIOR]
+    m_prior = ip[I_PSTATES]
     blind = ip[I_LEAF] == 3
     u = np.empty(n_state, np.int64)  # blind leaves: the other particle, stepped alongside
     u2 = np.empty(n_state, np.int64)
@@ -634,6 +643,7 @@ def search(
         nd[0, 0] = 0
         nd[0, 1] = -1
         nd[0, 2] = -1
+        nd[0, 3] = 0
         for w in range(n_words):
             nmask[0, w] = np.uint64(0)
     root = cnt[C_ROOT]
@@ -658,7 +668,7 @@ def search(
                     continue
                 e = nd[root, 1]
                 while e != -1:
-                    if ed[e, 3] == 0:
+                    if ed[e, 3] == 0 or (m_prior > 1 and ed[e, 4] > 0):
                         a = ed[e, 1]
                         if use_table:
                             q = mdp_q(k, a, max_depth, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)
@@ -673,11 +683,20 @@ def search(
             e = nd[root, 1]
             while e != -1:
                 a = ed[e, 1]
-                if ed[e, 3] == 0 and qcnt[a] > 0:
-                    eq[e] = qsum[a] / qcnt[a]
-                    ed[e, 3] = n0
-                    nd[root, 0] += n0
+                if qcnt[a] > 0:
+                    q = qsum[a] / qcnt[a]
+                    if ed[e, 3] == 0:
+                        eq[e] = q
+                        ed[e, 3] = n0
+                        nd[root, 0] += n0
+                        pq[e] = q
+                        ed[e, 4] = qcnt[a]
+                    elif m_prior > 1 and ed[e, 4] > 0:  # reused root: the new belief's mean
+                        eq[e] += n0 * (q - pq[e]) / ed[e, 3]
+                        pq[e] = q
+                        ed[e, 4] = qcnt[a]
                 e = ed[e, 2]
+            nd[root, 3] = max(nd[root, 3], m_prior)
         ip[I_MERGE] = 0
     for _ in range(n_sims):
         p = randint(rng, n_part)
@@ -725,6 +744,31 @@ def search(
                                 eq[e] = q
                                 ed[e, 3] = n0
                                 nd[node, 0] += n0
+                                pq[e] = q
+                                ed[e, 4] = 1
+                        e = ed[e, 2]
+                    if nd[node, 3] == 0:
+                        nd[node, 3] = 1
+            elif n0 > 0 and nd[node, 3] < m_prior:  # this state joins the priors' mean
+                k = state_index(s, skey, sidx) if use_table else -1
+                if k >= 0 or not use_table:
+                    nd[node, 3] += 1
+                    e = nd[node, 1]
+                    while e != -1:
+                        pn = ed[e, 4]
+                        if pn > 0:
+                            a = ed[e, 1]
+                            if use_table:
+                                q = mdp_q(k, a, max_depth - depth, st_off, st_nt, ta, tn, tr,
+                                          tw, vtab, gamma)  # fmt: skip
+                            else:
+                                _o, q, _d = step(s, a, s2, rng)
+                            if not np.isnan(q):
+                                old = pq[e]
+                                new = old + (q - old) / (pn + 1)
+                                pq[e] = new
+                                ed[e, 4] = pn + 1
+                                eq[e] += n0 * (new - old) / ed[e, 3]
                         e = ed[e, 2]
             e = _select(node, nd, ed, eq, c, rng, mode == 1, ent, lmask)
             if e < 0:
@@ -750,6 +794,7 @@ def search(
                     nd[n, 0] = 0
                     nd[n, 1] = -1
                     nd[n, 2] = e
+                    nd[n, 3] = 0
                     for w in range(n_words):
                         nmask[n, w] = np.uint64(0)
                     _ht_insert(ht, e, obs, n)
@@ -862,7 +907,7 @@ def root_stats(nd, ed, eq, node, q, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def reroot(new_root, nd, nmask, ed, eq, ht, cnt, nmap, emap):  # pragma: no cover - compiled
+def reroot(new_root, nd, nmask, ed, eq, pq, ht, cnt, nmap, emap):  # pragma: no cover - compiled
     """Compact the subtree under ``new_root`` to the front of the arrays, in place.
 
     Children are always created after their parents, so renumbering kept nodes (and edges)
@@ -893,21 +938,27 @@ def reroot(new_root, nd, nmask, ed, eq, ht, cnt, nmap, emap):  # pragma: no cove
             a = ed[e, 1]
             nxt = ed[e, 2]
             vis = ed[e, 3]
+            pn = ed[e, 4]
             q = eq[e]
+            p = pq[e]
             ed[t, 0] = node
             ed[t, 1] = a
             ed[t, 2] = emap[nxt] if nxt >= 0 else -1
             ed[t, 3] = vis
+            ed[t, 4] = pn
             eq[t] = q
+            pq[t] = p
     for i in range(new_root, nn):
         t = nmap[i]
         if t >= 0:
             vis = nd[i, 0]
             first = nd[i, 1]
             pe = nd[i, 2]
+            ps = nd[i, 3]
             nd[t, 0] = vis
             nd[t, 1] = emap[first] if first >= 0 else -1
             nd[t, 2] = emap[pe] if (pe >= 0 and i != new_root) else -1
+            nd[t, 3] = ps
             for w in range(nmask.shape[1]):
                 nmask[t, w] = nmask[i, w]
     keep = np.empty((cnt[C_HT], 3), np.int64)
