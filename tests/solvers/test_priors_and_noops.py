@@ -246,3 +246,73 @@ def test_auto_priors_are_on_exactly_when_the_model_has_no_mdp_table():
         assert np.array_equal(i1.q, i2.q, equal_nan=True) and i1.ucb_c == i2.ucb_c
     with pytest.raises(Exception, match="prior_visits"):
         SolverConfig(prior_visits=-1)
+
+
+# ---- prior_states: a node's priors average the states that reach it --------------------------
+def _edge_prior(p, node, action):
+    """(states averaged, prior value, visits, mean) of ``action``'s edge at ``node``."""
+    t = p.tree
+    e = int(t.nd[node, 1])
+    while e != -1:
+        if int(t.ed[e, 1]) == action:
+            return int(t.ed[e, 4]), float(t.pq[e]), int(t.ed[e, 3]), float(t.eq[e])
+        e = int(t.ed[e, 2])
+    raise AssertionError(f"no edge for action {action}")
+
+
+def _half_and_half(m):
+    """findcan's belief with the can at 1 in exactly half of 50 particles (robot at 1)."""
+    return ParticleBelief(m, np.array([[1, 1, 0]] * 25 + [[1, 2, 0]] * 25, np.int64))
+
+
+def test_prior_states_average_the_q_of_the_states_that_reach_a_node():
+    """After 'move to 2' (observation 0) the can is at 1 or 2 with 1/2 each. With
+    prior_states 1 the edge 'move to 1' there holds one state's table Q; with a large
+    prior_states it holds the mean of j values Q1 and k - j values Q2 over the k states
+    that reached the node, and j is binomial(k, 1/2)."""
+    m = T.findcan()
+    b = _half_and_half(m)
+    base = dict(sims_per_move=4000, prior_visits=5, ucb_c=1000.0, seed=4)
+    for m_states in (1, 10**6):
+        p = make_planner("pomcp", m, SolverConfig(prior_states=m_states, **base))
+        p.plan(b)
+        t = p.tree
+        child = int(K.find_child(t.nd, t.ed, t.ht, t.root, 2, 0))
+        assert child > 0
+        q1 = p.mdp.q(np.array([2, 1, 0]), 1, p.depth - 1)
+        q2 = p.mdp.q(np.array([2, 2, 0]), 1, p.depth - 1)
+        assert abs(q1 - q2) > 0.1
+        k, pq, n, _mean = _edge_prior(p, child, 1)
+        if m_states == 1:
+            assert k == 1 and min(abs(pq - q1), abs(pq - q2)) < 1e-9
+            continue
+        assert k == int(t.nd[child, 3]) and k >= 100
+        j = k * (pq - q2) / (q1 - q2)
+        assert abs(j - round(j)) < 1e-6
+        assert stats.binomtest(round(j), k, 0.5).pvalue > 1e-3
+        assert n >= 5
+
+
+def test_a_reused_root_re_averages_its_priors_over_the_new_particles():
+    """After re-rooting at 'move to 2', the next plan sets every prior-carrying root edge's
+    prior to the new particles' mean table Q, and moves its mean by exactly
+    prior_visits x (new prior - old prior) / visits."""
+    m = T.findcan()
+    b = _half_and_half(m)
+    cfg = SolverConfig(sims_per_move=4000, prior_visits=5, ucb_c=1000.0, prior_states=8, seed=4)
+    p = make_planner("pomcp", m, cfg)
+    p.plan(b)
+    assert p.update(2, 0)
+    before = {a: _edge_prior(p, p.tree.root, a) for a in (0, 1, 3)}
+    parts = np.array([[2, 1, 0]] * 30 + [[2, 2, 0]] * 10, np.int64)  # 3:1 now
+    p.plan(ParticleBelief(m, parts), 1)  # one simulation: one edge gets one more visit
+    moved = 0
+    for a, (k0, pq0, n0, mean0) in before.items():
+        k, pq, n, mean = _edge_prior(p, p.tree.root, a)
+        want = np.mean([p.mdp.q(s, a, p.depth) for s in parts])
+        assert k0 >= 1 and k == 40 and pq == pytest.approx(want)
+        if n == n0:
+            assert mean == pytest.approx(mean0 + 5 * (want - pq0) / n0)
+        else:
+            moved += 1
+    assert moved <= 1
