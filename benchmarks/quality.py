@@ -475,7 +475,7 @@ def build_parser() -> argparse.ArgumentParser:
             dest=f"solver__{f.name}",
             type=_converter(tp),
             default=None,
-            metavar=str(tp).replace("typing.", ""),
+            metavar=tp.__name__ if isinstance(tp, type) else str(tp).replace("typing.", ""),
             help=f"{f.name} (default {getattr(defaults, f.name)!r})",
         )
     return ap
