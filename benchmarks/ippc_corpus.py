@@ -66,12 +66,20 @@ def run_one(folder: Path, k: int, args: argparse.Namespace) -> dict:
 
         t = time.perf_counter()
         planner = make_planner("pomcp", c, SolverConfig(seed=0))
-        ep = Episode(c, planner, SimulatedWorld(c, seed=0),
-                     EpisodeConfig(seed=0, particles=args.particles, max_steps=m.horizon),
-                     budget=args.sims)
+        ep = Episode(
+            c,
+            planner,
+            SimulatedWorld(c, seed=0),
+            EpisodeConfig(seed=0, particles=args.particles, max_steps=m.horizon),
+            budget=args.sims,
+        )
         res = ep.run()
-        row.update(episode_s=round(time.perf_counter() - t, 2), steps=res.steps,
-                   ret=round(res.total_reward, 2), end=res.reason)
+        row.update(
+            episode_s=round(time.perf_counter() - t, 2),
+            steps=res.steps,
+            ret=round(res.total_reward, 2),
+            end=res.reason,
+        )
         if res.steps < m.horizon and not res.reached_goal and res.reason != "terminal":
             row["status"] = f"episode ended early: {res.reason}"
     except Exception as e:  # a benchmark reports every failure and goes on
@@ -89,8 +97,7 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=5, help="interpreter steps per instance")
     ap.add_argument("--sims", type=int, default=200, help="POMCP simulations per decision")
     ap.add_argument("--particles", type=int, default=200)
-    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "runs" /
-                    "ippc_corpus.jsonl")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "runs" / "ippc_corpus.jsonl")
     ap.add_argument("--resume", action="store_true", help="skip instances already in --out")
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args()
@@ -98,8 +105,11 @@ def main() -> int:
 
     from rospomdp.io.rddl.corpus import ippc_pomdp
 
-    probs = [p for p in ippc_pomdp()
-             if not args.domains or any(p.name.startswith(d) for d in args.domains)]
+    probs = [
+        p
+        for p in ippc_pomdp()
+        if not args.domains or any(p.name.startswith(d) for d in args.domains)
+    ]
     done: dict[tuple[str, int], dict] = {}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     if args.resume and args.out.exists():
@@ -110,8 +120,10 @@ def main() -> int:
         args.out.unlink()
     rows = []
     t0 = time.perf_counter()
-    hdr = (f"{'domain':26} {'inst':>4} {'S':>4} {'A':>5} {'O':>4} {'read s':>7} "
-           f"{'compile s':>9} {'ep s':>6} {'steps':>5} {'return':>8}  status")
+    hdr = (
+        f"{'domain':26} {'inst':>4} {'S':>4} {'A':>5} {'O':>4} {'read s':>7} "
+        f"{'compile s':>9} {'ep s':>6} {'steps':>5} {'return':>8}  status"
+    )
     print(hdr)
     print("-" * len(hdr))
     for p in probs:
@@ -122,15 +134,20 @@ def main() -> int:
                 with args.out.open("a") as f:
                     f.write(json.dumps(r) + "\n")
             rows.append(r)
-            print(f"{r['domain']:26} {k:>4} {r.get('state', ''):>4} {r.get('actions', ''):>5} "
-                  f"{r.get('observ', ''):>4} {r.get('read_s', ''):>7} "
-                  f"{r.get('compile_s', ''):>9} {r.get('episode_s', ''):>6} "
-                  f"{r.get('steps', ''):>5} {r.get('ret', ''):>8}  {r['status']}", flush=True)
+            print(
+                f"{r['domain']:26} {k:>4} {r.get('state', ''):>4} {r.get('actions', ''):>5} "
+                f"{r.get('observ', ''):>4} {r.get('read_s', ''):>7} "
+                f"{r.get('compile_s', ''):>9} {r.get('episode_s', ''):>6} "
+                f"{r.get('steps', ''):>5} {r.get('ret', ''):>8}  {r['status']}",
+                flush=True,
+            )
     ok = [r for r in rows if r["status"] == "ok"]
     print()
-    print(f"{len(ok)}/{len(rows)} instances ok "
-          f"({'read+check+interpret' if args.no_compile else 'read+check+interpret+compile+episode'})"
-          f" in {time.perf_counter() - t0:.0f} s")
+    print(
+        f"{len(ok)}/{len(rows)} instances ok "
+        f"({'read+check+interpret' if args.no_compile else 'read+check+interpret+compile+episode'})"
+        f" in {time.perf_counter() - t0:.0f} s"
+    )
     for r in rows:
         if r["status"] != "ok":
             print(f"  {r['domain']} {r['instance']}: {r['status']}")

@@ -34,8 +34,18 @@ from rospomdp.io.rddl.corpus import problem  # noqa: E402
 from rospomdp.io.rddl.pyrddl import PyRDDLSim  # noqa: E402
 
 TARGET = 1000
-CASES = [("sysadmin", 1), ("sysadmin", 10), ("elevators", 1), ("elevators", 10),
-         ("traffic", 1), ("traffic", 10), ("crossing_traffic", 1), ("crossing_traffic", 10)]
+CASES = [
+    ("sysadmin", 1),
+    ("sysadmin", 10),
+    ("elevators", 1),
+    ("elevators", 10),
+    ("traffic", 1),
+    ("traffic", 10),
+    ("crossing_traffic", 1),
+    ("crossing_traffic", 10),
+]
+
+
 def pairs(c, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:  # type: ignore[no-untyped-def]
     """``n`` (state, legal action) pairs from random legal walks of the compiled model."""
     rng = np.random.default_rng(seed)
@@ -63,14 +73,20 @@ def main() -> int:
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--pyrddl-steps", type=int, default=300)
     ap.add_argument("--pairs", type=int, default=256)
-    ap.add_argument("--only", nargs="*", default=None, metavar="NAME:K",
-                    help="run only these cases, e.g. sysadmin:10 traffic:1 (default: all 8)")
+    ap.add_argument(
+        "--only",
+        nargs="*",
+        default=None,
+        metavar="NAME:K",
+        help="run only these cases, e.g. sysadmin:10 traffic:1 (default: all 8)",
+    )
     args = ap.parse_args()
-    cases = CASES if not args.only else [(x.split(":")[0], int(x.split(":")[1]))
-                                         for x in args.only]
+    cases = CASES if not args.only else [(x.split(":")[0], int(x.split(":")[1])) for x in args.only]
     logging.basicConfig(level=logging.ERROR)
-    print(f"{'instance':26} {'S':>4} {'A':>4} {'compiled steps/s':>17} "
-          f"{'pyRDDLGym steps/s':>18} {'(+set_state)':>13} {'ratio':>8}")
+    print(
+        f"{'instance':26} {'S':>4} {'A':>4} {'compiled steps/s':>17} "
+        f"{'pyRDDLGym steps/s':>18} {'(+set_state)':>13} {'ratio':>8}"
+    )
     worst = None
     for name, k in cases:
         p = problem(name)
@@ -101,10 +117,15 @@ def main() -> int:
         theirs_set = n / t_all
         ratio = ours / theirs_set
         worst = ratio if worst is None else min(worst, ratio)
-        print(f"{m.name:26} {c.state_size:>4} {c.n_actions:>4} {ours:>17,.0f} {theirs:>18,.0f} "
-              f"{theirs_set:>13,.0f} {ratio:>7,.0f}x", flush=True)
-    print(f"\nworst ratio (compiled vs pyRDDLGym step incl. set_state): {worst:,.0f}x "
-          f"(target {TARGET:,}x) -> {'PASS' if worst and worst >= TARGET else 'FAIL'}")
+        print(
+            f"{m.name:26} {c.state_size:>4} {c.n_actions:>4} {ours:>17,.0f} {theirs:>18,.0f} "
+            f"{theirs_set:>13,.0f} {ratio:>7,.0f}x",
+            flush=True,
+        )
+    print(
+        f"\nworst ratio (compiled vs pyRDDLGym step incl. set_state): {worst:,.0f}x "
+        f"(target {TARGET:,}x) -> {'PASS' if worst and worst >= TARGET else 'FAIL'}"
+    )
     return 0
 
 

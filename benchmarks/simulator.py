@@ -127,19 +127,33 @@ def yardstick_tables(cm):
     constant parts of the precondition (connected / is_elevator / button) folded by hand."""
     m, g = cm.model, cm.model.grounding
     base = g.state.base
-    assert (base["object_at"], base["possible_location"], base["near"], base["hand_empty"],
-            base["door_is_open"], base["pickable"], base["holding"]) == (
-        AT, POSS, NEAR, HAND, DOOR, PICKABLE, HOLD), base
-    kinds = {"pick_unknown": 0, "place_unknown": 1, "push_button": 2, "robot_navigation": 3,
-             "sense_object": 4}
+    assert (
+        base["object_at"],
+        base["possible_location"],
+        base["near"],
+        base["hand_empty"],
+        base["door_is_open"],
+        base["pickable"],
+        base["holding"],
+    ) == (AT, POSS, NEAR, HAND, DOOR, PICKABLE, HOLD), base
+    kinds = {
+        "pick_unknown": 0,
+        "place_unknown": 1,
+        "push_button": 2,
+        "robot_navigation": 3,
+        "sense_object": 4,
+    }
     locs = m.types["discrete_location"].objects
     assert (m.types["obj"].objects[CAN], locs[AUDITORIUM], locs[NEAR_ELEV]) == (
-        "can", "auditorium", "near_elevator1")
+        "can",
+        "auditorium",
+        "near_elevator1",
+    )
     kind = np.array([kinds[a.schema] for a in g.actions], dtype=np.int64)
     args = np.zeros((len(g.actions), 4), dtype=np.int64)
     elev_dest = np.zeros(len(g.actions), dtype=np.int64)  # nav into an elevator: needs door
     for i, a in enumerate(g.actions):
-        args[i, :len(a.args)] = a.args
+        args[i, : len(a.args)] = a.args
         if a.schema == "robot_navigation":
             elev_dest[i] = int(m.nonfluent_values.get(("is_elevator", (a.args[2],)), False))
     return kind, args, elev_dest
@@ -170,7 +184,11 @@ def make_arm_step(KIND, ARGS, ELEV):
         elif k == 4:  # sense_object(r, o, l)
             o = ARGS[a, 1]
             loc = ARGS[a, 2]
-            if s[NEAR + r0 * N_LOC + loc] == 0 or s[POSS + o * N_LOC + loc] == 0 or s[PICKABLE + o] == 0:
+            if (
+                s[NEAR + r0 * N_LOC + loc] == 0
+                or s[POSS + o * N_LOC + loc] == 0
+                or s[PICKABLE + o] == 0
+            ):
                 return -1, -3400.0, False
             if not rand01(rng) < 0.99:
                 obs = 0
@@ -182,8 +200,12 @@ def make_arm_step(KIND, ARGS, ELEV):
         elif k == 0:  # pick_unknown(r, o, l)
             o = ARGS[a, 1]
             loc = ARGS[a, 2]
-            if (s[HAND + r0] == 0 or s[AT + o * N_LOC + loc] == 0 or s[NEAR + r0 * N_LOC + loc] == 0
-                    or s[PICKABLE + o] == 0):
+            if (
+                s[HAND + r0] == 0
+                or s[AT + o * N_LOC + loc] == 0
+                or s[NEAR + r0 * N_LOC + loc] == 0
+                or s[PICKABLE + o] == 0
+            ):
                 return -1, -3400.0, False
             ok = rand01(rng) < 0.93
             if ok:
@@ -196,8 +218,11 @@ def make_arm_step(KIND, ARGS, ELEV):
             o1 = ARGS[a, 1]
             o2 = ARGS[a, 2]
             loc = ARGS[a, 3]
-            if (s[HOLD + r0 * N_OBJ + o1] == 0 or s[AT + o2 * N_LOC + loc] == 0
-                    or s[NEAR + r0 * N_LOC + loc] == 0):
+            if (
+                s[HOLD + r0 * N_OBJ + o1] == 0
+                or s[AT + o2 * N_LOC + loc] == 0
+                or s[NEAR + r0 * N_LOC + loc] == 0
+            ):
                 return -1, -3400.0, False
             ok = rand01(rng) < 0.93
             if ok:
@@ -321,8 +346,14 @@ def startup() -> list[tuple[str, dict]]:
     out = []
     with tempfile.TemporaryDirectory() as d:
         for label in ("cold", "warm"):
-            res = subprocess.run([sys.executable, "-c", STARTUP, str(EXAMPLE), d], env=env,
-                                 capture_output=True, text=True, timeout=600, check=True)
+            res = subprocess.run(
+                [sys.executable, "-c", STARTUP, str(EXAMPLE), d],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=600,
+                check=True,
+            )
             out.append((label, json.loads(res.stdout.strip().splitlines()[-1])))
     return out
 
@@ -344,21 +375,23 @@ def main() -> None:
     s, out, rng = cm.new_state(), cm.new_state(), seed_stream(3)
     n = args.samples
     # warm up every loop once (compiles the uncached ones)
-    for f in (lambda k: loop_fp(cm.step, S, A, k, s, out, rng),
-              lambda k: loop_direct(cm.step, S, A, k, s, out, rng),
-              lambda k: loop_copy(S, A, k, s, out, rng),
-              lambda k: loop_yard(arm_step, S, A, k, s, out, rng),
-              lambda k: chain_fp(cm.step, cm.n_actions, k, S[0].copy(), out, rng),
-              lambda k: chain_direct(cm.step, cm.n_actions, k, S[0].copy(), out, rng),
-              lambda k: chain_yard(arm_step, cm.n_actions, k, S[0].copy(), out, rng)):
+    for f in (
+        lambda k: loop_fp(cm.step, S, A, k, s, out, rng),
+        lambda k: loop_direct(cm.step, S, A, k, s, out, rng),
+        lambda k: loop_copy(S, A, k, s, out, rng),
+        lambda k: loop_yard(arm_step, S, A, k, s, out, rng),
+        lambda k: chain_fp(cm.step, cm.n_actions, k, S[0].copy(), out, rng),
+        lambda k: chain_direct(cm.step, cm.n_actions, k, S[0].copy(), out, rng),
+        lambda k: chain_yard(arm_step, cm.n_actions, k, S[0].copy(), out, rng),
+    ):
         f(1000)
 
     rates = {
         "compiled, function pointer": best_rate(
-            lambda k: loop_fp(cm.step, S, A, k, s, out, rng), n),
+            lambda k: loop_fp(cm.step, S, A, k, s, out, rng), n
+        ),
         "compiled, direct": best_rate(lambda k: loop_direct(cm.step, S, A, k, s, out, rng), n),
-        "hand-written yardstick": best_rate(
-            lambda k: loop_yard(arm_step, S, A, k, s, out, rng), n),
+        "hand-written yardstick": best_rate(lambda k: loop_yard(arm_step, S, A, k, s, out, rng), n),
         "copy only (loop overhead)": best_rate(lambda k: loop_copy(S, A, k, s, out, rng), n),
     }
 
@@ -373,43 +406,62 @@ def main() -> None:
     rates["reference interpreter"] = best_rate(interp_run, args.interp_samples, repeats=1)
     chain = {
         "compiled, function pointer": best_rate(
-            lambda k: chain_fp(cm.step, cm.n_actions, k, S[0].copy(), out, rng), n),
+            lambda k: chain_fp(cm.step, cm.n_actions, k, S[0].copy(), out, rng), n
+        ),
         "compiled, direct": best_rate(
-            lambda k: chain_direct(cm.step, cm.n_actions, k, S[0].copy(), out, rng), n),
+            lambda k: chain_direct(cm.step, cm.n_actions, k, S[0].copy(), out, rng), n
+        ),
         "hand-written yardstick": best_rate(
-            lambda k: chain_yard(arm_step, cm.n_actions, k, S[0].copy(), out, rng), n),
+            lambda k: chain_yard(arm_step, cm.n_actions, k, S[0].copy(), out, rng), n
+        ),
     }
 
     yard = rates["hand-written yardstick"]
     interp_rate = rates["reference interpreter"]
-    print(f"ARMadillo: {cm.state_size} state ints, {cm.n_actions} ground actions, "
-          f"{len(A)} reachable (state, legal action) pairs; best of 3, CPU time, one core")
-    print(f"{'variant':30s} {'samples/s':>14s} {'ns/sample':>10s} {'x yardstick':>12s} "
-          f"{'x interpreter':>14s} {'wall samples/s':>15s}")
+    print(
+        f"ARMadillo: {cm.state_size} state ints, {cm.n_actions} ground actions, "
+        f"{len(A)} reachable (state, legal action) pairs; best of 3, CPU time, one core"
+    )
+    print(
+        f"{'variant':30s} {'samples/s':>14s} {'ns/sample':>10s} {'x yardstick':>12s} "
+        f"{'x interpreter':>14s} {'wall samples/s':>15s}"
+    )
     for k, (name, r) in enumerate(rates.items()):
-        print(f"{name:30s} {r:14,.0f} {1e9 / r:10.1f} {r / yard:12.2f} {r / interp_rate:14,.0f}"
-              f" {WALL[k]:15,.0f}")
-    print("\nchained s -> s' with uniformly random ground actions "
-          f"({np.mean([not cm.legal(S[0], a) for a in range(cm.n_actions)]):.0%} invalid at the "
-          "start state):")
+        print(
+            f"{name:30s} {r:14,.0f} {1e9 / r:10.1f} {r / yard:12.2f} {r / interp_rate:14,.0f}"
+            f" {WALL[k]:15,.0f}"
+        )
+    print(
+        "\nchained s -> s' with uniformly random ground actions "
+        f"({np.mean([not cm.legal(S[0], a) for a in range(cm.n_actions)]):.0%} invalid at the "
+        "start state):"
+    )
     ychain = chain["hand-written yardstick"]
     for k, (name, r) in enumerate(chain.items()):
-        print(f"{name:30s} {r:14,.0f} {1e9 / r:10.1f} {r / ychain:12.2f} {'':14s}"
-              f" {WALL[len(rates) + k]:15,.0f}")
-    print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: samples/s use "
-          "this process's CPU time; wall-clock rates are shown for reference)")
+        print(
+            f"{name:30s} {r:14,.0f} {1e9 / r:10.1f} {r / ychain:12.2f} {'':14s}"
+            f" {WALL[len(rates) + k]:15,.0f}"
+        )
+    print(
+        f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores: samples/s use "
+        "this process's CPU time; wall-clock rates are shown for reference)"
+    )
     fp = rates["compiled, function pointer"]
-    print(f"\ntargets: compiled (function pointer) >= {TARGET:,}/s: "
-          f"{'MET' if fp >= TARGET else 'MISSED'} ({fp:,.0f}); >= 0.5 x yardstick: "
-          f"{'MET' if fp >= 0.5 * yard else 'MISSED'} ({fp / yard:.2f})")
+    print(
+        f"\ntargets: compiled (function pointer) >= {TARGET:,}/s: "
+        f"{'MET' if fp >= TARGET else 'MISSED'} ({fp:,.0f}); >= 0.5 x yardstick: "
+        f"{'MET' if fp >= 0.5 * yard else 'MISSED'} ({fp / yard:.2f})"
+    )
     print("(paper, for context: 82,844 samples/s generated Java simulator, 957/s rddlsim)")
     if not args.no_startup:
         print("\ntime to the first step in a fresh process (s):")
         for label, d in startup():
-            print(f"  {label}: total {d['total']:.2f} = imports {d['imports']:.2f} + read "
-                  f"{d['read']:.2f} + compile/load + first step {d['compile+first step']:.2f}"
-                  f"; CPU {d['cpu']:.2f}  (generated={d['generated']}, "
-                  f"numba cache hits={d['cache_hits']})")
+            print(
+                f"  {label}: total {d['total']:.2f} = imports {d['imports']:.2f} + read "
+                f"{d['read']:.2f} + compile/load + first step {d['compile+first step']:.2f}"
+                f"; CPU {d['cpu']:.2f}  (generated={d['generated']}, "
+                f"numba cache hits={d['cache_hits']})"
+            )
 
 
 if __name__ == "__main__":

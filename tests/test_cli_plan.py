@@ -7,8 +7,22 @@ from rospomdp.cli import main
 
 def test_run_prints_steps_and_summary(capsys, tmp_path):
     log = tmp_path / "ep.jsonl"
-    code = main(["run", "examples/armadillo", "--world", "1", "--sims", "1500", "--max-steps",
-                 "3", "--log", str(log), "--seed", "4"])
+    code = main(
+        [
+            "run",
+            "examples/armadillo",
+            "--world",
+            "1",
+            "--sims",
+            "1500",
+            "--max-steps",
+            "3",
+            "--log",
+            str(log),
+            "--seed",
+            "4",
+        ]
+    )
     out = capsys.readouterr().out
     assert code in (0, 3)  # 3: the step limit came before the goal
     assert "  1  " in out and "step limit" in out or "goal" in out
@@ -24,8 +38,21 @@ def test_run_json_and_bad_flag(capsys):
 
 
 def test_eval_json(capsys):
-    code = main(["eval", "examples/armadillo", "--episodes", "2", "--workers", "1", "--sims",
-                 "500", "--max-steps", "4", "--json"])
+    code = main(
+        [
+            "eval",
+            "examples/armadillo",
+            "--episodes",
+            "2",
+            "--workers",
+            "1",
+            "--sims",
+            "500",
+            "--max-steps",
+            "4",
+            "--json",
+        ]
+    )
     d = json.loads(capsys.readouterr().out)
     assert code == 0 and d["episodes"] == 2 and len(d["per_episode"]) == 2
     assert [e["seed"] for e in d["per_episode"]] == [0, 1]

@@ -33,9 +33,16 @@ def summarize(folder: Path) -> dict:
     n = len(rets)
     mean = sum(rets) / n
     se = math.sqrt(sum((r - mean) ** 2 for r in rets) / (n - 1) / n) if n > 1 else math.nan
-    return {"folder": str(folder), "episodes": n, "goal": goals, "discounted_mean": mean,
-            "discounted_stderr": se, "steps_mean": sum(steps) / n, "invalid_actions": invalid,
-            "senses_before_first_pick": dict(sorted(senses.items()))}
+    return {
+        "folder": str(folder),
+        "episodes": n,
+        "goal": goals,
+        "discounted_mean": mean,
+        "discounted_stderr": se,
+        "steps_mean": sum(steps) / n,
+        "invalid_actions": invalid,
+        "senses_before_first_pick": dict(sorted(senses.items())),
+    }
 
 
 if __name__ == "__main__":

@@ -38,8 +38,9 @@ def reachable_states(model: Model, n_walks: int, depth: int, seed: int) -> list[
             a = legal[int(rng.integers(len(legal)))]
             s, _, _, done = interp.step(model, s, a, rng)
             if done:
-                seen.setdefault(interp.state_to_array(model, s).tobytes(),
-                                interp.state_to_array(model, s))
+                seen.setdefault(
+                    interp.state_to_array(model, s).tobytes(), interp.state_to_array(model, s)
+                )
                 break
     return list(seen.values())
 
@@ -72,8 +73,7 @@ class PairReport:
     pvalues: dict[str, float] = field(default_factory=dict)
 
 
-def sample_compiled(cm: CompiledModel, s: np.ndarray, a: int, n: int, seed: int
-                    ) -> list[tuple]:
+def sample_compiled(cm: CompiledModel, s: np.ndarray, a: int, n: int, seed: int) -> list[tuple]:
     rng = seed_stream(seed)
     out = cm.new_state()
     res = []
@@ -91,8 +91,14 @@ def sample_interp(cm: CompiledModel, s: np.ndarray, a: int, n: int, seed: int) -
     res = []
     for _ in range(n):
         nxt, obs, r, done = interp.step(m, sd, ga, rng)
-        res.append((interp.state_to_array(m, nxt).tobytes(), cm.obs_from_tuple(a, obs),
-                    round(float(r), 9), bool(done)))
+        res.append(
+            (
+                interp.state_to_array(m, nxt).tobytes(),
+                cm.obs_from_tuple(a, obs),
+                round(float(r), 9),
+                bool(done),
+            )
+        )
     return res
 
 
@@ -130,8 +136,10 @@ def compare_init(cm: CompiledModel, n: int, seed: int) -> float | None:
         cm.init(out, rng)
         xs.append(out.tobytes())
     g = np.random.default_rng(seed + 1)
-    ys = [interp.state_to_array(cm.model, interp.sample_initial_state(cm.model, g)).tobytes()
-          for _ in range(n)]
+    ys = [
+        interp.state_to_array(cm.model, interp.sample_initial_state(cm.model, g)).tobytes()
+        for _ in range(n)
+    ]
     return two_sample_p(xs, ys)
 
 
@@ -147,8 +155,14 @@ def check_legal(cm: CompiledModel, states: list[np.ndarray]) -> list[tuple[int, 
     return bad
 
 
-def differential(cm: CompiledModel, states: list[np.ndarray], pairs_per_state: int, n: int,
-                 seed: int, alpha: float = 1e-3) -> tuple[list[str], int]:
+def differential(
+    cm: CompiledModel,
+    states: list[np.ndarray],
+    pairs_per_state: int,
+    n: int,
+    seed: int,
+    alpha: float = 1e-3,
+) -> tuple[list[str], int]:
     """Run ``compare_pair`` on legal and illegal pairs; returns (failures, number of tests).
 
     A failure is a p-value below ``alpha / number_of_tests`` (Bonferroni)."""
@@ -164,6 +178,10 @@ def differential(cm: CompiledModel, states: list[np.ndarray], pairs_per_state: i
             reports.append(compare_pair(cm, s, int(a), n, seed + 7919 * len(reports)))
     n_tests = sum(len(r.pvalues) for r in reports)
     thr = alpha / max(n_tests, 1)
-    fails = [f"{cm.action_names[r.action]} @ {r.state.tolist()}: {name} p={p:.2e}"
-             for r in reports for name, p in r.pvalues.items() if p < thr]
+    fails = [
+        f"{cm.action_names[r.action]} @ {r.state.tolist()}: {name} p={p:.2e}"
+        for r in reports
+        for name, p in r.pvalues.items()
+        if p < thr
+    ]
     return fails, n_tests

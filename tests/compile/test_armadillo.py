@@ -75,6 +75,10 @@ def test_step_distributions_match(arm, arm_states):
     reports = [compare_pair(arm, s, a, 1500, seed=100 + k) for k, (s, a) in enumerate(pairs)]
     n_tests = sum(len(r.pvalues) for r in reports)
     assert n_tests >= 15
-    fails = [(arm.action_names[r.action], k, p) for r in reports for k, p in r.pvalues.items()
-             if p < 1e-3 / n_tests]
+    fails = [
+        (arm.action_names[r.action], k, p)
+        for r in reports
+        for k, p in r.pvalues.items()
+        if p < 1e-3 / n_tests
+    ]
     assert fails == []

@@ -63,8 +63,15 @@ def test_second_process_loads_from_cache(toy, cache_dir):
     )
     # this tree's sources first (a worktree's child must not import the editable install)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), str(ROOT)])}
-    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
-                         text=True, timeout=300, check=True)
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    )
     generated, hits, path = __import__("json").loads(res.stdout.strip().splitlines()[-1])
     assert path == toy.path
     assert generated is False  # no source generation
@@ -158,8 +165,13 @@ def test_observation_symbols_multi_fluent(sink):
 def test_hashed_observation_ids(cache_dir):
     """An unbounded int observation gets a 63-bit hash id that obs_id recomputes."""
     m = toy_model()
-    count = FluentDef("count", (), "observ", range="int", cpf=CPF((), Agg(
-        "sum", (("?x", "loc"),), Fluent("at", (Var("?x"),), primed=True))))
+    count = FluentDef(
+        "count",
+        (),
+        "observ",
+        range="int",
+        cpf=CPF((), Agg("sum", (("?x", "loc"),), Fluent("at", (Var("?x"),), primed=True))),
+    )
     m = with_fluent(m, count)
     cm = compile_model(m, cache_dir=cache_dir)
     move = cm.action_index("move(a)")
@@ -196,8 +208,9 @@ def test_refuses_real_state_fluent():
 def test_refuses_primed_read_in_next_state(tmp_path):
     m = toy_model()
     f = m.fluents["holding"]
-    bad = replace(f, cpf=CPF((), Op("or", (Fluent("holding"), Fluent("at", (Const(0),),
-                                                                       primed=True)))))
+    bad = replace(
+        f, cpf=CPF((), Op("or", (Fluent("holding"), Fluent("at", (Const(0),), primed=True))))
+    )
     with pytest.raises(ModelError, match=r"cannot compile at'\(0\).*next-state CPF of 'holding'"):
         compile_model(with_fluent(m, bad), cache_dir=tmp_path)
 

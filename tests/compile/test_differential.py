@@ -47,7 +47,8 @@ def test_differential_detects_a_wrong_probability(cache_dir):
     # point the wrong compiled model at the right model's interpreter
     wrong = type(bad)(**{**bad.__dict__, "model": good})
     s = np.array(reachable_states(good, 1, 1, seed=0)[0])
-    a = next(i for i, n in enumerate(wrong.action_names) if n.startswith("probe")
-             and wrong.legal(s, i))
+    a = next(
+        i for i, n in enumerate(wrong.action_names) if n.startswith("probe") and wrong.legal(s, i)
+    )
     rep = compare_pair(wrong, s, a, 2000, seed=1)
     assert min(rep.pvalues.values()) < 1e-6

@@ -58,8 +58,11 @@ def test_u32_blocks_are_the_halves_of_the_sequential_outputs(n: int) -> None:
     x = np.uint64(st[0])
     outs = [int(next_u64(st)) for _ in range((n + 1) // 2)]
     m = n // 2
-    want = ([o >> 32 for o in outs[:m]] + [o & 0xFFFFFFFF for o in outs[:m]]
-            + ([outs[m] >> 32] if n % 2 else []))
+    want = (
+        [o >> 32 for o in outs[:m]]
+        + [o & 0xFFFFFFFF for o in outs[:m]]
+        + ([outs[m] >> 32] if n % 2 else [])
+    )
     assert [u32_at(x, j, m) for j in range(n)] == want
     assert skip(x, (n + 1) // 2) == st[0]
 
@@ -70,7 +73,7 @@ def test_u32_uniform_and_serially_independent(n: int) -> None:
     assert u.min() >= 0 and u.max() < TWO32
     for bins in (u >> 28, u & 15, (u >> 14) & 15):  # high, low and middle bits
         assert chisquare(np.bincount(bins, minlength=16)).pvalue > 1e-3
-    for a, b in ((u[:-1], u[1:]), (u[: n // 2], u[n // 2: 2 * (n // 2)])):
+    for a, b in ((u[:-1], u[1:]), (u[: n // 2], u[n // 2 : 2 * (n // 2)])):
         # successive draws, and the two halves of one output: 4 x 4 contingency
         table = np.zeros((4, 4), np.int64)
         np.add.at(table, (a >> 30, b >> 30), 1)
@@ -103,17 +106,19 @@ def _hand(tmp: Path) -> Path:
 
 
 def _models(tmp: Path):  # type: ignore[no-untyped-def]
-    return [("sysadmin:10", read_rddl(problem("sysadmin").folder, 10)),
-            ("sysadmin:1", read_rddl(problem("sysadmin").folder, 1)),
-            ("hand", read_rddl(_hand(tmp)))]
+    return [
+        ("sysadmin:10", read_rddl(problem("sysadmin").folder, 10)),
+        ("sysadmin:1", read_rddl(problem("sysadmin").folder, 1)),
+        ("hand", read_rddl(_hand(tmp))),
+    ]
 
 
 def test_fast_form_uses_the_fast_paths(tmp_path: Path) -> None:
     """Guards the step-for-step test below against comparing two plain forms."""
     for name, m in _models(tmp_path):
         fast, plain = generate(m), generate(m, fast=False)
-        step = fast[fast.index("def step"):fast.index("def init")]
-        pstep = plain[plain.index("def step"):plain.index("def init")]
+        step = fast[fast.index("def step") : fast.index("def init")]
+        pstep = plain[plain.index("def step") : plain.index("def init")]
         assert "fastmath" in fast and "fastmath" not in plain
         for token in ("out_at(", "hi32(", "lo32(", "popcount(", "select("):
             assert token in step, (name, token)
@@ -149,8 +154,11 @@ def test_reciprocal_table_only_when_never_zero() -> None:
     y = Var("?y")
     degree = Agg("sum", (("?y", "computer"),), Fluent("CONNECTED", (y, Var("?x"))))
     assert cg.reciprocal(Op("+", (Const(1), degree)), ctx) == "RCP_0[i1]"
-    with_zero = Agg("sum", (("?y", "computer"),), and_(Fluent("CONNECTED", (y, Var("?x"))),
-                                                       Op("==", (y, Var("?x")))))
+    with_zero = Agg(
+        "sum",
+        (("?y", "computer"),),
+        and_(Fluent("CONNECTED", (y, Var("?x"))), Op("==", (y, Var("?x")))),
+    )
     assert cg.reciprocal(with_zero, ctx) is None  # nobody is connected to itself: 1 / 0
     assert cg.reciprocal(Fluent("running", (Var("?x"),)), ctx) is None  # state: not constant
 

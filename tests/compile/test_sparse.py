@@ -139,7 +139,7 @@ def test_hand_model_is_generated_sparse(hand: Path) -> None:
     m = read_rddl(hand)
     # the plain sampling form: the fast one adds a draw pass per Bernoulli CPF loop
     sparse, dense = generate(m, fast=False), generate(m, sparse=False, fast=False)
-    step, dstep = sparse[sparse.index("def step"):], dense[dense.index("def step"):]
+    step, dstep = sparse[sparse.index("def step") :], dense[dense.index("def step") :]
     # 2 schemas (flip, noop) x 8 aggregates with the outer ?x: CSR loops, x 2 over NEXT:
     # one index per row
     assert step.count("range(SPO_") == 2 * 8

@@ -46,8 +46,7 @@ def test_same_seed_same_log(armadillo, tmp_path):
 
 def test_log_records_and_header(armadillo, tmp_path):
     p = tmp_path / "e.jsonl"
-    res = run_one(armadillo, "pomcp", SCFG, EpisodeConfig(seed=1, max_steps=3), world=2,
-                  log_path=p)
+    res = run_one(armadillo, "pomcp", SCFG, EpisodeConfig(seed=1, max_steps=3), world=2, log_path=p)
     recs = read_log(p)
     assert recs[0]["type"] == "header" and recs[0]["model_hash"] == armadillo.model_hash
     assert recs[0]["world"] == 2
@@ -118,8 +117,9 @@ class _Scripted:
 def test_unknown_observation_does_not_crash(armadillo, tmp_path):
     ex = _Scripted([Outcome("banana", 0.1, "ok"), Outcome("success", 0.1, "ok")])
     p = tmp_path / "u.jsonl"
-    res = run_one(armadillo, "pomcp", SCFG, EpisodeConfig(seed=2, max_steps=5), executor=ex,
-                  log_path=p)
+    res = run_one(
+        armadillo, "pomcp", SCFG, EpisodeConfig(seed=2, max_steps=5), executor=ex, log_path=p
+    )
     steps = [r for r in read_log(p) if r["type"] == "step"]
     assert "unknown observation 'banana'" in steps[0]["detail"]
     assert res.reason.startswith("executor: stopped")
@@ -129,8 +129,9 @@ def test_unknown_observation_does_not_crash(armadillo, tmp_path):
 def test_timeouts_are_retried_then_stop(armadillo, tmp_path):
     ex = _Scripted([Outcome(None, 1, "timeout", "slow")] * 3)
     p = tmp_path / "t.jsonl"
-    res = run_one(armadillo, "pomcp", SCFG, EpisodeConfig(seed=2, retries=2), executor=ex,
-                  log_path=p)
+    res = run_one(
+        armadillo, "pomcp", SCFG, EpisodeConfig(seed=2, retries=2), executor=ex, log_path=p
+    )
     events = [r for r in read_log(p) if r["type"] == "event"]
     assert [e["event"] for e in events] == ["retry", "retry"]
     assert res.reason.startswith("executor: timeout") and res.steps == 0
@@ -140,10 +141,14 @@ def test_world_option_is_fixed(armadillo):
     m = world_model(armadillo.model, 2)
     assert len(m.initial.choices[0].options) == 1
     w = SimulatedWorld(armadillo, seed=0, world=2)
-    names = [armadillo.model.grounding.key_name(armadillo.model, k)
-             for k in armadillo.model.grounding.state.keys]
+    names = [
+        armadillo.model.grounding.key_name(armadillo.model, k)
+        for k in armadillo.model.grounding.state.keys
+    ]
     assert w.state[names.index("object_at(can,outside_lab211)")] == 1
     assert w.state[names.index("object_at(can,corridor)")] == 0
     with pytest.raises(Exception, match="pick 1..2"):
         world_model(armadillo.model, 3)
-    assert np.array_equal(SimulatedWorld(armadillo, 4, 1).state, SimulatedWorld(armadillo, 4, 1).state)
+    assert np.array_equal(
+        SimulatedWorld(armadillo, 4, 1).state, SimulatedWorld(armadillo, 4, 1).state
+    )

@@ -90,6 +90,7 @@ def test_check_reports_faults_with_source():
     from dataclasses import replace
 
     from rospomdp.model.expr import Fluent, Var
+
     m = toy_model()
     bad = replace(m.actions["sense"], precondition=Fluent("att", (Var("?l"),)))
     m2 = replace(m, actions={**m.actions, "sense": bad})

@@ -33,8 +33,10 @@ def cache_root(cache_dir: str | os.PathLike[str] | None = None) -> Path:
         if not os.access(p, os.W_OK):
             raise PermissionError(f"not writable: {p}")
     except OSError as ex:
-        raise RospomdpError(f"cannot use {p} as the compiled-model cache ({ex})"
-                            f"; set ${ENV_VAR} or pass cache_dir to a writable folder") from ex
+        raise RospomdpError(
+            f"cannot use {p} as the compiled-model cache ({ex})"
+            f"; set ${ENV_VAR} or pass cache_dir to a writable folder"
+        ) from ex
     return p
 
 

@@ -148,7 +148,9 @@ def obs_coding(model: Model, a: ActionDef) -> ObsCoding:
             if nm not in names:
                 raise ModelError(
                     f"action '{a.name}' observes '{nm}', which is not an observation fluent",
-                    a.src, did_you_mean(nm, names))
+                    a.src,
+                    did_you_mean(nm, names),
+                )
         chosen = [n for n in names if n in a.observes]
     keys = tuple(k for k in model.grounding.observ.keys if k[0] in chosen)
     radix: list[int] = []
@@ -158,8 +160,11 @@ def obs_coding(model: Model, a: ActionDef) -> ObsCoding:
     for k in keys:
         f = model.fluents[k[0]]
         if f.range == "real":
-            raise ModelError(f"observation fluent '{f.name}' is real-valued: a compiled model "
-                             "needs discrete observations", f.src)
+            raise ModelError(
+                f"observation fluent '{f.name}' is real-valued: a compiled model "
+                "needs discrete observations",
+                f.src,
+            )
         n = value_count(model, f)
         lo = f.bounds[0] if (f.range == "int" and f.bounds is not None) else 0
         if n is None:
@@ -208,8 +213,15 @@ class Ctx:
     macros: dict[str, tuple[tuple[str, ...], Expr]] = field(default_factory=dict)
 
     def child(self, vars_: dict[str, str], tenv: dict[str, str]) -> Ctx:
-        return Ctx({**self.vars, **vars_}, {**self.tenv, **tenv}, self.cur, self.primed,
-                   self.interm, self.where, self.macros)
+        return Ctx(
+            {**self.vars, **vars_},
+            {**self.tenv, **tenv},
+            self.cur,
+            self.primed,
+            self.interm,
+            self.where,
+            self.macros,
+        )
 
 
 def _lit(v: bool | int | float) -> str:
@@ -233,8 +245,9 @@ def _cast(code: str, frm: str, to: str) -> str:
     if frm == to:
         return code
     if code in ("True", "False"):
-        return {"int": {"True": "1", "False": "0"}, "real": {"True": "1.0", "False": "0.0"}}[
-            to][code]
+        return {"int": {"True": "1", "False": "0"}, "real": {"True": "1.0", "False": "0.0"}}[to][
+            code
+        ]
     if to == "int":
         return f"np.int64({code})"
     if to == "real":
@@ -273,8 +286,11 @@ class Codegen:
         self.schema_index = {a.name: i for i, a in enumerate(self.schemas)}
         for f in model.fluents.values():
             if f.kind == "state" and f.range == "real":
-                raise ModelError(f"state fluent '{f.name}' is real-valued: the compiled state is "
-                                 "an int64 vector (use int or bool)", f.src)
+                raise ModelError(
+                    f"state fluent '{f.name}' is real-valued: the compiled state is "
+                    "an int64 vector (use int or bool)",
+                    f.src,
+                )
             if f.kind == "state" and f.range not in ("bool", "int") and f.range not in model.types:
                 raise ModelError(f"state fluent '{f.name}' has unknown range '{f.range}'", f.src)
 
@@ -288,7 +304,7 @@ class Codegen:
 
     def index_code(self, base: int, params: tuple[str, ...], args: list[str]) -> str:
         sizes = self.sizes(params)
-        strides = [math.prod(sizes[k + 1:]) for k in range(len(sizes))]
+        strides = [math.prod(sizes[k + 1 :]) for k in range(len(sizes))]
         const = base
         parts = []
         for a, st in zip(args, strides, strict=True):
@@ -309,8 +325,11 @@ class Codegen:
 
     def etype(self, e: Expr) -> str:
         if isinstance(e, Const):
-            return "bool" if isinstance(e.value, bool) else (
-                "int" if isinstance(e.value, int) else "real")
+            return (
+                "bool"
+                if isinstance(e.value, bool)
+                else ("int" if isinstance(e.value, int) else "real")
+            )
         if isinstance(e, Var | Obj):
             return "int"
         if isinstance(e, Fluent):
@@ -371,9 +390,13 @@ class Codegen:
         if isinstance(e, Op):
             return self.gen_op(e, ctx, blk)
         if isinstance(e, If):
-            if isinstance(e.then, Bernoulli) and isinstance(e.else_, Bernoulli) and not (
-                    is_stochastic(e.cond) or is_stochastic(e.then.p)
-                    or is_stochastic(e.else_.p)):
+            if (
+                isinstance(e.then, Bernoulli)
+                and isinstance(e.else_, Bernoulli)
+                and not (
+                    is_stochastic(e.cond) or is_stochastic(e.then.p) or is_stochastic(e.else_.p)
+                )
+            ):
                 # one draw either way: the same stream, and a select instead of a branch
                 return self.gen(Bernoulli(If(e.cond, e.then.p, e.else_.p), e.src), ctx, blk)
             c = self.as_bool(e.cond, ctx, blk)
@@ -540,8 +563,9 @@ class Codegen:
             return t
         return "(" + joiner.join(codes) + ")"
 
-    def loops(self, vars_: list[tuple[str, str]], blk: Block, indent: int
-              ) -> tuple[dict[str, str], dict[str, str], int]:
+    def loops(
+        self, vars_: list[tuple[str, str]], blk: Block, indent: int
+    ) -> tuple[dict[str, str], dict[str, str], int]:
         """Emit nested ``for`` headers over typed variables; returns (vars, tenv, indent)."""
         vm, te = {}, {}
         for v, t in vars_:
@@ -596,8 +620,7 @@ class Codegen:
 
     def intern_table(self, stem: str, text: str) -> str:
         """The module constant holding array ``text`` (one per distinct text)."""
-        name = next((k for k, t in self.tables.items() if t == text), None) or self.table_name(
-            stem)
+        name = next((k for k, t in self.tables.items() if t == text), None) or self.table_name(stem)
         self.tables[name] = text
         return name
 
@@ -640,9 +663,12 @@ class Codegen:
         if isinstance(e, If):
             return self.const_value(e.then if self.const_value(e.cond, b) else e.else_, b)
         if isinstance(e, Agg):
-            vals = [self.const_value(e.body, {**b, **dict(zip([v for v, _ in e.vars], combo,
-                                                               strict=True))})
-                    for combo in self.m.ground_args(tuple(ty for _, ty in e.vars))]
+            vals = [
+                self.const_value(
+                    e.body, {**b, **dict(zip([v for v, _ in e.vars], combo, strict=True))}
+                )
+                for combo in self.m.ground_args(tuple(ty for _, ty in e.vars))
+            ]
             if e.op == "exists":
                 return any(vals)
             if e.op == "forall":
@@ -667,8 +693,11 @@ class Codegen:
             blk.emit(f"{t} = True")
         elif e.op in ("sum", "prod"):
             rt = "int" if bt == "bool" else bt
-            init = ("0" if e.op == "sum" else "1") if rt == "int" else (
-                "0.0" if e.op == "sum" else "1.0")
+            init = (
+                ("0" if e.op == "sum" else "1")
+                if rt == "int"
+                else ("0.0" if e.op == "sum" else "1.0")
+            )
             blk.emit(f"{t} = {init}")
         elif e.op in ("min", "max"):
             big = "np.inf" if bt == "real" else "np.int64(9223372036854775807)"
@@ -760,17 +789,24 @@ class Codegen:
         if op == "sum" and isinstance(body, Op) and body.op == "*":
             consts = [k for k, f in enumerate(body.args) if ok(f)]
             if consts:
-                guard = and_(*(body.args[k] if self.etype(body.args[k]) == "bool"
-                               else Op("!=", (body.args[k], Const(0))) for k in consts))
-                keep = [f for k, f in enumerate(body.args)
-                        if k not in consts or self.etype(f) != "bool"]
-                rest = Const(1) if not keep else keep[0] if len(keep) == 1 else Op("*", tuple(
-                    keep))
+                guard = and_(
+                    *(
+                        body.args[k]
+                        if self.etype(body.args[k]) == "bool"
+                        else Op("!=", (body.args[k], Const(0)))
+                        for k in consts
+                    )
+                )
+                keep = [
+                    f for k, f in enumerate(body.args) if k not in consts or self.etype(f) != "bool"
+                ]
+                rest = Const(1) if not keep else keep[0] if len(keep) == 1 else Op("*", tuple(keep))
                 return guard, rest, "filter"
         return None
 
-    def guard_lists(self, guard: Expr, outer: list[str], otypes: list[str], avars: list[str],
-                    atypes: list[str]) -> tuple[tuple[Any, ...], list[list[tuple[int, ...]]]] | None:
+    def guard_lists(
+        self, guard: Expr, outer: list[str], otypes: list[str], avars: list[str], atypes: list[str]
+    ) -> tuple[tuple[Any, ...], list[list[tuple[int, ...]]]] | None:
         """Per outer binding (row-major), the aggregate tuples where ``guard`` holds (memo
         key, lists); memoised per guard up to variable names."""
         ren = {v: Var(f"#o{j}") for j, v in enumerate(outer)}
@@ -795,8 +831,9 @@ class Codegen:
         self.guard_memo[key] = lists
         return None if lists is None else (key, lists)
 
-    def csr_tables(self, key: tuple[Any, ...], lists: list[list[tuple[int, ...]]]
-                   ) -> tuple[str, str]:
+    def csr_tables(
+        self, key: tuple[Any, ...], lists: list[list[tuple[int, ...]]]
+    ) -> tuple[str, str]:
         """Names of the module constants (offsets, indices) holding ``lists`` as CSR."""
         if key in self.csr_names:
             return self.csr_names[key]
@@ -810,8 +847,9 @@ class Codegen:
         texts = (_arr(off), _arr(flat) + (f".reshape({off[-1]}, {nv})" if nv > 1 else ""))
         names = []
         for stem, text in zip(("SPO", "SPI"), texts, strict=True):
-            name = next((k for k, v in self.tables.items() if v == text),
-                        None) or self.table_name(stem)
+            name = next((k for k, v in self.tables.items() if v == text), None) or self.table_name(
+                stem
+            )
             self.tables[name] = text
             names.append(name)
         self.csr_names[key] = (names[0], names[1])
@@ -846,8 +884,9 @@ class Codegen:
         if op in ("exists", "forall"):
             init, absorbing = _lit(op == "forall"), _lit(op == "exists")
         else:
-            init = ("0" if op == "sum" else "1") if rt == "int" else (
-                "0.0" if op == "sum" else "1.0")
+            init = (
+                ("0" if op == "sum" else "1") if rt == "int" else ("0.0" if op == "sum" else "1.0")
+            )
             absorbing = "0" if rt == "int" else "0.0"
         tenv = dict(zip(avars, atypes, strict=True))
 
@@ -856,14 +895,20 @@ class Codegen:
                 return self.as_bool(x, c, b)
             return _cast(_cast(self.gen(x, c, b), self.etype(x), bt), bt, rt)
 
-        if not outer and (len(lists[0]) <= UNROLL_LIMIT or (form == "absorb"
-                                                            and len(lists[0]) < total)):
+        if not outer and (
+            len(lists[0]) <= UNROLL_LIMIT or (form == "absorb" and len(lists[0]) < total)
+        ):
             hits = lists[0]
             if form == "absorb" and len(hits) < total:
                 return absorbing
-            items = [simplify(subst(rest, {v: Const(i) for v, i in zip(avars, tup,
-                                                                          strict=True)}),
-                              self.m, ctx.tenv) for tup in hits]
+            items = [
+                simplify(
+                    subst(rest, {v: Const(i) for v, i in zip(avars, tup, strict=True)}),
+                    self.m,
+                    ctx.tenv,
+                )
+                for tup in hits
+            ]
             if not items:
                 return init
             if op == "exists":
@@ -880,8 +925,9 @@ class Codegen:
         if form == "filter" and len(avars) == 1 and all(len(h) <= 1 for h in lists):
             # a functional guard (a grid's NORTH, a cell's successor): one index or -1 per row
             text = _arr([h[0][0] if h else -1 for h in lists])
-            one = next((k for k, v in self.tables.items() if v == text),
-                       None) or self.table_name("SP1")
+            one = next((k for k, v in self.tables.items() if v == text), None) or self.table_name(
+                "SP1"
+            )
             self.tables[one] = text
             t, lv = self.new(), self.new("i")
             blk.emit(f"{t} = {init}")
@@ -910,8 +956,10 @@ class Codegen:
         for j, v in enumerate(avars):
             lv = self.new("i")
             vm[v] = lv
-            blk.emit(f"{lv} = {idx_name}[{k}]" if len(avars) == 1
-                     else f"{lv} = {idx_name}[{k}, {j}]", ind + 1)
+            blk.emit(
+                f"{lv} = {idx_name}[{k}]" if len(avars) == 1 else f"{lv} = {idx_name}[{k}, {j}]",
+                ind + 1,
+            )
         inner = ctx.child(vm, tenv)
         body = Block()
         c = value(rest, inner, body)
@@ -926,13 +974,28 @@ class Codegen:
             blk.emit(f"{t} *= {c}", ind + 1)
         return t
 
-    def try_bitmask(self, op: str, form: str, rest: Expr, avars: list[str], atypes: list[str],
-                    ctx: Ctx, lists: list[list[tuple[int, ...]]], row: str) -> str | None:
+    def try_bitmask(
+        self,
+        op: str,
+        form: str,
+        rest: Expr,
+        avars: list[str],
+        atypes: list[str],
+        ctx: Ctx,
+        lists: list[list[tuple[int, ...]]],
+        row: str,
+    ) -> str | None:
         """A filtered ``sum``/``exists``/``forall`` of one small bool state fluent (or its
         negation) over constant per-row sets, as ``popcount``/compare of the fluent's bit
         mask (computed once per step) with a per-row set mask: no data-dependent loop."""
-        if not (self.fast and self.in_step and ctx.cur == "s" and form == "filter"
-                and len(avars) == 1 and op in ("sum", "exists", "forall")):
+        if not (
+            self.fast
+            and self.in_step
+            and ctx.cur == "s"
+            and form == "filter"
+            and len(avars) == 1
+            and op in ("sum", "exists", "forall")
+        ):
             return None
         x, neg = rest, False
         if isinstance(x, Op) and x.op == "not":
@@ -940,8 +1003,13 @@ class Codegen:
         if not (isinstance(x, Fluent) and not x.primed and x.args == (Var(avars[0]),)):
             return None
         f = self.m.fluents.get(x.name)
-        if (f is None or f.kind != "state" or f.range != "bool" or f.params != tuple(atypes)
-                or len(self.m.types[atypes[0]].objects) > MASK_LIMIT):
+        if (
+            f is None
+            or f.kind != "state"
+            or f.range != "bool"
+            or f.params != tuple(atypes)
+            or len(self.m.types[atypes[0]].objects) > MASK_LIMIT
+        ):
             return None
         text = _arr([sum(1 << tup[0] for tup in hits) for hits in lists])
         nm = next((k for k, v in self.tables.items() if v == text), None)
@@ -949,8 +1017,11 @@ class Codegen:
             nm = self.table_name("NM")
             self.tables[nm] = text
         if f.name not in self.bitmasks:
-            self.bitmasks[f.name] = (f"bm{len(self.bitmasks)}", self.g.state.base[f.name],
-                                     len(self.m.types[atypes[0]].objects))
+            self.bitmasks[f.name] = (
+                f"bm{len(self.bitmasks)}",
+                self.g.state.base[f.name],
+                len(self.m.types[atypes[0]].objects),
+            )
         bm = self.bitmasks[f.name][0]
         code = f"({'~' if neg else ''}{bm} & {nm}[{row}])"
         if op == "sum":
@@ -1032,13 +1103,18 @@ class Codegen:
         obs: list[tuple[FluentDef, Expr | None]] = []
         for name in coding.fluents:
             f = self.m.fluents[name]
-            obs.append((f, None if f.cpf is None else self.spec(f.cpf.expr, a,
-                                                                 self.cpf_env(f, penv))))
+            obs.append(
+                (f, None if f.cpf is None else self.spec(f.cpf.expr, a, self.cpf_env(f, penv)))
+            )
         reward = self.spec(self.m.reward, a, penv)
-        ims = {f.name: (f, self.spec(f.cpf.expr, a, self.cpf_env(f, penv)))
-               for f in self.interm_order() if f.cpf is not None}
-        live = _live_interms([e for _, e in nxt] + [e for _, e in obs if e is not None]
-                             + [reward], ims)
+        ims = {
+            f.name: (f, self.spec(f.cpf.expr, a, self.cpf_env(f, penv)))
+            for f in self.interm_order()
+            if f.cpf is not None
+        }
+        live = _live_interms(
+            [e for _, e in nxt] + [e for _, e in obs if e is not None] + [reward], ims
+        )
         interm_names: dict[str, str] = {}
         base_ctx = Ctx(vars_, dict(penv), interm=interm_names)
         for f in _topo(self.interm_order(), ims, live):
@@ -1056,7 +1132,8 @@ class Codegen:
                 name = f"b{self.schema_index[a.name]}_{_ident(f.name)}"
                 blk.emit(f"{name} = {code}", ind)
             elif not is_stochastic(e) and not any(
-                    isinstance(x, Fluent) and x.primed for x in e.walk()):
+                isinstance(x, Fluent) and x.primed for x in e.walk()
+            ):
                 # deterministic: expand at each read instead of filling an array (no
                 # allocation, so the step can run without reference counting)
                 base_ctx.macros[f.name] = (f.cpf.vars, e)
@@ -1072,7 +1149,10 @@ class Codegen:
                 code = self.gen(e, ctx.child(vm, te), b)
                 blk.splice(b, i2)
                 idx = self.index_code(0, f.params, [vm[v] for v in f.cpf.vars])
-                blk.emit(f"{name}[{idx}] = {_cast(code, self.etype(e), 'real' if tt == 'real' else 'int')}", i2)
+                blk.emit(
+                    f"{name}[{idx}] = {_cast(code, self.etype(e), 'real' if tt == 'real' else 'int')}",
+                    i2,
+                )
             interm_names[f.name] = name
         for f, e in nxt:
             ctx = base_ctx.child({}, {})
@@ -1115,8 +1195,9 @@ class Codegen:
         for c, v in reversed(cases):
             self.emit_case(f, c, v, ctx, blk, ind)
 
-    def _bindings(self, cond: Expr, cvars: list[str], ctypes: dict[str, str], ctx: Ctx
-                  ) -> tuple[dict[str, Expr], list[Expr]]:
+    def _bindings(
+        self, cond: Expr, cvars: list[str], ctypes: dict[str, str], ctx: Ctx
+    ) -> tuple[dict[str, Expr], list[Expr]]:
         bound: dict[str, Expr] = {}
         rest: list[Expr] = []
         for c in conjuncts(cond):
@@ -1134,8 +1215,9 @@ class Codegen:
                 rest.append(c)
         return bound, rest
 
-    def emit_case(self, f: FluentDef, cond: Expr, val: Expr, ctx: Ctx, blk: Block,
-                  ind: int) -> None:
+    def emit_case(
+        self, f: FluentDef, cond: Expr, val: Expr, ctx: Ctx, blk: Block, ind: int
+    ) -> None:
         assert f.cpf is not None
         cvars = list(f.cpf.vars)
         ctypes = dict(zip(cvars, f.params, strict=True))
@@ -1170,16 +1252,16 @@ class Codegen:
         args = []
         for v in cvars:
             if v in bound:
-                args.append(_cast(self.gen(bound[v], ictx, b2 := Block()),
-                                  self.etype(bound[v]), "int"))
+                args.append(
+                    _cast(self.gen(bound[v], ictx, b2 := Block()), self.etype(bound[v]), "int")
+                )
                 blk.splice(b2, ind)
             else:
                 args.append(vm[v])
         idx = self.index_code(self.g.state.base[f.name], f.params, args)
         blk.emit(f"out[{idx}] = {code}", ind)
 
-    def emit_bernoulli_loop(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int
-                            ) -> None:
+    def emit_bernoulli_loop(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int) -> None:
         """Every instance of bool fluent ``f`` ~ Bernoulli(``p``) (deterministic ``p``), with
         32-bit draws ``u32_at(x, j, n // 2)``: in place (plain form), or (fast) in two passes,
         thresholds into ``out`` then one branch-free pass over the fluent's contiguous slots
@@ -1198,8 +1280,9 @@ class Codegen:
         flat = self.index_code(0, f.params, [vm[v] for v in cvars])
         idx = self.index_code(base, f.params, [vm[v] for v in cvars])
         if not self.fast:
-            blk.emit(f"out[{idx}] = np.int64(u32_at({x}, {flat}, {m}) < bern_threshold32({pc}))",
-                     i2)
+            blk.emit(
+                f"out[{idx}] = np.int64(u32_at({x}, {flat}, {m}) < bern_threshold32({pc}))", i2
+            )
         else:
             blk.emit(f"out[{idx}] = bern_threshold32({pc})", i2)
             k, z = self.new("k"), self.new("z")
@@ -1214,8 +1297,7 @@ class Codegen:
                 blk.emit(f"out[{last}] = np.int64(hi32(out_at({x}, {m})) < out[{last}])", ind)
         blk.emit(f"rng[0] = skip({x}, {(n + 1) // 2})", ind)
 
-    def gen_obs_bernoulli(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int
-                          ) -> None:
+    def gen_obs_bernoulli(self, f: FluentDef, p: Expr, ctx: Ctx, blk: Block, ind: int) -> None:
         """``oid`` digits of a one-parameter bool observation fluent ~ Bernoulli(``p``) with
         32-bit draws ``u32_at(x, j, n // 2)`` (as ``emit_bernoulli_loop``): in place (plain), or
         (fast) instances ``k`` and ``k + n // 2`` from output ``k`` in one loop, digits added
@@ -1243,7 +1325,7 @@ class Codegen:
             if pw is None:
                 pw = self.table_name("PW")
                 self.tables[pw] = text
-            blk.emit(f"oid = oid * {2 ** n}", ind)
+            blk.emit(f"oid = oid * {2**n}", ind)
             if m:
                 k, z = self.new("k"), self.new("z")
                 blk.emit(f"for {k} in range({m}):", ind)
@@ -1258,12 +1340,18 @@ class Codegen:
                 b = Block()
                 tc = prob(str(2 * m), b)
                 blk.splice(b, ind)
-                blk.emit(f"oid += np.int64(hi32(out_at({x}, {m})) < {tc}) * {pw}[{2 * m}]",
-                         ind)
+                blk.emit(f"oid += np.int64(hi32(out_at({x}, {m})) < {tc}) * {pw}[{2 * m}]", ind)
         blk.emit(f"rng[0] = skip({x}, {(n + 1) // 2})", ind)
 
-    def gen_obs(self, coding: ObsCoding, obs: list[tuple[FluentDef, Expr | None]], base: Ctx,
-                blk: Block, ind: int, a: ActionDef) -> None:
+    def gen_obs(
+        self,
+        coding: ObsCoding,
+        obs: list[tuple[FluentDef, Expr | None]],
+        base: Ctx,
+        blk: Block,
+        ind: int,
+        a: ActionDef,
+    ) -> None:
         """``oid`` = mixed radix (or hash) over the observed ground fluents in layout order."""
         if coding.hashed:  # unsigned arithmetic: signed overflow is undefined for LLVM
             blk.emit(f"hsh = np.uint64({_FNV_OFFSET})", ind)
@@ -1276,8 +1364,13 @@ class Codegen:
             ctx = base.child({}, {})
             ctx.where = f"observation CPF of '{f.name}' under action '{a.name}'"
             bp = _bernoulli_p(e) if f.range == "bool" else None
-            if (bp is not None and len(f.params) == 1 and not coding.hashed and radix == 2
-                    and low == 0):
+            if (
+                bp is not None
+                and len(f.params) == 1
+                and not coding.hashed
+                and radix == 2
+                and low == 0
+            ):
                 self.gen_obs_bernoulli(f, bp, ctx, blk, ind)
                 continue
             vm, te, i2 = self.loops(list(zip(f.cpf.vars, f.params, strict=True)), blk, ind)
@@ -1385,10 +1478,16 @@ class Codegen:
                 pmap = {v: Var(param_var(k)) for k, (v, _) in enumerate(a.params)}
                 pre = self.spec(subst(a.precondition, pmap), a, schema_env(a))
                 if is_stochastic(pre):
-                    raise ModelError(f"the precondition of '{a.name}' is random: "
-                                     f"{to_text(a.precondition)}", a.src)
-                ctx = Ctx({param_var(k): f"p{k}" for k in range(len(a.params))},
-                          schema_env(a), primed=None, where=f"precondition of '{a.name}'")
+                    raise ModelError(
+                        f"the precondition of '{a.name}' is random: {to_text(a.precondition)}",
+                        a.src,
+                    )
+                ctx = Ctx(
+                    {param_var(k): f"p{k}" for k in range(len(a.params))},
+                    schema_env(a),
+                    primed=None,
+                    where=f"precondition of '{a.name}'",
+                )
                 b = Block()
                 code = self.as_bool(pre, ctx, b)
                 lg.splice(b, 1)
@@ -1471,12 +1570,16 @@ class Codegen:
             head.append(f"{tab} = {self.nf_array(m.fluents[fname])}  # {fname}")
         for tab, text in self.tables.items():
             head.append(f"{tab} = {text}")
-        parts = ["\n".join(head), "", _HELPERS,
-                 "@njit(cache=True)\ndef _legal(s, a):\n" + lg.text(1),
-                 "@njit(LEGAL_SIG, cache=True)\ndef legal(s, a):\n    return _legal(s, a)\n",
-                 f"@njit(STEP_SIG{_FASTMATH if self.fast else ''}, cache=True)\n"
-                 "def step(s, a, out, rng):\n" + st.text(1),
-                 "@njit(INIT_SIG, cache=True)\ndef init(out, rng):\n" + _INIT_BODY]
+        parts = [
+            "\n".join(head),
+            "",
+            _HELPERS,
+            "@njit(cache=True)\ndef _legal(s, a):\n" + lg.text(1),
+            "@njit(LEGAL_SIG, cache=True)\ndef legal(s, a):\n    return _legal(s, a)\n",
+            f"@njit(STEP_SIG{_FASTMATH if self.fast else ''}, cache=True)\n"
+            "def step(s, a, out, rng):\n" + st.text(1),
+            "@njit(INIT_SIG, cache=True)\ndef init(out, rng):\n" + _INIT_BODY,
+        ]
         text = "\n\n".join(parts)
         if not self.allocates:
             text = text.replace("cache=True)", "cache=True, _nrt=False)")
@@ -1529,14 +1632,15 @@ class Codegen:
     def key_index(self, fluent: str, args: tuple[str, ...], src: Any) -> int:
         f = self.m.fluents.get(fluent)
         if f is None or f.kind != "state":
-            raise ModelError(f"initial belief assigns '{fluent}', which is not a state fluent",
-                             src, did_you_mean(fluent, [x.name for x in self.m.fluents_of(
-                                 "state")]))
+            raise ModelError(
+                f"initial belief assigns '{fluent}', which is not a state fluent",
+                src,
+                did_you_mean(fluent, [x.name for x in self.m.fluents_of("state")]),
+            )
         try:
             idx = tuple(self.m.types[t].index(o) for t, o in zip(f.params, args, strict=True))
         except (ValueError, KeyError) as ex:
-            raise ModelError(f"initial belief: bad arguments {args} for '{fluent}'",
-                             src) from ex
+            raise ModelError(f"initial belief: bad arguments {args} for '{fluent}'", src) from ex
         return self.g.state.index[(fluent, idx)]
 
     def value_int(self, f: FluentDef, v: Any, src: Any) -> int:
@@ -1558,8 +1662,29 @@ def _frame(f: FluentDef) -> Fluent:
 
 #: longest pair of ``if`` arms (code characters) computed both, branch-free, by ``select``
 SELECT_LIMIT = 240
-_SAFE_OPS = frozenset({"+", "-", "*", "/", "neg", "not", "and", "or", "=>", "<=>", "min", "max",
-                       "abs", "==", "!=", "<", "<=", ">", ">="})
+_SAFE_OPS = frozenset(
+    {
+        "+",
+        "-",
+        "*",
+        "/",
+        "neg",
+        "not",
+        "and",
+        "or",
+        "=>",
+        "<=>",
+        "min",
+        "max",
+        "abs",
+        "==",
+        "!=",
+        "<",
+        "<=",
+        ">",
+        ">=",
+    }
+)
 
 
 def _speculable(e: Expr, code: str) -> bool:
@@ -1607,8 +1732,9 @@ def _live_interms(exprs: list[Expr], ims: dict[str, tuple[FluentDef, Expr]]) -> 
     return live
 
 
-def _topo(order: list[FluentDef], ims: dict[str, tuple[FluentDef, Expr]], live: set[str]
-          ) -> list[FluentDef]:
+def _topo(
+    order: list[FluentDef], ims: dict[str, tuple[FluentDef, Expr]], live: set[str]
+) -> list[FluentDef]:
     """Live intermediates so that each comes after those its CPF reads (stable by level)."""
     done: list[FluentDef] = []
     state: dict[str, int] = {}
@@ -1640,7 +1766,7 @@ def _arr(vals: list[int]) -> str:
     return "np.array([" + ", ".join(str(int(v)) for v in vals) + "], dtype=np.int64)"
 
 
-_HELPERS = f'''@njit(cache=True)
+_HELPERS = f"""@njit(cache=True)
 def _randn(rng):
     u1 = 1.0 - rand01(rng)
     u2 = rand01(rng)
@@ -1650,7 +1776,7 @@ def _randn(rng):
 @njit(cache=True)
 def _mix(h, v):
     return (h ^ np.uint64(v)) * np.uint64({_FNV_PRIME})
-'''
+"""
 
 _INIT_BODY = """    for i in range(N_STATE):
         out[i] = INIT_DEFAULT[i]

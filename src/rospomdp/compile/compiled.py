@@ -61,8 +61,7 @@ class CompiledModel:
     load_seconds: float
     _codings: tuple[ObsCoding, ...] = field(repr=False)
     _action_coding: tuple[int, ...] = field(repr=False)
-    _sym_tables: dict[int, dict[str, int]] = field(default_factory=dict, repr=False,
-                                                   compare=False)
+    _sym_tables: dict[int, dict[str, int]] = field(default_factory=dict, repr=False, compare=False)
 
     # ---- states ----------------------------------------------------------------------------
     def state_from_dict(self, state: Mapping[GroundKey, Value]) -> np.ndarray:
@@ -79,8 +78,9 @@ class CompiledModel:
         try:
             return self.action_names.index(name)
         except ValueError:
-            raise ModelError(f"unknown action '{name}'", None,
-                             did_you_mean(name, self.action_names)) from None
+            raise ModelError(
+                f"unknown action '{name}'", None, did_you_mean(name, self.action_names)
+            ) from None
 
     # ---- observations ----------------------------------------------------------------------
     def coding(self, action_index: int) -> ObsCoding:
@@ -119,9 +119,12 @@ class CompiledModel:
                 return int(text)
             except ValueError:
                 names = []
-        raise ModelError(f"observation '{symbol}': '{text}' is not a value of "
-                         f"'{self.model.grounding.key_name(self.model, key)}'",
-                         None, did_you_mean(text, names) or f"expected one of {names}")
+        raise ModelError(
+            f"observation '{symbol}': '{text}' is not a value of "
+            f"'{self.model.grounding.key_name(self.model, key)}'",
+            None,
+            did_you_mean(text, names) or f"expected one of {names}",
+        )
 
     def _digits(self, c: ObsCoding, obs_id: int) -> list[int]:
         out = []
@@ -144,8 +147,10 @@ class CompiledModel:
         if c.short:
             return self._value_name(c.keys[0], values[0])
         g = self.model.grounding
-        return ";".join(f"{g.key_name(self.model, k)}={self._value_name(k, v)}"
-                        for k, v in zip(c.keys, values, strict=True))
+        return ";".join(
+            f"{g.key_name(self.model, k)}={self._value_name(k, v)}"
+            for k, v in zip(c.keys, values, strict=True)
+        )
 
     def obs_symbol(self, action_index: int, obs_id: int) -> str:
         """The symbol of an observation id (``success``, ``obs(x)=true;...``, ``invalid``)."""
@@ -155,9 +160,11 @@ class CompiledModel:
         if not c.keys:
             return NO_OBS
         if c.hashed:
-            raise ModelError(f"action '{self.action_names[action_index]}' has hashed "
-                             "observation ids (too many or unbounded observation values); "
-                             "they cannot be decoded to symbols")
+            raise ModelError(
+                f"action '{self.action_names[action_index]}' has hashed "
+                "observation ids (too many or unbounded observation values); "
+                "they cannot be decoded to symbols"
+            )
         return self._symbol(c, self._digits(c, int(obs_id)))
 
     def obs_id(self, action_index: int, symbol: str) -> int:
@@ -169,8 +176,12 @@ class CompiledModel:
         if not c.keys:
             if symbol in (NO_OBS, ""):
                 return 0
-            raise ModelError(f"action '{self.action_names[action_index]}' observes nothing; "
-                             f"got observation '{symbol}'", None, f"expected '{NO_OBS}'")
+            raise ModelError(
+                f"action '{self.action_names[action_index]}' observes nothing; "
+                f"got observation '{symbol}'",
+                None,
+                f"expected '{NO_OBS}'",
+            )
         if c.short:
             return self._encode(c, [self._value_of(c.keys[0], symbol, symbol)])
         g = self.model.grounding
@@ -180,13 +191,17 @@ class CompiledModel:
             if not part.strip():
                 continue
             if "=" not in part:
-                raise ModelError(f"observation '{symbol}': expected name(args)=value pairs "
-                                 "joined by ';'")
+                raise ModelError(
+                    f"observation '{symbol}': expected name(args)=value pairs joined by ';'"
+                )
             name, val = (x.strip() for x in part.split("=", 1))
             if name not in names:
-                raise ModelError(f"observation '{symbol}': '{name}' is not observed by "
-                                 f"'{self.action_names[action_index]}'", None,
-                                 did_you_mean(name, names))
+                raise ModelError(
+                    f"observation '{symbol}': '{name}' is not observed by "
+                    f"'{self.action_names[action_index]}'",
+                    None,
+                    did_you_mean(name, names),
+                )
             given[names[name]] = self._value_of(names[name], val, symbol)
         missing = [n for n, k in names.items() if k not in given]
         if missing:
@@ -199,8 +214,10 @@ class CompiledModel:
         if not c.keys:
             return [NO_OBS]
         if c.hashed or math_prod(c.radix) > MAX_SYMBOLS:
-            raise ModelError(f"action '{self.action_names[action_index]}' has too many "
-                             "observation values to list")
+            raise ModelError(
+                f"action '{self.action_names[action_index]}' has too many "
+                "observation values to list"
+            )
         ranges = [range(lo, lo + n) for n, lo in zip(c.radix, c.low, strict=True)]
         return [self._symbol(c, list(v)) for v in itertools.product(*ranges)]
 
@@ -224,8 +241,12 @@ def math_prod(xs: tuple[int, ...]) -> int:
     return out
 
 
-def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None,
-                  sparse: bool = True, fast: bool = True) -> CompiledModel:
+def compile_model(
+    model: Model,
+    cache_dir: str | os.PathLike[str] | None = None,
+    sparse: bool = True,
+    fast: bool = True,
+) -> CompiledModel:
     """Generate (or find in the disk cache) and load the numba simulator of ``model``.
 
     ``cache_dir`` defaults to ``$ROSPOMDP_CACHE`` or ``~/.cache/rospomdp/compiled``.
@@ -236,8 +257,7 @@ def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None,
     t0 = time.perf_counter()
     root = cache_root(cache_dir)
     tag = ("" if sparse else ":dense") + ("" if fast else ":plain")
-    key = hashlib.sha256(f"{model.content_hash}:{generator_hash()}{tag}".encode()
-                         ).hexdigest()[:20]
+    key = hashlib.sha256(f"{model.content_hash}:{generator_hash()}{tag}".encode()).hexdigest()[:20]
     path = module_path(root, f"rospomdp_{key}")
     g = model.grounding
     codings: list[ObsCoding] = []
@@ -257,21 +277,37 @@ def compile_model(model: Model, cache_dir: str | os.PathLike[str] | None = None,
         mod = import_module(path)
     except NumbaError as ex:  # generated code numba rejects: a compiler bug, not the user's
         first = str(ex).strip().splitlines()[0] if str(ex).strip() else type(ex).__name__
-        raise ModelError(f"internal error: the code generated for model '{model.name}' does "
-                         f"not compile ({first}); please report it with {path}") from ex
+        raise ModelError(
+            f"internal error: the code generated for model '{model.name}' does "
+            f"not compile ({first}); please report it with {path}"
+        ) from ex
     if getattr(mod, "MODEL_HASH", None) != model.content_hash:
-        raise ModelError(f"compiled module {path} belongs to another model (hash collision?); "
-                         "delete it")
+        raise ModelError(
+            f"compiled module {path} belongs to another model (hash collision?); delete it"
+        )
     hits = sum(sum(fn.stats.cache_hits.values()) for fn in (mod.step, mod.legal, mod.init))
     dt = time.perf_counter() - t0
-    log.info("loaded %s in %.2f s (generated=%s, numba cache hits=%d)", path.name, dt,
-             generated, hits)
+    log.info(
+        "loaded %s in %.2f s (generated=%s, numba cache hits=%d)", path.name, dt, generated, hits
+    )
     return CompiledModel(
-        model=model, module=mod, step=mod.step, legal=mod.legal, init=mod.init,
-        n_actions=len(g.actions), state_size=g.state.size,
-        action_names=tuple(a.name for a in g.actions), ground_actions=g.actions,
-        discount=float(model.discount), horizon=int(model.horizon),
-        invalid_penalty=float(model.invalid_penalty), model_hash=model.content_hash,
-        path=str(path), generated=generated, cache_hits=hits, load_seconds=dt,
-        _codings=tuple(codings), _action_coding=tuple(per_schema[a.schema] for a in g.actions),
+        model=model,
+        module=mod,
+        step=mod.step,
+        legal=mod.legal,
+        init=mod.init,
+        n_actions=len(g.actions),
+        state_size=g.state.size,
+        action_names=tuple(a.name for a in g.actions),
+        ground_actions=g.actions,
+        discount=float(model.discount),
+        horizon=int(model.horizon),
+        invalid_penalty=float(model.invalid_penalty),
+        model_hash=model.content_hash,
+        path=str(path),
+        generated=generated,
+        cache_hits=hits,
+        load_seconds=dt,
+        _codings=tuple(codings),
+        _action_coding=tuple(per_schema[a.schema] for a in g.actions),
     )

@@ -77,23 +77,27 @@ def freshen(e: Expr, tag: str) -> Expr:
         return Normal(freshen(e.mean, tag), freshen(e.var, tag), e.src)
     if isinstance(e, Uniform):
         return Uniform(freshen(e.low, tag), freshen(e.high, tag), e.src)
-    raise ModelError(f"cannot compile expression node {type(e).__name__}: {to_text(e)}",
-                     getattr(e, "src", None))
+    raise ModelError(
+        f"cannot compile expression node {type(e).__name__}: {to_text(e)}", getattr(e, "src", None)
+    )
 
 
 def specialise(e: Expr, schema: ActionDef | None) -> Expr:
     """``e`` under "the executed action is some ground instance of ``schema``"."""
     if isinstance(e, Action):
         if schema is None:
-            raise ModelError(f"action fluent {to_text(e)} used where no action is executing",
-                             e.src)
+            raise ModelError(f"action fluent {to_text(e)} used where no action is executing", e.src)
         if e.name != schema.name:
             return FALSE
         if len(e.args) != len(schema.params):
-            raise ModelError(f"{to_text(e)}: action '{e.name}' takes {len(schema.params)} "
-                             f"argument(s), got {len(e.args)}", e.src)
-        return and_(*(Op("==", (specialise(a, schema), Var(param_var(k))))
-                      for k, a in enumerate(e.args)))
+            raise ModelError(
+                f"{to_text(e)}: action '{e.name}' takes {len(schema.params)} "
+                f"argument(s), got {len(e.args)}",
+                e.src,
+            )
+        return and_(
+            *(Op("==", (specialise(a, schema), Var(param_var(k)))) for k, a in enumerate(e.args))
+        )
     if isinstance(e, Var | Const | Obj):
         return e
     if isinstance(e, Fluent):
@@ -101,21 +105,27 @@ def specialise(e: Expr, schema: ActionDef | None) -> Expr:
     if isinstance(e, Op):
         return Op(e.op, tuple(specialise(a, schema) for a in e.args), e.src)
     if isinstance(e, If):
-        return If(specialise(e.cond, schema), specialise(e.then, schema),
-                  specialise(e.else_, schema), e.src)
+        return If(
+            specialise(e.cond, schema),
+            specialise(e.then, schema),
+            specialise(e.else_, schema),
+            e.src,
+        )
     if isinstance(e, Agg):
         return Agg(e.op, e.vars, specialise(e.body, schema), e.src)
     if isinstance(e, Bernoulli):
         return Bernoulli(specialise(e.p, schema), e.src)
     if isinstance(e, Discrete):
-        return Discrete(tuple((specialise(v, schema), specialise(p, schema))
-                              for v, p in e.outcomes), e.src)
+        return Discrete(
+            tuple((specialise(v, schema), specialise(p, schema)) for v, p in e.outcomes), e.src
+        )
     if isinstance(e, Normal):
         return Normal(specialise(e.mean, schema), specialise(e.var, schema), e.src)
     if isinstance(e, Uniform):
         return Uniform(specialise(e.low, schema), specialise(e.high, schema), e.src)
-    raise ModelError(f"cannot compile expression node {type(e).__name__}: {to_text(e)}",
-                     getattr(e, "src", None))
+    raise ModelError(
+        f"cannot compile expression node {type(e).__name__}: {to_text(e)}", getattr(e, "src", None)
+    )
 
 
 def conjuncts(e: Expr) -> list[Expr]:
@@ -233,8 +243,11 @@ def simplify(e: Expr, model: Model, tenv: TypeEnv) -> Expr:
                 if args[1] == FALSE:
                     return s(Op("not", (args[0],)), te)
             if x.op == "+":
-                rest = [a for a in args if not (isinstance(a, Const) and type(a.value) is int
-                                                and a.value == 0)]
+                rest = [
+                    a
+                    for a in args
+                    if not (isinstance(a, Const) and type(a.value) is int and a.value == 0)
+                ]
                 if len(rest) != len(args):
                     if not rest:
                         return Const(0)
@@ -269,16 +282,21 @@ def simplify(e: Expr, model: Model, tenv: TypeEnv) -> Expr:
             outs = [(v, p) for v, p in outs if not (isinstance(p, Const) and p.value == 0)]
             if len(outs) == 1:
                 return outs[0][0]
-            if len(outs) > 1 and all(v == outs[0][0] for v, _ in outs) \
-                    and not is_stochastic(outs[0][0]):
+            if (
+                len(outs) > 1
+                and all(v == outs[0][0] for v, _ in outs)
+                and not is_stochastic(outs[0][0])
+            ):
                 return outs[0][0]
             return Discrete(tuple(outs), x.src)
         if isinstance(x, Normal):
             return Normal(s(x.mean, te), s(x.var, te), x.src)
         if isinstance(x, Uniform):
             return Uniform(s(x.low, te), s(x.high, te), x.src)
-        raise ModelError(f"cannot compile expression node {type(x).__name__}: {to_text(x)}",
-                         getattr(x, "src", None))
+        raise ModelError(
+            f"cannot compile expression node {type(x).__name__}: {to_text(x)}",
+            getattr(x, "src", None),
+        )
 
     def _agg(x: Agg, body: Expr, inner: TypeEnv, te: TypeEnv) -> Expr:
         vars_ = list(x.vars)
@@ -293,7 +311,7 @@ def simplify(e: Expr, model: Model, tenv: TypeEnv) -> Expr:
                             e = binding_of(c, v)
                             if e is not None:
                                 guard = _in_range_guard(e, t, model, inner)
-                                rest = cs[:j] + cs[j + 1:]
+                                rest = cs[:j] + cs[j + 1 :]
                                 body = s(and_(guard, subst(and_(*rest), {v: e})), inner)
                                 break
                         else:
@@ -304,7 +322,7 @@ def simplify(e: Expr, model: Model, tenv: TypeEnv) -> Expr:
                             e = _is_neg_binding(d, v)
                             if e is not None:
                                 guard = _in_range_guard(e, t, model, inner)
-                                rest = ds[:j] + ds[j + 1:]
+                                rest = ds[:j] + ds[j + 1 :]
                                 body = s(or_(not_(guard), subst(or_(*rest), {v: e})), inner)
                                 break
                         else:

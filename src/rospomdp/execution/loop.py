@@ -99,10 +99,17 @@ def watched_fluents(compiled: Any, belief: ParticleBelief, limit: int = 8) -> li
 class Episode:
     """One episode's state: belief, planner, executor, log; ``run`` drives it to the end."""
 
-    def __init__(self, compiled: Any, planner: Any, executor: Executor, config: EpisodeConfig,
-                 episode_log: EpisodeLog | None = None, budget: Any = None,
-                 on_step: Callable[[StepRecord], None] | None = None,
-                 header_extra: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        compiled: Any,
+        planner: Any,
+        executor: Executor,
+        config: EpisodeConfig,
+        episode_log: EpisodeLog | None = None,
+        budget: Any = None,
+        on_step: Callable[[StepRecord], None] | None = None,
+        header_extra: dict[str, Any] | None = None,
+    ):
         self.c = compiled
         self.model = compiled.model
         self.planner = planner
@@ -116,8 +123,9 @@ class Episode:
         self.index = {n: i for i, n in enumerate(self.names)}
         g = self.model.grounding
         self.state_names = [g.key_name(self.model, k) for k in g.state.keys]
-        self.belief = ParticleBelief.from_initial(compiled, config.particles,
-                                                  seed_stream(config.seed, 0xB0))
+        self.belief = ParticleBelief.from_initial(
+            compiled, config.particles, seed_stream(config.seed, 0xB0)
+        )
         self.watch = watched_fluents(compiled, self.belief)
         self.t = 0
         self.total = 0.0
@@ -126,15 +134,24 @@ class Episode:
         self.result_records: list[StepRecord] = []
         self.planning_times: list[float] = []
         self.max_steps = config.max_steps or self.model.episode_steps or self.model.horizon
-        self.episode_id = getattr(executor, "episode", None) or \
-            f"{compiled.model_hash[:8]}-s{config.seed}-{int(time.time() * 1000):x}"
+        self.episode_id = (
+            getattr(executor, "episode", None)
+            or f"{compiled.model_hash[:8]}-s{config.seed}-{int(time.time() * 1000):x}"
+        )
 
     # ---- helpers ---------------------------------------------------------------------------
     def header(self) -> dict[str, Any]:
-        return {"type": "header", "version": LOG_VERSION, "episode": self.episode_id,
-                "model": self.model.name,
-                "model_hash": self.c.model_hash, "config": asdict(self.config),
-                "solver": _solver_dict(self.planner), "time": time.time(), **self.header_extra}
+        return {
+            "type": "header",
+            "version": LOG_VERSION,
+            "episode": self.episode_id,
+            "model": self.model.name,
+            "model_hash": self.c.model_hash,
+            "config": asdict(self.config),
+            "solver": _solver_dict(self.planner),
+            "time": time.time(),
+            **self.header_extra,
+        }
 
     def belief_summary(self) -> dict[str, float]:
         p = self.belief.marginals()
@@ -149,8 +166,13 @@ class Episode:
         if goal is None:
             return None
         worlds = self.belief.worlds(top=None)
-        return float(sum(w for row, w in worlds
-                         if holds(self.model, goal.condition, array_to_state(self.model, row))))
+        return float(
+            sum(
+                w
+                for row, w in worlds
+                if holds(self.model, goal.condition, array_to_state(self.model, row))
+            )
+        )
 
     def _condition(self, a: int, obs_id: int | None) -> None:
         """Update the belief on (a, obs); re-seed from the model if nothing explains it."""
@@ -165,8 +187,9 @@ class Episode:
             self.belief.update(a, obs_id, rng)
         except BeliefDepletedError as e:
             log.warning("%s; re-seeding the belief from the model", e)
-            self.log.write({"type": "event", "t": self.t, "event": "belief_reseeded",
-                            "detail": str(e)})
+            self.log.write(
+                {"type": "event", "t": self.t, "event": "belief_reseeded", "detail": str(e)}
+            )
             self.belief = ParticleBelief.from_initial(self.c, self.config.particles, rng)
 
     def _execute(self, call: ActionCall) -> Outcome:
@@ -177,8 +200,16 @@ class Episode:
         tries = 0
         while outcome.status in RETRY_STATUSES and tries < self.config.retries:
             tries += 1
-            self.log.write({"type": "event", "t": self.t, "event": "retry", "action": call.name,
-                            "status": outcome.status, "detail": outcome.detail})
+            self.log.write(
+                {
+                    "type": "event",
+                    "t": self.t,
+                    "event": "retry",
+                    "action": call.name,
+                    "status": outcome.status,
+                    "detail": outcome.detail,
+                }
+            )
             outcome = self.executor.execute(call)
         return outcome
 
@@ -192,13 +223,22 @@ class Episode:
                 allowed = ", ".join(self.c.observation_symbols(a))
             except RospomdpError:  # hashed observation ids cannot be listed
                 allowed = "the model's observation symbols"
-            return None, (f"unknown observation {outcome.observation!r} "
-                          f"(expected one of {allowed}): {e}")
+            return None, (
+                f"unknown observation {outcome.observation!r} (expected one of {allowed}): {e}"
+            )
 
     def _record(self, a: int, outcome: Outcome, info: Any, detail: str) -> StepRecord:
-        rec = StepRecord(self.t, self.names[a], outcome.observation, outcome.reward,
-                         outcome.status, info.to_dict(top=5) if info is not None else {},
-                         self.belief_summary(), outcome.duration, detail or outcome.detail)
+        rec = StepRecord(
+            self.t,
+            self.names[a],
+            outcome.observation,
+            outcome.reward,
+            outcome.status,
+            info.to_dict(top=5) if info is not None else {},
+            self.belief_summary(),
+            outcome.duration,
+            detail or outcome.detail,
+        )
         extra = {k: v for k, v in outcome.extra.items() if k == "world_state"}
         self.log.write({"type": "step", **asdict(rec), **extra})
         self.result_records.append(rec)
@@ -211,7 +251,7 @@ class Episode:
         obs_id, detail = self._obs_id(a, outcome)
         if outcome.reward is not None:
             self.total += outcome.reward
-            self.discounted += outcome.reward * self.model.discount ** self.t
+            self.discounted += outcome.reward * self.model.discount**self.t
         if obs_id is not None:
             self.planner.update(a, obs_id)
         else:
@@ -244,15 +284,25 @@ class Episode:
             if self.reached:
                 reason = "goal reached"
                 break
-            if self.model.goal is not None and self.config.goal_belief is not None \
-                    and outcome.done is None:
+            if (
+                self.model.goal is not None
+                and self.config.goal_belief is not None
+                and outcome.done is None
+            ):
                 gp = self.goal_probability()
                 if gp is not None and gp >= self.config.goal_belief:
                     self.reached = True
                     reason = f"goal believed (P={gp:.3f})"
                     break
-        result = EpisodeResult(self.t, self.total, self.discounted, self.reached, reason,
-                               self.result_records, self.planning_times)
+        result = EpisodeResult(
+            self.t,
+            self.total,
+            self.discounted,
+            self.reached,
+            reason,
+            self.result_records,
+            self.planning_times,
+        )
         self.log.write({"type": "end", **result.as_dict()})
         return result
 
@@ -262,7 +312,8 @@ class Episode:
         if header.get("model_hash") != self.c.model_hash:
             raise EpisodeLogError(
                 f"the log was written for model {header.get('model')!r} "
-                f"(hash {header.get('model_hash')}), not this one ({self.c.model_hash})")
+                f"(hash {header.get('model_hash')}), not this one ({self.c.model_hash})"
+            )
         for r in records[1:]:
             if r.get("type") == "end":
                 raise EpisodeLogError("that episode already ended; nothing to resume")
@@ -271,8 +322,9 @@ class Episode:
             a = self.index.get(r["action"])
             if a is None:
                 raise EpisodeLogError(f"step {r['t']}: unknown action {r['action']!r}")
-            outcome = Outcome(r["observation"], r.get("duration", 0.0), "ok",
-                              reward=r.get("reward"), done=None)
+            outcome = Outcome(
+                r["observation"], r.get("duration", 0.0), "ok", reward=r.get("reward"), done=None
+            )
             self._apply(a, outcome)
             self.planner.reset()
             self.t += 1

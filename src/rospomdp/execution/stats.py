@@ -21,8 +21,13 @@ class Summary:
 
     def as_dict(self) -> dict[str, float]:
         lo, hi = self.ci95
-        return {"n": self.n, "mean": self.mean, "stderr": self.stderr, "ci95_low": lo,
-                "ci95_high": hi}
+        return {
+            "n": self.n,
+            "mean": self.mean,
+            "stderr": self.stderr,
+            "ci95_low": lo,
+            "ci95_high": hi,
+        }
 
 
 def summarize(values: Sequence[float]) -> Summary:
@@ -38,8 +43,22 @@ def summarize(values: Sequence[float]) -> Summary:
 
 def _t975(df: int) -> float:
     """Two-sided 95% Student-t quantile (table for small df, 1.96 beyond)."""
-    table = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306,
-             9: 2.262, 10: 2.228, 15: 2.131, 20: 2.086, 30: 2.042, 60: 2.000}
+    table = {
+        1: 12.706,
+        2: 4.303,
+        3: 3.182,
+        4: 2.776,
+        5: 2.571,
+        6: 2.447,
+        7: 2.365,
+        8: 2.306,
+        9: 2.262,
+        10: 2.228,
+        15: 2.131,
+        20: 2.086,
+        30: 2.042,
+        60: 2.000,
+    }
     if df <= 0:
         return math.nan
     for k in sorted(table):

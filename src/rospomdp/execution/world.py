@@ -26,12 +26,15 @@ def world_model(model: Model, world: int | None) -> Model:
         return model
     choices = model.initial.choices
     if not choices:
-        raise RospomdpError("--world needs a model whose initial state has a choice; this one "
-                            "has none")
+        raise RospomdpError(
+            "--world needs a model whose initial state has a choice; this one has none"
+        )
     options = choices[0].options
     if not 1 <= world <= len(options):
-        raise RospomdpError(f"--world {world}: the initial choice has {len(options)} option(s), "
-                            f"pick 1..{len(options)}")
+        raise RospomdpError(
+            f"--world {world}: the initial choice has {len(options)} option(s), "
+            f"pick 1..{len(options)}"
+        )
     fixed = replace(choices[0], options=(replace(options[world - 1], weight=1.0),))
     init = InitialBelief(model.initial.facts, (fixed, *choices[1:]), model.initial.bernoulli)
     return replace(model, initial=init)
@@ -51,8 +54,9 @@ def world_labels(model: Model) -> list[str]:
 class SimulatedWorld:
     """Executes actions by stepping a hidden true state with the compiled model."""
 
-    def __init__(self, compiled: Any, seed: int, world: int | None = None,
-                 state: np.ndarray | None = None):
+    def __init__(
+        self, compiled: Any, seed: int, world: int | None = None, state: np.ndarray | None = None
+    ):
         self.compiled = compiled
         self.rng = seed_stream(seed, 0x5EED)
         if state is None:
@@ -75,9 +79,14 @@ class SimulatedWorld:
             symbol = self.compiled.obs_symbol(a, int(obs))
         except RospomdpError:  # a hashed observation id has no symbol: pass the id itself
             symbol = f"#{int(obs)}"
-        return Outcome(symbol, time.perf_counter() - t0, "ok", reward=float(reward),
-                       done=bool(done), extra={"world_state": self.state.tolist(),
-                                               "obs_id": int(obs)})
+        return Outcome(
+            symbol,
+            time.perf_counter() - t0,
+            "ok",
+            reward=float(reward),
+            done=bool(done),
+            extra={"world_state": self.state.tolist(), "obs_id": int(obs)},
+        )
 
     def close(self) -> None:
         pass

@@ -6,6 +6,15 @@ from rospomdp.model.ground import INVALID_OBS, Grounding
 from rospomdp.model.pomdp import INVALID, ActionDef, FluentDef, GroundAction, Model, TypeDef
 
 __all__ = [
-    "INVALID", "INVALID_OBS", "ActionDef", "Expr", "FluentDef", "GroundAction", "Grounding",
-    "Model", "TypeDef", "check_model", "find_faults",
+    "INVALID",
+    "INVALID_OBS",
+    "ActionDef",
+    "Expr",
+    "FluentDef",
+    "GroundAction",
+    "Grounding",
+    "Model",
+    "TypeDef",
+    "check_model",
+    "find_faults",
 ]

@@ -41,8 +41,9 @@ class _Checker:
         m = self.m
         if isinstance(e, Var):
             if e.name not in scope:
-                self.fault(f"variable '{e.name}' is not bound here", src,
-                           did_you_mean(e.name, scope))
+                self.fault(
+                    f"variable '{e.name}' is not bound here", src, did_you_mean(e.name, scope)
+                )
                 return None
             return scope[e.name]
         if isinstance(e, Obj):
@@ -50,8 +51,11 @@ class _Checker:
             if t is None:
                 self.fault(f"unknown type '{e.type}'", src, did_you_mean(e.type, m.types))
             elif e.name not in t.objects:
-                self.fault(f"'{e.name}' is not an object of type '{e.type}'", src,
-                           did_you_mean(e.name, t.objects))
+                self.fault(
+                    f"'{e.name}' is not an object of type '{e.type}'",
+                    src,
+                    did_you_mean(e.name, t.objects),
+                )
             return e.type
         if isinstance(e, Fluent | Action):
             table = m.fluents if isinstance(e, Fluent) else m.actions
@@ -64,13 +68,19 @@ class _Checker:
                 return None
             params = d.params if isinstance(e, Fluent) else tuple(t for _, t in d.params)
             if len(e.args) != len(params):
-                self.fault(f"{what} '{e.name}' takes {len(params)} argument(s), "
-                           f"got {len(e.args)} in {to_text(e)}", src)
+                self.fault(
+                    f"{what} '{e.name}' takes {len(params)} argument(s), "
+                    f"got {len(e.args)} in {to_text(e)}",
+                    src,
+                )
             for a, want in zip(e.args, params, strict=False):
                 got = self.type_of(a, scope, where)
                 if got is not None and got != want:
-                    self.fault(f"argument {to_text(a)} of {what} '{e.name}' has type '{got}', "
-                               f"expected '{want}'", src)
+                    self.fault(
+                        f"argument {to_text(a)} of {what} '{e.name}' has type '{got}', "
+                        f"expected '{want}'",
+                        src,
+                    )
             if isinstance(e, Fluent):
                 rng = m.fluents[e.name].range
                 return rng if rng in m.types else None
@@ -82,8 +92,12 @@ class _Checker:
             elif n is not None and len(e.args) != n:
                 self.fault(f"'{e.op}' takes {n} argument(s), got {len(e.args)}", src)
             types = [self.type_of(a, scope, where) for a in e.args]
-            if e.op in ("==", "!=") and len(types) == 2 and None not in types \
-                    and types[0] != types[1]:
+            if (
+                e.op in ("==", "!=")
+                and len(types) == 2
+                and None not in types
+                and types[0] != types[1]
+            ):
                 self.fault(f"comparing a '{types[0]}' with a '{types[1]}' in {to_text(e)}", src)
             return None
         if isinstance(e, Agg):
@@ -118,17 +132,24 @@ class _Checker:
         m = self.m
         f = m.fluents.get(a.fluent)
         if f is None:
-            self.fault(f"{what}: undefined state variable '{a.fluent}'", a.src,
-                       did_you_mean(a.fluent, m.fluents))
+            self.fault(
+                f"{what}: undefined state variable '{a.fluent}'",
+                a.src,
+                did_you_mean(a.fluent, m.fluents),
+            )
             return
         if len(a.args) != len(f.params):
-            self.fault(f"{what}: '{a.fluent}' takes {len(f.params)} argument(s), "
-                       f"got {len(a.args)}", a.src)
+            self.fault(
+                f"{what}: '{a.fluent}' takes {len(f.params)} argument(s), got {len(a.args)}", a.src
+            )
             return
         for o, t in zip(a.args, f.params, strict=True):
             if t in m.types and o not in m.types[t].objects:
-                self.fault(f"{what}: '{o}' is not an object of type '{t}' "
-                           f"(argument of '{a.fluent}')", a.src, did_you_mean(o, m.types[t].objects))
+                self.fault(
+                    f"{what}: '{o}' is not an object of type '{t}' (argument of '{a.fluent}')",
+                    a.src,
+                    did_you_mean(o, m.types[t].objects),
+                )
 
     def run(self) -> list[ModelError]:
         m = self.m
@@ -138,28 +159,39 @@ class _Checker:
         for f in m.fluents.values():
             for t in f.params:
                 if t not in m.types:
-                    self.fault(f"fluent '{f.name}': unknown parameter type '{t}'", f.src,
-                               did_you_mean(t, m.types))
+                    self.fault(
+                        f"fluent '{f.name}': unknown parameter type '{t}'",
+                        f.src,
+                        did_you_mean(t, m.types),
+                    )
             if f.range not in BASIC_RANGES and f.range not in m.types:
                 self.fault(f"fluent '{f.name}': unknown range '{f.range}'", f.src)
             if f.kind in ("interm", "observ") and f.cpf is None:
                 self.fault(f"{f.kind} fluent '{f.name}' has no defining expression", f.src)
             if f.cpf is not None:
                 if len(f.cpf.vars) != len(f.params):
-                    self.fault(f"CPF of '{f.name}' binds {len(f.cpf.vars)} variable(s) for "
-                               f"{len(f.params)} parameter(s)", f.cpf.src or f.src)
+                    self.fault(
+                        f"CPF of '{f.name}' binds {len(f.cpf.vars)} variable(s) for "
+                        f"{len(f.params)} parameter(s)",
+                        f.cpf.src or f.src,
+                    )
                 scope = dict(zip(f.cpf.vars, f.params, strict=False))
                 self.type_of(f.cpf.expr, scope, f.cpf.src or f.src)
         for a in m.actions.values():
             for _, t in a.params:
                 if t not in m.types:
-                    self.fault(f"action '{a.name}': unknown parameter type '{t}'", a.src,
-                               did_you_mean(t, m.types))
+                    self.fault(
+                        f"action '{a.name}': unknown parameter type '{t}'",
+                        a.src,
+                        did_you_mean(t, m.types),
+                    )
             self.type_of(a.precondition, dict(a.params), a.src)
             for o in a.observes or ():
                 if o not in m.fluents or m.fluents[o].kind != "observ":
-                    self.fault(f"action '{a.name}' observes '{o}', which is not an "
-                               f"observation fluent", a.src)
+                    self.fault(
+                        f"action '{a.name}' observes '{o}', which is not an observation fluent",
+                        a.src,
+                    )
         self.type_of(m.reward, {}, m.src)
         if m.goal is not None:
             self.type_of(m.goal.condition, {}, m.goal.src)

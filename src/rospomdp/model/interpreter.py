@@ -51,8 +51,13 @@ def _as_value(f_range: str, v: Any) -> Value:
 class _Step:
     """Evaluation context of one transition: current state, action, lazily sampled s'."""
 
-    def __init__(self, model: Model, state: Mapping[GroundKey, Value],
-                 action: GroundAction | None, rng: np.random.Generator):
+    def __init__(
+        self,
+        model: Model,
+        state: Mapping[GroundKey, Value],
+        action: GroundAction | None,
+        rng: np.random.Generator,
+    ):
         self.m = model
         self.s = state
         self.action = action
@@ -149,12 +154,10 @@ class _Step:
                     return v
             return values[-1]
         if isinstance(e, Normal):
-            return float(self.rng.normal(self.eval(e.mean, env),
-                                         np.sqrt(self.eval(e.var, env))))
+            return float(self.rng.normal(self.eval(e.mean, env), np.sqrt(self.eval(e.var, env))))
         if isinstance(e, Uniform):
             return float(self.rng.uniform(self.eval(e.low, env), self.eval(e.high, env)))
         raise ModelError(f"cannot evaluate {to_text(e)}", getattr(e, "src", None))
-
 
     def _one_point(self, e: Agg, env: dict[str, int]) -> dict[str, int] | bool | None:
         """For ``exists_{vars} [... ^ Action(S, vars) ^ ...]``: the only binding that can
@@ -177,8 +180,9 @@ class _Step:
         return bound if names <= bound.keys() else None
 
 
-def holds(model: Model, e: Expr, state: Mapping[GroundKey, Value],
-          env: Mapping[str, int] | None = None) -> bool:
+def holds(
+    model: Model, e: Expr, state: Mapping[GroundKey, Value], env: Mapping[str, int] | None = None
+) -> bool:
     """Whether a deterministic condition holds in ``state`` (unprimed fluents read it)."""
     ctx = _Step(model, state, None, np.random.default_rng(0))
     return bool(ctx.eval(e, dict(env or {})))
@@ -192,8 +196,9 @@ def is_legal(model: Model, state: Mapping[GroundKey, Value], action: GroundActio
     return bool(ctx.eval(a.precondition, env))
 
 
-def step(model: Model, state: Mapping[GroundKey, Value], action: GroundAction,
-         rng: np.random.Generator) -> tuple[State, tuple | str, float, bool]:
+def step(
+    model: Model, state: Mapping[GroundKey, Value], action: GroundAction, rng: np.random.Generator
+) -> tuple[State, tuple | str, float, bool]:
     """One transition: ``(next_state, observation, reward, done)``.
 
     ``observation`` is the tuple of observation-fluent values in ``grounding.observ`` order,
@@ -220,8 +225,10 @@ def step(model: Model, state: Mapping[GroundKey, Value], action: GroundAction,
 
 def default_state(model: Model) -> State:
     """Every ground state fluent at its default value."""
-    return {k: _as_value(model.fluents[k[0]].range, model.fluents[k[0]].default)
-            for k in model.grounding.state.keys}
+    return {
+        k: _as_value(model.fluents[k[0]].range, model.fluents[k[0]].default)
+        for k in model.grounding.state.keys
+    }
 
 
 def _key(model: Model, fluent: str, args: tuple[str, ...]) -> GroundKey:
@@ -259,14 +266,22 @@ def initial_worlds(model: Model) -> list[tuple[float, State]]:
     worlds: list[tuple[float, State]] = [(1.0, base)]
     for choice in model.initial.choices:
         worlds = [
-            (p * opt.weight, {**s, **{_key(model, a.fluent, a.args): a.value
-                                      for a in opt.assignments}})
-            for p, s in worlds for opt in choice.options if opt.weight > 0
+            (
+                p * opt.weight,
+                {**s, **{_key(model, a.fluent, a.args): a.value for a in opt.assignments}},
+            )
+            for p, s in worlds
+            for opt in choice.options
+            if opt.weight > 0
         ]
     for b in model.initial.bernoulli:
         k = _key(model, b.fluent, b.args)
-        worlds = [(p * q, {**s, k: v}) for p, s in worlds
-                  for v, q in ((True, b.p), (False, 1 - b.p)) if q > 0]
+        worlds = [
+            (p * q, {**s, k: v})
+            for p, s in worlds
+            for v, q in ((True, b.p), (False, 1 - b.p))
+            if q > 0
+        ]
     return worlds
 
 
@@ -276,5 +291,7 @@ def state_to_array(model: Model, state: Mapping[GroundKey, Value]) -> np.ndarray
 
 
 def array_to_state(model: Model, arr: np.ndarray) -> State:
-    return {k: _as_value(model.fluents[k[0]].range, arr[i])
-            for i, k in enumerate(model.grounding.state.keys)}
+    return {
+        k: _as_value(model.fluents[k[0]].range, arr[i])
+        for i, k in enumerate(model.grounding.state.keys)
+    }

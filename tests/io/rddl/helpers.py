@@ -11,8 +11,11 @@ from scipy.stats import chi2_contingency
 
 TOY = Path("/work/shared/reference/plp/ROS-POMDP-Examples/examples")
 TOY_PROB = TOY / "RDDL with probabilistic initial state"
-TOY_CONVERTER = TOY / "PLPs with Environment file" / \
-    "PLP-Converter output for PLPs with environment file (RDDLs) "
+TOY_CONVERTER = (
+    TOY
+    / "PLPs with Environment file"
+    / "PLP-Converter output for PLPs with environment file (RDDLs) "
+)
 
 DOMAIN = """domain tiny {
   types {
@@ -72,8 +75,14 @@ def same_distribution(a: Sequence, b: Sequence, alpha: float) -> float:
     return float(chi2_contingency(table)[1])
 
 
-def compare_steps(sample_a: Callable[[], tuple], sample_b: Callable[[], tuple], n: int,
-                  state_keys: Sequence, n_obs: int, alpha: float = 1e-3) -> list[str]:
+def compare_steps(
+    sample_a: Callable[[], tuple],
+    sample_b: Callable[[], tuple],
+    n: int,
+    state_keys: Sequence,
+    n_obs: int,
+    alpha: float = 1e-3,
+) -> list[str]:
     """Draw ``n`` steps from each sampler; test every next-state fluent, every observation
     fluent and the reward (marginals), Bonferroni-corrected. Returns the failures."""
     ra = [sample_a() for _ in range(n)]
@@ -89,6 +98,7 @@ def compare_steps(sample_a: Callable[[], tuple], sample_b: Callable[[], tuple], 
     for name, xa, xb in tests:
         p = same_distribution(xa, xb, alpha)
         if p < alpha / len(tests):
-            bad.append(f"{name}: p={p:.2g} ({Counter(xa).most_common(3)} vs "
-                       f"{Counter(xb).most_common(3)})")
+            bad.append(
+                f"{name}: p={p:.2g} ({Counter(xa).most_common(3)} vs {Counter(xb).most_common(3)})"
+            )
     return bad

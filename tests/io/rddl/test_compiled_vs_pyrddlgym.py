@@ -30,20 +30,26 @@ def compiled_vs_pyrddlgym(path, instance, n: int, n_actions: int, seed: int) -> 
     out = c.new_state()
     legal = [a for a in m.grounding.actions if it.is_legal(m, s, a)]
     bad: list[str] = []
-    for a in [legal[i] for i in rng.choice(len(legal), min(n_actions, len(legal)),
-                                             replace=False)]:
+    for a in [legal[i] for i in rng.choice(len(legal), min(n_actions, len(legal)), replace=False)]:
         ours, theirs = [], []
         for _ in range(n):
             obs, r, done = c.step(arr, a.index, out, stream)
             ours.append((out.copy(), int(obs), round(float(r), 9), bool(done)))
             nxt, o, r2, d2 = ref.step(m, s, a)
-            theirs.append((c.state_from_dict(nxt), c.obs_from_tuple(a.index, o),
-                           round(r2, 9), d2))
-        tests = [(f"next {m.grounding.key_name(m, k)}", [x[0][i] for x in ours],
-                  [x[0][i] for x in theirs]) for i, k in enumerate(m.grounding.state.keys)]
-        tests += [("obs id", [x[1] for x in ours], [x[1] for x in theirs]),
-                  ("reward", [x[2] for x in ours], [x[2] for x in theirs]),
-                  ("done", [x[3] for x in ours], [x[3] for x in theirs])]
+            theirs.append((c.state_from_dict(nxt), c.obs_from_tuple(a.index, o), round(r2, 9), d2))
+        tests = [
+            (
+                f"next {m.grounding.key_name(m, k)}",
+                [x[0][i] for x in ours],
+                [x[0][i] for x in theirs],
+            )
+            for i, k in enumerate(m.grounding.state.keys)
+        ]
+        tests += [
+            ("obs id", [x[1] for x in ours], [x[1] for x in theirs]),
+            ("reward", [x[2] for x in ours], [x[2] for x in theirs]),
+            ("done", [x[3] for x in ours], [x[3] for x in theirs]),
+        ]
         for name, xa, xb in tests:
             p = same_distribution(xa, xb, 1e-3)
             if p < 1e-3 / len(tests):

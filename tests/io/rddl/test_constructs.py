@@ -93,8 +93,13 @@ def test_constructs_lowered(tmp_path: Path) -> None:
     busy = nm.else_.then  # type: ignore[attr-defined]
     assert isinstance(busy, Discrete) and isinstance(busy.outcomes[0][1], Op)
     assert m.terminal is not None
-    assert [a.name for a in m.grounding.actions] == ["clean(c1)", "clean(c2)", "clean(c3)",
-                                                       "stop", "noop"]
+    assert [a.name for a in m.grounding.actions] == [
+        "clean(c1)",
+        "clean(c2)",
+        "clean(c3)",
+        "stop",
+        "noop",
+    ]
     assert m.grounding.observ_sizes == (3,)
 
 
@@ -112,9 +117,16 @@ def test_constructs_match_pyrddlgym(tmp_path: Path) -> None:
     for s in (s0, s1, s2):
         for a in g.actions:
             if it.is_legal(m, s, a):
-                bad += [f"{a.name}: {b}" for b in compare_steps(
-                    lambda: it.step(m, s, a, rng), lambda: ref.step(m, s, a), 300,  # noqa: B023
-                    g.state.keys, g.observ.size)]
+                bad += [
+                    f"{a.name}: {b}"
+                    for b in compare_steps(
+                        lambda s=s, a=a: it.step(m, s, a, rng),
+                        lambda s=s, a=a: ref.step(m, s, a),
+                        300,
+                        g.state.keys,
+                        g.observ.size,
+                    )
+                ]
     assert bad == []
 
 
@@ -129,10 +141,13 @@ def test_constructs_round_trip(tmp_path: Path) -> None:
 def test_otherwise_and_derived(tmp_path: Path) -> None:
     from rospomdp.model.expr import Const
 
-    dom = DOMAIN.replace("case @calm : Discrete(mood, @busy : 0.2, @calm : 0.7, @wild : 0.1),",
-                         "case @calm : Discrete(mood, @busy : otherwise, @calm : 0.7, "
-                         "@wild : 0.1),").replace("messy : { interm-fluent, bool, level = 1 };",
-                                                  "messy : { derived-fluent, bool, level = 1 };")
+    dom = DOMAIN.replace(
+        "case @calm : Discrete(mood, @busy : 0.2, @calm : 0.7, @wild : 0.1),",
+        "case @calm : Discrete(mood, @busy : otherwise, @calm : 0.7, @wild : 0.1),",
+    ).replace(
+        "messy : { interm-fluent, bool, level = 1 };",
+        "messy : { derived-fluent, bool, level = 1 };",
+    )
     m = read_rddl(write(tmp_path / "o", dom, INSTANCE))
     assert m.fluents["messy"].kind == "interm"
     calm = m.fluents["next-mood"].cpf.expr.then  # type: ignore[union-attr]

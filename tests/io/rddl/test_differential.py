@@ -36,11 +36,17 @@ def _diff(path, instance, n: int, n_states: int = 1, n_actions: int = 2, seed: i
     failures = []
     for s in _states(m, rng, n_states, walk=3):
         legal = [a for a in g.actions if it.is_legal(m, s, a)]
-        picks = [legal[i] for i in rng.choice(len(legal), min(n_actions, len(legal)),
-                                              replace=False)]
+        picks = [
+            legal[i] for i in rng.choice(len(legal), min(n_actions, len(legal)), replace=False)
+        ]
         for a in picks:
-            bad = compare_steps(lambda: it.step(m, s, a, rng), lambda: ref.step(m, s, a), n,  # noqa: B023
-                                g.state.keys, g.observ.size)
+            bad = compare_steps(
+                lambda s=s, a=a: it.step(m, s, a, rng),
+                lambda s=s, a=a: ref.step(m, s, a),
+                n,
+                g.state.keys,
+                g.observ.size,
+            )
             failures += [f"{a.name}: {b}" for b in bad]
     return failures
 
@@ -67,13 +73,27 @@ def test_differential_check_detects_a_difference(tmp_path) -> None:  # type: ign
     folder = write(tmp_path / "tiny")
     m = read_rddl(folder)
     f = m.fluents["seen"]
-    wrong = replace(f, cpf=CPF(f.cpf.vars, If(Fluent("open", (Var("?b"),), True),  # type: ignore[union-attr]
-                                              Bernoulli(Const(0.7)), Const(False))))
+    wrong = replace(
+        f,
+        cpf=CPF(
+            f.cpf.vars,
+            If(
+                Fluent("open", (Var("?b"),), True),  # type: ignore[union-attr]
+                Bernoulli(Const(0.7)),
+                Const(False),
+            ),
+        ),
+    )
     m2 = replace(m, fluents={**m.fluents, "seen": wrong})
     ref = PyRDDLSim(folder, seed=3)
     rng = np.random.default_rng(3)
     s = it.sample_initial_state(m2, rng)
     a = m2.grounding.actions[0]
-    bad = compare_steps(lambda: it.step(m2, s, a, rng), lambda: ref.step(m2, s, a), 400,
-                        m2.grounding.state.keys, m2.grounding.observ.size)
+    bad = compare_steps(
+        lambda s=s, a=a: it.step(m2, s, a, rng),
+        lambda s=s, a=a: ref.step(m2, s, a),
+        400,
+        m2.grounding.state.keys,
+        m2.grounding.observ.size,
+    )
     assert any(b.startswith("obs") for b in bad)

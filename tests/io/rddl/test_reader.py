@@ -20,8 +20,9 @@ def test_corpus_has_12_domains_of_10_instances() -> None:
     probs = ippc_pomdp()
     assert len(probs) == 12
     assert all(len(p.instances) == 10 for p in probs)
-    assert {"sysadmin_pomdp", "elevators_pomdp", "crossing_traffic_pomdp",
-            "traffic_pomdp"} <= {p.name for p in probs}
+    assert {"sysadmin_pomdp", "elevators_pomdp", "crossing_traffic_pomdp", "traffic_pomdp"} <= {
+        p.name for p in probs
+    }
 
 
 @pytest.mark.parametrize("name", ["sysadmin", "elevators", "crossing_traffic"])
@@ -45,8 +46,9 @@ def test_sysadmin_instance1_lowered_faithfully() -> None:
     p = problem("sysadmin")
     m = read_rddl(p.folder, 1)
     assert m.types["computer"].objects == tuple(f"c{i}" for i in range(1, 11))
-    assert [a.name for a in m.grounding.actions] == [f"reboot(c{i})" for i in range(1, 11)] \
-        + ["noop"]
+    assert [a.name for a in m.grounding.actions] == [f"reboot(c{i})" for i in range(1, 11)] + [
+        "noop"
+    ]
     f = m.fluents["running"]
     assert f.kind == "state" and f.range == "bool" and f.cpf is not None
     assert m.fluents["running-obs"].kind == "observ"
@@ -145,7 +147,9 @@ def test_initial_state_sampling_matches_choice() -> None:
 
 
 def test_pragmas_initial_belief(tmp_path: Path) -> None:
-    inst = INSTANCE + """
+    inst = (
+        INSTANCE
+        + """
 //@ invalid-penalty = -12.5;
 //@ choice {
 //@   0.25 "left" : open(b1) = true, lvl = @high;
@@ -153,6 +157,7 @@ def test_pragmas_initial_belief(tmp_path: Path) -> None:
 //@ };
 //@ bernoulli 0.5 : open(b2);
 """
+    )
     m = read_rddl(write(tmp_path / "t", instance=inst))
     check_model(m)
     assert m.invalid_penalty == -12.5
@@ -169,8 +174,9 @@ def test_several_instances_need_a_choice(tmp_path: Path) -> None:
     from rospomdp.errors import ModelError
 
     folder = write(tmp_path / "t")
-    (folder / "instance2.rddl").write_text(INSTANCE.replace("tiny_inst", "tiny_two")
-                                           .replace("tiny_nf", "tiny_nf2"))
+    (folder / "instance2.rddl").write_text(
+        INSTANCE.replace("tiny_inst", "tiny_two").replace("tiny_nf", "tiny_nf2")
+    )
     with pytest.raises(ModelError, match="2 instances found"):
         read_rddl(folder)
     assert read_rddl(folder, "tiny_two").name == "tiny_two"
@@ -188,5 +194,6 @@ def test_initial_state_folder_found_from_the_instance_file_too() -> None:
     assert [o.weight for o in m.initial.choices[0].options] == pytest.approx([0.37, 0.4, 0.23])
     plain = read_rddl(TOY_PROB / "instance.rddl2", initial_state=False)
     assert plain.initial.choices == ()
-    assert ("near", ("armadillo", "hallway"), True) in {(a.fluent, a.args, a.value)
-                                                         for a in plain.initial.facts}
+    assert ("near", ("armadillo", "hallway"), True) in {
+        (a.fluent, a.args, a.value) for a in plain.initial.facts
+    }

@@ -30,8 +30,7 @@ def assert_same_model(a: Model, b: Model) -> None:
     assert a.goal == b.goal and a.terminal == b.terminal
     assert a.initial == b.initial
     assert a.nonfluent_values == b.nonfluent_values
-    assert (a.horizon, a.discount, a.invalid_penalty) == (b.horizon, b.discount,
-                                                          b.invalid_penalty)
+    assert (a.horizon, a.discount, a.invalid_penalty) == (b.horizon, b.discount, b.invalid_penalty)
 
 
 @pytest.mark.parametrize("name", [p.name for p in ippc_pomdp()])
@@ -73,9 +72,16 @@ def _pyrddl_vs_model(m: Model, folder: Path, states: list, n: int, seed: int) ->
         for a in g.actions:
             if not it.is_legal(m, s, a):
                 continue
-            bad += [f"{a.name}: {b}" for b in compare_steps(
-                lambda: it.step(m, s, a, rng), lambda: ref.step(m, s, a), n,  # noqa: B023
-                g.state.keys, g.observ.size)]
+            bad += [
+                f"{a.name}: {b}"
+                for b in compare_steps(
+                    lambda s=s, a=a: it.step(m, s, a, rng),
+                    lambda s=s, a=a: ref.step(m, s, a),
+                    n,
+                    g.state.keys,
+                    g.observ.size,
+                )
+            ]
     return bad
 
 
@@ -107,5 +113,13 @@ def test_written_sysadmin_runs_like_the_model_in_pyrddlgym(tmp_path: Path) -> No
     ref = PyRDDLSim(tmp_path, seed=6)
     g = m.grounding
     for a in (g.actions[0], g.actions[-1]):
-        assert compare_steps(lambda: it.step(m, s, a, rng), lambda: ref.step(m, s, a), 400,  # noqa: B023
-                             g.state.keys, g.observ.size) == []
+        assert (
+            compare_steps(
+                lambda s=s, a=a: it.step(m, s, a, rng),
+                lambda s=s, a=a: ref.step(m, s, a),
+                400,
+                g.state.keys,
+                g.observ.size,
+            )
+            == []
+        )

@@ -54,8 +54,13 @@ def test_written_armadillo_runs_like_the_plp_model_in_pyrddlgym(tmp_path: Path) 
     for _, s in it.initial_worlds(m):
         legal = [a for a in g.actions if it.is_legal(m, s, a)]
         for a in legal[:2]:
-            bad += compare_steps(lambda: it.step(m, s, a, rng), lambda: ref.step(m, s, a),  # noqa: B023
-                                 150, g.state.keys, g.observ.size)
+            bad += compare_steps(
+                lambda s=s, a=a: it.step(m, s, a, rng),
+                lambda s=s, a=a: ref.step(m, s, a),
+                150,
+                g.state.keys,
+                g.observ.size,
+            )
     assert bad == []
 
 
@@ -72,8 +77,9 @@ def test_names_pyrddlgym_rejects_are_refused(tmp_path: Path) -> None:
 def test_discrete_over_ints_is_refused(tmp_path: Path) -> None:
     m = toy_model()
     f = m.fluents["seen"]
-    odd = replace(f, range="int", cpf=CPF((), Discrete(((Const(1), Const(0.5)),
-                                                        (Const(2), Const(0.5))))))
+    odd = replace(
+        f, range="int", cpf=CPF((), Discrete(((Const(1), Const(0.5)), (Const(2), Const(0.5)))))
+    )
     with pytest.raises(ModelError, match="Discrete over non-enum values"):
         write_rddl(replace(m, fluents={**m.fluents, "seen": odd}), tmp_path)
 
@@ -113,8 +119,13 @@ def test_what_rddl_cannot_say_is_refused(tmp_path: Path) -> None:
     from rospomdp.model.expr import Fluent, If, Op
 
     m = toy_model()
-    r = Op("+", (m.reward, If(Op("==", (Fluent("seen"), Obj("sense_obs", "seen"))),
-                              Const(1.0), Const(0.0))))
+    r = Op(
+        "+",
+        (
+            m.reward,
+            If(Op("==", (Fluent("seen"), Obj("sense_obs", "seen"))), Const(1.0), Const(0.0)),
+        ),
+    )
     with pytest.raises(ModelError, match="the reward reads observ fluent 'seen'"):
         write_rddl(replace(m, reward=r), tmp_path)
     ok = m.fluents["ok"]

@@ -60,5 +60,6 @@ def problem(name: str) -> Problem:
     for p in probs:
         if p.name == name or p.name.startswith(name.lower()):
             return p
-    raise ModelError(f"no IPPC POMDP domain '{name}'",
-                     hint=did_you_mean(name, [p.name for p in probs]))
+    raise ModelError(
+        f"no IPPC POMDP domain '{name}'", hint=did_you_mean(name, [p.name for p in probs])
+    )

@@ -35,9 +35,11 @@ class _NoRandom(np.random.Generator):
         self.src = src
 
     def _fail(self, *a: object, **k: object) -> float:
-        raise ModelError("the initial-state domain draws a random value outside its "
-                         "Discrete/Bernoulli interm-fluents; only those are enumerated",
-                         self.src)
+        raise ModelError(
+            "the initial-state domain draws a random value outside its "
+            "Discrete/Bernoulli interm-fluents; only those are enumerated",
+            self.src,
+        )
 
     random = normal = uniform = _fail  # type: ignore[assignment]
 
@@ -70,14 +72,19 @@ def outcomes(init: Model) -> list[tuple[float, dict, str]]:
     """Every start state the initial-state domain can produce: (probability, state, label)."""
     from rospomdp.model import interpreter as it
 
-    drawn = {n: s for n in init.fluents if init.fluents[n].kind == "interm"
-             and (s := _support(init, n)) is not None}
+    drawn = {
+        n: s
+        for n in init.fluents
+        if init.fluents[n].kind == "interm" and (s := _support(init, n)) is not None
+    }
     total = 1
     for s in drawn.values():
         total *= len(s)
     if total > MAX_OUTCOMES:
-        raise ModelError(f"the initial-state domain has {total} joint outcomes "
-                         f"(more than {MAX_OUTCOMES})", init.src)
+        raise ModelError(
+            f"the initial-state domain has {total} joint outcomes (more than {MAX_OUTCOMES})",
+            init.src,
+        )
     base = it.default_state(init)
     for a in init.initial.facts:
         base[it._key(init, a.fluent, a.args)] = a.value
@@ -91,8 +98,9 @@ def outcomes(init: Model) -> list[tuple[float, dict, str]]:
         for n, (v, _) in zip(names, combo, strict=True):
             ctx.memo[(False, (n, ()))] = v  # type: ignore[assignment]
         state = {k: ctx.fluent(k[0], k[1], True) for k in init.grounding.state.keys}
-        label = ",".join(f"{n}={_label(init, n, v)}" for n, (v, _) in zip(names, combo,
-                                                                           strict=True))
+        label = ",".join(
+            f"{n}={_label(init, n, v)}" for n, (v, _) in zip(names, combo, strict=True)
+        )
         out.append((prob, state, label))
     return out
 
@@ -109,19 +117,26 @@ def lower_initial_state(model: Model, init_path: Path) -> Model:
     from rospomdp.io.rddl.reader import read_rddl
     from rospomdp.model import interpreter as it
 
-    init = read_rddl(init_path, initial_state=False) if init_path.is_file() else \
-        _read_folder(init_path)
+    init = (
+        read_rddl(init_path, initial_state=False)
+        if init_path.is_file()
+        else _read_folder(init_path)
+    )
     where = SourceRef(str(init_path))
     for name, f in init.fluents.items():
         if f.kind == "state":
             g = model.fluents.get(name)
             if g is None or g.kind != "state" or g.params != f.params or g.range != f.range:
-                raise ModelError(f"state fluent '{name}' of the initial-state domain does not "
-                                 "match a state fluent of the main domain", f.src or where)
+                raise ModelError(
+                    f"state fluent '{name}' of the initial-state domain does not "
+                    "match a state fluent of the main domain",
+                    f.src or where,
+                )
     for t, td in init.types.items():
         if t in model.types and model.types[t].objects != td.objects:
-            raise ModelError(f"type '{t}' has other objects in the initial-state instance",
-                             td.src or where)
+            raise ModelError(
+                f"type '{t}' has other objects in the initial-state instance", td.src or where
+            )
     # base of the main model: its defaults, then the init instance's facts
     facts = tuple(init.initial.facts)
     probe = replace(model, initial=InitialBelief(facts))
@@ -137,9 +152,17 @@ def lower_initial_state(model: Model, init_path: Path) -> Model:
     options = []
     for q, labels, diff in merged.values():
         assigns = tuple(
-            Assignment(k[0], tuple(model.types[t].objects[i] for t, i in
-                                   zip(model.fluents[k[0]].params, k[1], strict=True)), v, where)
-            for k, v in sorted(diff.items()))
+            Assignment(
+                k[0],
+                tuple(
+                    model.types[t].objects[i]
+                    for t, i in zip(model.fluents[k[0]].params, k[1], strict=True)
+                ),
+                v,
+                where,
+            )
+            for k, v in sorted(diff.items())
+        )
         options.append(ChoiceOption(q, assigns, "|".join(labels), where))
     if len(options) == 1:
         facts = facts + options[0].assignments
@@ -147,10 +170,17 @@ def lower_initial_state(model: Model, init_path: Path) -> Model:
     else:
         choices = (Choice(tuple(options), where),)
     if model.initial.facts:
-        log.info("%s: the start state comes from the initial-state domain %s; the instance's "
-                 "init-state is not used", model.src, init_path)
-    return replace(model, initial=InitialBelief(facts, choices, model.initial.bernoulli),
-                   sources=model.sources + init.sources)
+        log.info(
+            "%s: the start state comes from the initial-state domain %s; the instance's "
+            "init-state is not used",
+            model.src,
+            init_path,
+        )
+    return replace(
+        model,
+        initial=InitialBelief(facts, choices, model.initial.bernoulli),
+        sources=model.sources + init.sources,
+    )
 
 
 def _read_folder(folder: Path) -> Model:

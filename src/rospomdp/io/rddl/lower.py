@@ -32,11 +32,29 @@ from rospomdp.model.expr import (
 )
 
 #: pyRDDLGym function names -> IR operators.
-FUNCS = {"abs": "abs", "sgn": "sgn", "round": "round", "floor": "floor", "ceil": "ceil",
-         "exp": "exp", "ln": "ln", "sqrt": "sqrt", "min": "min", "max": "max", "pow": "pow",
-         "div": "div", "mod": "mod"}
-AGGS = {"sum": "sum", "prod": "prod", "forall": "forall", "exists": "exists",
-        "minimum": "min", "maximum": "max"}
+FUNCS = {
+    "abs": "abs",
+    "sgn": "sgn",
+    "round": "round",
+    "floor": "floor",
+    "ceil": "ceil",
+    "exp": "exp",
+    "ln": "ln",
+    "sqrt": "sqrt",
+    "min": "min",
+    "max": "max",
+    "pow": "pow",
+    "div": "div",
+    "mod": "mod",
+}
+AGGS = {
+    "sum": "sum",
+    "prod": "prod",
+    "forall": "forall",
+    "exists": "exists",
+    "minimum": "min",
+    "maximum": "max",
+}
 AGG_KEYWORD = {"minimum": "min", "maximum": "max"}
 ARITH = {"+": "+", "-": "-", "*": "*", "/": "/"}
 REL = {">=": ">=", "<=": "<=", "<": "<", ">": ">", "==": "==", "~=": "!="}
@@ -72,8 +90,10 @@ class Lowerer:
             o = self.obj(a)
             if o is not None:
                 return o
-            raise ModelError(f"'{a}' is neither a variable (?x) nor a declared object",
-                             self.locate(r"\b" + _re(a) + r"\b") or self.default_src)
+            raise ModelError(
+                f"'{a}' is neither a variable (?x) nor a declared object",
+                self.locate(r"\b" + _re(a) + r"\b") or self.default_src,
+            )
         raise ModelError(f"unexpected argument {a!r}", self.default_src)
 
     # -- expressions --------------------------------------------------------------------------
@@ -117,14 +137,20 @@ class Lowerer:
             return Op(REL[op], tuple(xs))
         if kind == "func":
             if op not in FUNCS:
-                self.refuse(f"the function '{op}'", r"\b" + _re(op) + r"\s*\[",
-                            "supported: " + ", ".join(sorted(FUNCS)))
+                self.refuse(
+                    f"the function '{op}'",
+                    r"\b" + _re(op) + r"\s*\[",
+                    "supported: " + ", ".join(sorted(FUNCS)),
+                )
             xs = [self.lower(a) for a in args]
             return Op(FUNCS[op], tuple(xs))
         if kind == "aggregation":
             if op not in AGGS:
-                self.refuse(f"the aggregation '{op}'", r"\b" + _re(op) + r"_\s*\{",
-                            "supported: sum, prod, forall, exists, min, max")
+                self.refuse(
+                    f"the aggregation '{op}'",
+                    r"\b" + _re(op) + r"_\s*\{",
+                    "supported: sum, prod, forall, exists, min, max",
+                )
             *tvars, body = args
             vs = tuple((v, t) for _, (v, t) in tvars)
             return Agg(AGGS[op], vs, self.lower(body))
@@ -149,8 +175,10 @@ class Lowerer:
             if o is not None:
                 return o
             base = name.rstrip("'")
-            raise ModelError(f"undefined variable '{base}'",
-                             self.locate(r"\b" + _re(base) + r"\b") or self.default_src)
+            raise ModelError(
+                f"undefined variable '{base}'",
+                self.locate(r"\b" + _re(base) + r"\b") or self.default_src,
+            )
         args = tuple(self.arg(a) for a in params)
         kind = kinds[name]
         if kind == "action-fluent":
@@ -162,8 +190,11 @@ class Lowerer:
     def switch(self, args: Any) -> Expr:
         subject = self.lower(args[0])
         if is_stochastic(subject):
-            self.refuse("a switch over a random expression", r"\bswitch\b",
-                        "assign the random value to an interm-fluent and switch on that")
+            self.refuse(
+                "a switch over a random expression",
+                r"\bswitch\b",
+                "assign the random value to an interm-fluent and switch on that",
+            )
         cases: list[tuple[Expr, Expr]] = []
         default: Expr | None = None
         for tag, body in args[1:]:
@@ -197,8 +228,10 @@ class Lowerer:
             for _, (value, p) in cases:
                 o = self.obj(value)
                 if o is None or o.type != enum_type:
-                    raise ModelError(f"'{value}' is not a value of '{enum_type}' in Discrete",
-                                     self.locate(_re(value)) or self.default_src)
+                    raise ModelError(
+                        f"'{value}' is not a value of '{enum_type}' in Discrete",
+                        self.locate(_re(value)) or self.default_src,
+                    )
                 outs.append((o, None if isinstance(p, str) else self.lower(p)))
             rest = [p for _, p in outs if p is not None]
             if len(rest) < len(outs) - 1:
@@ -207,8 +240,7 @@ class Lowerer:
                 if len(rest) < len(outs):
                     self.refuse("'otherwise' in UnnormDiscrete", r"\bUnnormDiscrete\b")
                 total = Op("+", tuple(rest)) if len(rest) > 1 else rest[0]
-                return Discrete(tuple((v, Op("/", (p, total))) for v, p in outs
-                                      if p is not None))
+                return Discrete(tuple((v, Op("/", (p, total))) for v, p in outs if p is not None))
             filled: list[tuple[Expr, Expr]] = []
             for v, p in outs:
                 if p is None:  # otherwise: the remaining mass
@@ -218,9 +250,12 @@ class Lowerer:
                 if not (isinstance(p, Const) and p.value == 0):  # listed with probability 0
                     filled.append((v, p))
             return Discrete(tuple(filled))
-        self.refuse(f"the distribution '{op}'", r"\b" + _re(op) + r"\s*[\(_]",
-                    "supported: Bernoulli, Discrete, UnnormDiscrete, KronDelta, DiracDelta, "
-                    "Normal, Uniform")
+        self.refuse(
+            f"the distribution '{op}'",
+            r"\b" + _re(op) + r"\s*[\(_]",
+            "supported: Bernoulli, Discrete, UnnormDiscrete, KronDelta, DiracDelta, "
+            "Normal, Uniform",
+        )
 
 
 def _flat(op: str, xs: list[Expr]) -> list[Expr]:

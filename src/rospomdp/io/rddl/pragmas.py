@@ -30,8 +30,10 @@ from dataclasses import dataclass
 from rospomdp.errors import ModelError, SourceRef, did_you_mean
 from rospomdp.model.pomdp import Assignment, BernoulliFact, Choice, ChoiceOption, Model, Value
 
-_TOKEN = re.compile(r'\s*(?:(?P<str>"[^"]*")|(?P<num>-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?)|'
-                    r"(?P<sym>\.\.|[{}();:,=])|(?P<id>[@$?]?[A-Za-z_][\w\-]*))")
+_TOKEN = re.compile(
+    r'\s*(?:(?P<str>"[^"]*")|(?P<num>-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?)|'
+    r"(?P<sym>\.\.|[{}();:,=])|(?P<id>[@$?]?[A-Za-z_][\w\-]*))"
+)
 
 
 @dataclass(frozen=True)
@@ -64,8 +66,10 @@ def _tokens(file: str, lines: list[tuple[int, str]]) -> list[Tok]:
                 break
             m = _TOKEN.match(text, pos)
             if m is None or m.end() == pos:
-                raise ModelError(f"cannot read the pragma at '{text[pos:].strip()}'",
-                                 SourceRef(file, line, "//@" + text))
+                raise ModelError(
+                    f"cannot read the pragma at '{text[pos:].strip()}'",
+                    SourceRef(file, line, "//@" + text),
+                )
             kind = m.lastgroup or "sym"
             out.append(Tok(kind, m.group(kind), file, line))
             pos = m.end()
@@ -91,14 +95,31 @@ def parse_all(files: list) -> list[Stmt]:  # list[RddlFile]
                 continue
             cur.append(t)
         if cur:
-            raise ModelError("pragma statement does not end with ';'",
-                             SourceRef(f.path, cur[0].line, "//@ " + " ".join(t.text for t in cur)))
-    known = {"invalid-penalty", "episode-steps", "bounds", "observes", "choice", "bernoulli", "noop", "copy", "goal",
-             "values", "object-types", "meta"}
+            raise ModelError(
+                "pragma statement does not end with ';'",
+                SourceRef(f.path, cur[0].line, "//@ " + " ".join(t.text for t in cur)),
+            )
+    known = {
+        "invalid-penalty",
+        "episode-steps",
+        "bounds",
+        "observes",
+        "choice",
+        "bernoulli",
+        "noop",
+        "copy",
+        "goal",
+        "values",
+        "object-types",
+        "meta",
+    }
     for s in stmts:
         if s.head not in known:
-            raise ModelError(f"unknown pragma '{s.head}'", s.ref(),
-                             did_you_mean(s.head, known) or "known: " + ", ".join(sorted(known)))
+            raise ModelError(
+                f"unknown pragma '{s.head}'",
+                s.ref(),
+                did_you_mean(s.head, known) or "known: " + ", ".join(sorted(known)),
+            )
     return stmts
 
 
@@ -172,8 +193,7 @@ def values(stmts: list[Stmt]) -> dict[str, tuple[str, ...]]:
 
 def object_types(stmts: list[Stmt]) -> set[str]:
     """Object types the file declares as enums (so that pyRDDLGym accepts their literals)."""
-    return {t.text for s in stmts if s.head == "object-types" for t in s.toks[1:]
-            if t.text != ","}
+    return {t.text for s in stmts if s.head == "object-types" for t in s.toks[1:] if t.text != ","}
 
 
 def meta(stmts: list[Stmt]) -> dict[str, tuple[tuple[str, str], ...]]:
@@ -182,8 +202,9 @@ def meta(stmts: list[Stmt]) -> dict[str, tuple[tuple[str, str], ...]]:
     for s in stmts:
         if s.head == "meta":
             i = _expect(s, 3, "=")
-            out.setdefault(s.toks[1].text, []).append((s.toks[2].text.strip('"'),
-                                                       s.toks[i].text.strip('"')))
+            out.setdefault(s.toks[1].text, []).append(
+                (s.toks[2].text.strip('"'), s.toks[i].text.strip('"'))
+            )
     return {k: tuple(v) for k, v in out.items()}
 
 
@@ -231,9 +252,11 @@ def _ground(model: Model, s: Stmt, i: int) -> tuple[str, tuple[str, ...], int]:
     name = s.toks[i].text
     f = model.fluents.get(name)
     if f is None or f.kind != "state":
-        raise ModelError(f"'{name}' is not a state fluent", s.ref(),
-                         did_you_mean(name, [n for n, g in model.fluents.items()
-                                             if g.kind == "state"]))
+        raise ModelError(
+            f"'{name}' is not a state fluent",
+            s.ref(),
+            did_you_mean(name, [n for n, g in model.fluents.items() if g.kind == "state"]),
+        )
     i += 1
     args: list[str] = []
     if i < len(s.toks) and s.toks[i].text == "(":
@@ -247,13 +270,17 @@ def _ground(model: Model, s: Stmt, i: int) -> tuple[str, tuple[str, ...], int]:
         raise ModelError(f"'{name}' takes {len(f.params)} argument(s), got {len(args)}", s.ref())
     for a, t in zip(args, f.params, strict=True):
         if a not in model.types[t].objects:
-            raise ModelError(f"'{a}' is not an object of type '{t}'", s.ref(),
-                             did_you_mean(a, model.types[t].objects))
+            raise ModelError(
+                f"'{a}' is not an object of type '{t}'",
+                s.ref(),
+                did_you_mean(a, model.types[t].objects),
+            )
     return name, tuple(args), i
 
 
-def initial_belief(stmts: list[Stmt], model: Model) -> tuple[tuple[Choice, ...],
-                                                           tuple[BernoulliFact, ...]]:
+def initial_belief(
+    stmts: list[Stmt], model: Model
+) -> tuple[tuple[Choice, ...], tuple[BernoulliFact, ...]]:
     choices: list[Choice] = []
     bern: list[BernoulliFact] = []
     for s in stmts:

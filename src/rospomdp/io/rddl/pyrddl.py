@@ -28,12 +28,17 @@ class PyRDDLSim:
 
         self.lifted = parse_sources(find_sources(path, instance))
         with contextlib.redirect_stdout(io.StringIO()):
-            self.sim = RDDLSimulator(self.lifted, rng=np.random.default_rng(seed),
-                                     keep_tensors=True, objects_as_strings=False)
+            self.sim = RDDLSimulator(
+                self.lifted,
+                rng=np.random.default_rng(seed),
+                keep_tensors=True,
+                objects_as_strings=False,
+            )
         self.sim.reset()
         self._noop = {k: np.copy(v) for k, v in self.sim.noop_actions.items()}
-        self._base = {k: (np.copy(v) if isinstance(v, np.ndarray) else v)
-                      for k, v in self.sim.subs.items()}
+        self._base = {
+            k: (np.copy(v) if isinstance(v, np.ndarray) else v) for k, v in self.sim.subs.items()
+        }
 
     def seed(self, seed: int) -> None:
         self.sim.seed(seed)
@@ -59,12 +64,14 @@ class PyRDDLSim:
             else:
                 cur[tuple(args)] = v
 
-    def step(self, model: Model, state: Mapping[GroundKey, Value], action: GroundAction | None
-             ) -> tuple[dict[GroundKey, Value], tuple, float, bool]:
+    def step(
+        self, model: Model, state: Mapping[GroundKey, Value], action: GroundAction | None
+    ) -> tuple[dict[GroundKey, Value], tuple, float, bool]:
         """From ``state`` execute ``action`` (None or the no-op: every action fluent false)."""
         self.set_state(state)
-        acts = self.actions_for(None if action is None or action.schema not in self._noop
-                                else action)
+        acts = self.actions_for(
+            None if action is None or action.schema not in self._noop else action
+        )
         obs, reward, done = self.sim.step(acts)
         g = model.grounding
         subs = self.sim.subs

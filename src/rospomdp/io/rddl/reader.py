@@ -70,8 +70,13 @@ log = logging.getLogger(__name__)
 
 #: ``ActionDef.meta`` of the no-op (every action fluent false) read from RDDL.
 NOOP_META = ("rddl", "noop")
-KINDS = {"state-fluent": "state", "non-fluent": "nonfluent", "interm-fluent": "interm",
-         "derived-fluent": "interm", "observ-fluent": "observ"}
+KINDS = {
+    "state-fluent": "state",
+    "non-fluent": "nonfluent",
+    "interm-fluent": "interm",
+    "derived-fluent": "interm",
+    "observ-fluent": "observ",
+}
 CONCURRENCY = ("one", "refuse")
 
 
@@ -125,20 +130,26 @@ def _pick_instance(cands: list[Block], want: str | int | None, where: SourceRef)
     if want is None:
         if len(cands) == 1:
             return cands[0]
-        files = sorted((Path(b.file.path).name for b in cands),
-                       key=lambda n: (len(n), n))
+        files = sorted((Path(b.file.path).name for b in cands), key=lambda n: (len(n), n))
         listing = ", ".join(files[:12]) + (", ..." if len(files) > 12 else "")
         if not cands:
-            raise ModelError("no RDDL instance block found", where,
-                             "an instance file says: instance NAME { domain = ...; ... }")
-        raise ModelError(f"{len(cands)} instances found ({listing})", where,
-                         "give the instance file itself as the path, or choose with "
-                         "instance=NAME, a file name or an IPPC number")
+            raise ModelError(
+                "no RDDL instance block found",
+                where,
+                "an instance file says: instance NAME { domain = ...; ... }",
+            )
+        raise ModelError(
+            f"{len(cands)} instances found ({listing})",
+            where,
+            "give the instance file itself as the path, or choose with "
+            "instance=NAME, a file name or an IPPC number",
+        )
     w = str(want)
     for b in cands:
         stem = Path(b.file.path).stem
-        if w in (b.name, stem, Path(b.file.path).name, b.file.path) or \
-                (w.isdigit() and stem in (f"instance{w}", f"instance_{w}")):
+        if w in (b.name, stem, Path(b.file.path).name, b.file.path) or (
+            w.isdigit() and stem in (f"instance{w}", f"instance_{w}")
+        ):
             return b
     p = Path(w)
     if p.is_file():
@@ -146,8 +157,11 @@ def _pick_instance(cands: list[Block], want: str | int | None, where: SourceRef)
         if found:
             return found[0]
     names = [b.name for b in cands] + [Path(b.file.path).stem for b in cands]
-    raise ModelError(f"no instance '{w}'", where, did_you_mean(w, names) or
-                     "available: " + ", ".join(sorted(set(names))))
+    raise ModelError(
+        f"no instance '{w}'",
+        where,
+        did_you_mean(w, names) or "available: " + ", ".join(sorted(set(names))),
+    )
 
 
 def _ref_name(block: Block, key: str) -> tuple[str, SourceRef] | None:
@@ -170,8 +184,9 @@ def find_sources(path: str | Path, instance: str | int | None = None) -> Sources
         files = [main] + [load_file(f) for f in _rddl_files(folder) if f.resolve() != p.resolve()]
         kinds = {b.kind for b in main.blocks}
         if not kinds:
-            raise ModelError("no RDDL domain, non-fluents or instance block in this file",
-                             SourceRef(str(p)))
+            raise ModelError(
+                "no RDDL domain, non-fluents or instance block in this file", SourceRef(str(p))
+            )
         if "instance" in kinds and instance is None:
             instance = next(b.name for b in main.blocks if b.kind == "instance")
     blocks = [b for f in files for b in f.blocks]
@@ -180,20 +195,24 @@ def find_sources(path: str | Path, instance: str | int | None = None) -> Sources
     dom_ref = _ref_name(inst, "domain")
     domains = [b for b in blocks if b.kind == "domain"]
     if dom_ref is None:
-        raise ModelError("the instance does not name its domain", inst.ref(),
-                         "add: domain = NAME;")
+        raise ModelError("the instance does not name its domain", inst.ref(), "add: domain = NAME;")
     dom = [b for b in domains if b.name == dom_ref[0]]
     if not dom:
-        raise ModelError(f"domain '{dom_ref[0]}' not found in {folder}", dom_ref[1],
-                         did_you_mean(dom_ref[0], [b.name for b in domains]))
+        raise ModelError(
+            f"domain '{dom_ref[0]}' not found in {folder}",
+            dom_ref[1],
+            did_you_mean(dom_ref[0], [b.name for b in domains]),
+        )
     nf = None
     nf_ref = _ref_name(inst, "non-fluents")
     if nf_ref is not None:
         nfs = [b for b in blocks if b.kind == "non-fluents" and b.name == nf_ref[0]]
         if not nfs:
-            raise ModelError(f"non-fluents '{nf_ref[0]}' not found in {folder}", nf_ref[1],
-                             did_you_mean(nf_ref[0], [b.name for b in blocks
-                                                      if b.kind == "non-fluents"]))
+            raise ModelError(
+                f"non-fluents '{nf_ref[0]}' not found in {folder}",
+                nf_ref[1],
+                did_you_mean(nf_ref[0], [b.name for b in blocks if b.kind == "non-fluents"]),
+            )
         nf = nfs[0]
     used = {id(b.file) for b in (dom[0], inst, nf) if b is not None}
     return Sources(dom[0], inst, nf, [f for f in files if id(f) in used])
@@ -209,9 +228,10 @@ def parse_sources(src: Sources) -> Any:
         m = re.search(r"\$\s*[A-Za-z_][\w\-]*\s*\[", b.text)
         if m:
             at = b.start + m.start()
-            raise ModelError("external Python functions ($name[...]) are not supported",
-                             SourceRef(b.file.path, b.file.line_of(at),
-                                       b.file.line_text(b.file.line_of(at))))
+            raise ModelError(
+                "external Python functions ($name[...]) are not supported",
+                SourceRef(b.file.path, b.file.line_of(at), b.file.line_text(b.file.line_of(at))),
+            )
     text, segs = src.joined()
     text = strip_dollar_objects(text)
     parser = _parser()
@@ -245,8 +265,7 @@ def parse_sources(src: Sources) -> Any:
 
 # ---- lowering -------------------------------------------------------------------------------
 class _Reader:
-    def __init__(self, src: Sources, rddl: Any, *, concurrency: str,
-                 invalid_penalty: float | None):
+    def __init__(self, src: Sources, rddl: Any, *, concurrency: str, invalid_penalty: float | None):
         self.src = src
         self.r = rddl
         self.concurrency = concurrency
@@ -260,12 +279,14 @@ class _Reader:
 
     def decl(self, name: str) -> SourceRef:
         """Where a pvariable is declared."""
-        return self.locate(r"(?<![\w\-])" + re.escape(name) + r"\s*(\([^)]*\))?\s*:\s*\{",
-                           self.dom_blocks) or self.src.domain.ref(name)
+        return self.locate(
+            r"(?<![\w\-])" + re.escape(name) + r"\s*(\([^)]*\))?\s*:\s*\{", self.dom_blocks
+        ) or self.src.domain.ref(name)
 
     def cpf_ref(self, name: str) -> SourceRef:
-        return self.locate(r"(?<![\w\-])" + re.escape(name) + r"\s*(\([^)]*\))?\s*=(?!=)",
-                           self.dom_blocks) or self.decl(name.rstrip("'"))
+        return self.locate(
+            r"(?<![\w\-])" + re.escape(name) + r"\s*(\([^)]*\))?\s*=(?!=)", self.dom_blocks
+        ) or self.decl(name.rstrip("'"))
 
     def lowerer(self, where: SourceRef, blocks: list[Block] | None = None) -> Lowerer:
         def loc(pattern: str) -> SourceRef | None:
@@ -295,8 +316,11 @@ class _Reader:
         t = self.types.get(rng)
         name = str(v).lstrip("@$")
         if t is None or name not in t.objects:
-            raise ModelError(f"'{v}' is not a value of '{rng}'", where,
-                             did_you_mean(name, t.objects if t else ()))
+            raise ModelError(
+                f"'{v}' is not a value of '{rng}'",
+                where,
+                did_you_mean(name, t.objects if t else ()),
+            )
         return t.objects.index(name)
 
     # -- the model ---------------------------------------------------------------------------
@@ -314,22 +338,28 @@ class _Reader:
             src = self.decl(name)
             if vkind == "action-fluent":
                 if rng != "bool":
-                    raise ModelError(f"action fluent '{name}' has range '{rng}'; only bool "
-                                     "action fluents are supported", src,
-                                     "model each value as its own bool action fluent")
+                    raise ModelError(
+                        f"action fluent '{name}' has range '{rng}'; only bool "
+                        "action fluents are supported",
+                        src,
+                        "model each value as its own bool action fluent",
+                    )
                 action_fluents.append(name)
                 continue
             kind = KINDS.get(vkind)
             if kind is None:
                 raise ModelError(f"fluents of kind '{vkind}' are not supported", src)
             if kind in ("state", "observ") and rng == "real":
-                raise ModelError(f"real-valued {vkind} '{name}' is not supported", src,
-                                 "the model's states and observations are discrete: use bool, "
-                                 "int or an enum")
+                raise ModelError(
+                    f"real-valued {vkind} '{name}' is not supported",
+                    src,
+                    "the model's states and observations are discrete: use bool, int or an enum",
+                )
             for t in params:
                 if t not in self.types:
-                    raise ModelError(f"unknown type '{t}' for '{name}'", src,
-                                     did_you_mean(t, self.types))
+                    raise ModelError(
+                        f"unknown type '{t}' for '{name}'", src, did_you_mean(t, self.types)
+                    )
             default = self.value(rng, r.variable_defaults.get(name), src)
             cpf = None
             key = name + "'" if kind == "state" else name
@@ -341,14 +371,27 @@ class _Reader:
                 identity = Fluent(name, tuple(Var(v) for v in vars_))
                 if not (kind == "state" and ir == identity):
                     cpf = CPF(vars_, ir, where)
-            fluents[name] = FluentDef(name, params, kind, rng, default, cpf,  # type: ignore[arg-type]
-                                      prag.bounds(self.pragmas, name),
-                                      levels.get(name, 1), src)
+            fluents[name] = FluentDef(
+                name,
+                params,
+                kind,
+                rng,
+                default,
+                cpf,  # type: ignore[arg-type]
+                prag.bounds(self.pragmas, name),
+                levels.get(name, 1),
+                src,
+            )
         nf_values = self.nonfluent_values(fluents)
-        reward = self.lowerer(self.locate(r"\breward\s*=", self.dom_blocks)
-                              or self.src.domain.ref()).lower(r.reward)
-        terms = [self.lowerer(self.locate(r"\btermination\s*\{", self.dom_blocks)
-                              or self.src.domain.ref()).lower(t) for t in r.terminations]
+        reward = self.lowerer(
+            self.locate(r"\breward\s*=", self.dom_blocks) or self.src.domain.ref()
+        ).lower(r.reward)
+        terms = [
+            self.lowerer(
+                self.locate(r"\btermination\s*\{", self.dom_blocks) or self.src.domain.ref()
+            ).lower(t)
+            for t in r.terminations
+        ]
         goal = self.read_goal(terms, reward)
         if goal is not None:
             terms = terms[:-1]
@@ -356,19 +399,32 @@ class _Reader:
             reward = reward.args[0] if len(reward.args) == 2 else Op("+", reward.args[:-1])
         terminal = or_(*terms) if terms else None
         base = Model(
-            name=self.src.instance.name, types=self.types, fluents=fluents, actions={},
-            reward=reward, initial=InitialBelief(), nonfluent_values=nf_values,
-            terminal=terminal, goal=goal, horizon=int(r.horizon), discount=float(r.discount),
-            sources=tuple(f.path for f in self.src.files), src=self.src.domain.ref(),
+            name=self.src.instance.name,
+            types=self.types,
+            fluents=fluents,
+            actions={},
+            reward=reward,
+            initial=InitialBelief(),
+            nonfluent_values=nf_values,
+            terminal=terminal,
+            goal=goal,
+            horizon=int(r.horizon),
+            discount=float(r.discount),
+            sources=tuple(f.path for f in self.src.files),
+            src=self.src.domain.ref(),
         )
         self.check_concurrency()
         actions = self.read_actions(base, action_fluents)
         penalty = self.penalty_opt
         if penalty is None:
             penalty = prag.invalid_penalty(self.pragmas)
-        model = replace(base, actions=actions, initial=self.read_initial(base),
-                        invalid_penalty=base.invalid_penalty if penalty is None else penalty,
-                        episode_steps=prag.episode_steps(self.pragmas))
+        model = replace(
+            base,
+            actions=actions,
+            initial=self.read_initial(base),
+            invalid_penalty=base.invalid_penalty if penalty is None else penalty,
+            episode_steps=prag.episode_steps(self.pragmas),
+        )
         self.check_invariants(model)
         model = _rename_values(model, prag.values(self.pragmas), self.pragmas)
         return _drop_copies(model, prag.copies(self.pragmas))
@@ -385,8 +441,7 @@ class _Reader:
         last = reward.args[-1] if isinstance(reward, Op) and reward.op == "+" else None
         want = If(_primed(self.r, cond), Const(float(g)), Const(0.0))
         if last is None or _canon(last) != _canon(want):
-            raise ModelError("pragma goal: the reward must end with "
-                             f"+ {to_text(want)}", ref)
+            raise ModelError(f"pragma goal: the reward must end with + {to_text(want)}", ref)
         return Goal(cond, float(g), ref)
 
     def read_types(self) -> dict[str, TypeDef]:
@@ -398,14 +453,20 @@ class _Reader:
                 types[name] = TypeDef(name, tuple(v.lstrip("@") for v in parent), True, src)
                 continue
             if parent != "object":
-                raise ModelError(f"type '{name}' is a subtype of '{parent}'; only subtypes of "
-                                 "'object' and enums are supported", src)
+                raise ModelError(
+                    f"type '{name}' is a subtype of '{parent}'; only subtypes of "
+                    "'object' and enums are supported",
+                    src,
+                )
             objs = tuple(r.type_to_objects.get(name, ()))
             types[name] = TypeDef(name, objs, name in r.enum_types, src)
         for name in prag.object_types(self.pragmas):
             if name not in types:
-                raise ModelError(f"pragma object-types: no type '{name}'", self.src.domain.ref(),
-                                 did_you_mean(name, types))
+                raise ModelError(
+                    f"pragma object-types: no type '{name}'",
+                    self.src.domain.ref(),
+                    did_you_mean(name, types),
+                )
             types[name] = replace(types[name], enum=False)
         return types
 
@@ -421,13 +482,24 @@ class _Reader:
             # RDDL forbids it, our step semantics define it (observations are sampled first)
             msg = " ".join(str(e).split())
             names = re.findall(r"<([^<>]+)>", msg)
-            ref = self.cpf_ref(names[0]) if names and names[0] != "reward" else \
-                self.locate(r"\breward\s*=", self.dom_blocks)
-            log.warning("%s: %s (accepted: rospomdp evaluates interm fluents by level, then "
-                        "next state, observations, reward)", ref or self.src.domain.ref(), msg)
+            ref = (
+                self.cpf_ref(names[0])
+                if names and names[0] != "reward"
+                else self.locate(r"\breward\s*=", self.dom_blocks)
+            )
+            log.warning(
+                "%s: %s (accepted: rospomdp evaluates interm fluents by level, then "
+                "next state, observations, reward)",
+                ref or self.src.domain.ref(),
+                msg,
+            )
             return self.declared_levels()
-        return {n: k + 1 for k, names in lv.items() for n in names
-                if self.r.variable_types.get(n) in ("interm-fluent", "derived-fluent")}
+        return {
+            n: k + 1
+            for k, names in lv.items()
+            for n in names
+            if self.r.variable_types.get(n) in ("interm-fluent", "derived-fluent")
+        }
 
     def declared_levels(self) -> dict[str, int]:
         out = {}
@@ -437,16 +509,21 @@ class _Reader:
                 out[pv.name] = int(lv) if isinstance(lv, int) else 1
         return out
 
-    def nonfluent_values(self, fluents: dict[str, FluentDef]) -> dict[tuple[str, tuple[int, ...]],
-                                                                          Value]:
+    def nonfluent_values(
+        self, fluents: dict[str, FluentDef]
+    ) -> dict[tuple[str, tuple[int, ...]], Value]:
         r = self.r
         out: dict[tuple[str, tuple[int, ...]], Value] = {}
         for name, vals in r.non_fluents.items():
             f = fluents[name]
-            src = self.locate(r"(?<![\w\-])" + re.escape(name) + r"\b",
-                              [self.src.nonfluents] if self.src.nonfluents else None) or f.src
-            combos = list(itertools.product(*(range(len(self.types[t].objects))
-                                              for t in f.params)))
+            src = (
+                self.locate(
+                    r"(?<![\w\-])" + re.escape(name) + r"\b",
+                    [self.src.nonfluents] if self.src.nonfluents else None,
+                )
+                or f.src
+            )
+            combos = list(itertools.product(*(range(len(self.types[t].objects)) for t in f.params)))
             seq = vals if isinstance(vals, list | tuple) else [vals]
             if not f.params:
                 seq = [vals]
@@ -462,10 +539,17 @@ class _Reader:
             return
         ref = self.locate(r"\bmax-nondef-actions\b", [self.src.instance]) or self.src.instance.ref()
         if self.concurrency == "refuse":
-            raise ModelError(f"max-nondef-actions = {n}: concurrent actions are not supported",
-                             ref, "pass concurrency='one' to plan one action per step")
-        log.warning("%s: max-nondef-actions = %s, but rospomdp plans one action per step "
-                    "(the no-op or one action fluent true)", ref, n)
+            raise ModelError(
+                f"max-nondef-actions = {n}: concurrent actions are not supported",
+                ref,
+                "pass concurrency='one' to plan one action per step",
+            )
+        log.warning(
+            "%s: max-nondef-actions = %s, but rospomdp plans one action per step "
+            "(the no-op or one action fluent true)",
+            ref,
+            n,
+        )
 
     def read_actions(self, base: Model, names: list[str]) -> dict[str, ActionDef]:
         r = self.r
@@ -503,8 +587,14 @@ class _Reader:
             for fv, v in zip(fresh, named, strict=True):
                 pre = subst(pre, {fv.name: Var(v)})
             params = list(zip(named, types, strict=True))
-            actions[name] = ActionDef(name, tuple(params), pre, observes.get(name),
-                                      metas.get(name, ()), src=self.decl(name))
+            actions[name] = ActionDef(
+                name,
+                tuple(params),
+                pre,
+                observes.get(name),
+                metas.get(name, ()),
+                src=self.decl(name),
+            )
         noop = and_(*(fix_action(c, None, ()) for c, _ in cons))
         noop = partial_eval(noop, base, {})
         if noop != FALSE:
@@ -512,16 +602,20 @@ class _Reader:
             while nname in actions or nname in base.fluents:
                 nname += "_"
             where = self.src.domain.ref("the no-op (every action fluent false)")
-            actions[nname] = ActionDef(nname, (), noop, observes.get(nname), meta=(NOOP_META,),
-                                       src=where)
+            actions[nname] = ActionDef(
+                nname, (), noop, observes.get(nname), meta=(NOOP_META,), src=where
+            )
         return actions
 
     def check_invariants(self, model: Model) -> None:
         nonfl = {n for n, f in model.fluents.items() if f.kind == "nonfluent"}
         for e, ref in self.invariants:
             if mentions_state(e, nonfl):
-                log.info("%s: state invariant %s is not enforced (rospomdp assumes the "
-                         "domain keeps it)", ref, to_text(e))
+                log.info(
+                    "%s: state invariant %s is not enforced (rospomdp assumes the domain keeps it)",
+                    ref,
+                    to_text(e),
+                )
                 continue
             if partial_eval(e, model, {}) == FALSE:
                 raise ModelError(f"the instance violates the constraint {to_text(e)}", ref)
@@ -534,9 +628,11 @@ class _Reader:
             ref = self.locate(r"(?<![\w\-])" + re.escape(name) + r"\b", [inst]) or inst.ref()
             f = base.fluents.get(name)
             if f is None or f.kind != "state":
-                raise ModelError(f"init-state assigns '{name}', which is not a state fluent",
-                                 ref, did_you_mean(name, [n for n, g in base.fluents.items()
-                                                          if g.kind == "state"]))
+                raise ModelError(
+                    f"init-state assigns '{name}', which is not a state fluent",
+                    ref,
+                    did_you_mean(name, [n for n, g in base.fluents.items() if g.kind == "state"]),
+                )
             facts.append(Assignment(name, args, self.value(f.range, value, ref), ref))
         choices, bern = prag.initial_belief(self.pragmas, base)
         return InitialBelief(tuple(facts), choices, bern)
@@ -559,12 +655,15 @@ def _canon(e: Expr) -> Expr:
 def _forall_names(cons: list[tuple[Expr, SourceRef]], action: str, n: int) -> list[str] | None:
     """Parameter names of ``forall_{?a, ?b} [action(?a, ?b) => ...]`` if a constraint has it."""
     for e, _ in cons:
-        if isinstance(e, Agg) and e.op == "forall" and isinstance(e.body, Op) \
-                and e.body.op == "=>":
+        if isinstance(e, Agg) and e.op == "forall" and isinstance(e.body, Op) and e.body.op == "=>":
             head = e.body.args[0]
             names = [v for v, _ in e.vars]
-            if isinstance(head, Action) and head.name == action and len(names) == n and \
-                    head.args == tuple(Var(v) for v in names):
+            if (
+                isinstance(head, Action)
+                and head.name == action
+                and len(names) == n
+                and head.args == tuple(Var(v) for v in names)
+            ):
                 return names
     return None
 
@@ -579,8 +678,11 @@ def _rename_values(model: Model, values: dict[str, tuple[str, ...]], stmts: list
         td = types.get(t)
         ref = next((s.ref() for s in stmts if s.head == "values" and s.toks[1].text == t), None)
         if td is None or len(names) != len(td.objects):
-            raise ModelError(f"pragma values {t}: needs a type with {len(names)} values",
-                             ref, did_you_mean(t, types) if td is None else None)
+            raise ModelError(
+                f"pragma values {t}: needs a type with {len(names)} values",
+                ref,
+                did_you_mean(t, types) if td is None else None,
+            )
         maps[t] = dict(zip(td.objects, names, strict=True))
         types[t] = replace(td, objects=names)
 
@@ -589,12 +691,21 @@ def _rename_values(model: Model, values: dict[str, tuple[str, ...]], stmts: list
             return Obj(e.type, maps[e.type].get(e.name, e.name), e.src)
         return rebuild(e, sub)
 
-    fluents = {n: (replace(f, cpf=replace(f.cpf, expr=sub(f.cpf.expr))) if f.cpf else f)
-               for n, f in model.fluents.items()}
+    fluents = {
+        n: (replace(f, cpf=replace(f.cpf, expr=sub(f.cpf.expr))) if f.cpf else f)
+        for n, f in model.fluents.items()
+    }
     actions = {n: replace(a, precondition=sub(a.precondition)) for n, a in model.actions.items()}
     goal = None if model.goal is None else replace(model.goal, condition=sub(model.goal.condition))
-    return replace(model, types=types, fluents=fluents, actions=actions, reward=sub(model.reward),
-                   goal=goal, terminal=None if model.terminal is None else sub(model.terminal))
+    return replace(
+        model,
+        types=types,
+        fluents=fluents,
+        actions=actions,
+        reward=sub(model.reward),
+        goal=goal,
+        terminal=None if model.terminal is None else sub(model.terminal),
+    )
 
 
 def _drop_copies(model: Model, copies: dict[str, str]) -> Model:
@@ -604,8 +715,9 @@ def _drop_copies(model: Model, copies: dict[str, str]) -> Model:
     for c, sf in copies.items():
         f, g = model.fluents.get(c), model.fluents.get(sf)
         if f is None or g is None or f.kind != "interm" or g.kind != "state":
-            raise ModelError(f"pragma copy {c} = {sf}: needs an interm and a state fluent",
-                             model.src)
+            raise ModelError(
+                f"pragma copy {c} = {sf}: needs an interm and a state fluent", model.src
+            )
 
     def sub(e: Expr) -> Expr:
         if isinstance(e, Fluent) and e.name in copies:
@@ -620,13 +732,23 @@ def _drop_copies(model: Model, copies: dict[str, str]) -> Model:
             f = replace(f, cpf=replace(f.cpf, expr=sub(f.cpf.expr)))
         fluents[n] = f
     actions = {n: replace(a, precondition=sub(a.precondition)) for n, a in model.actions.items()}
-    return replace(model, fluents=fluents, actions=actions, reward=sub(model.reward),
-                   terminal=None if model.terminal is None else sub(model.terminal))
+    return replace(
+        model,
+        fluents=fluents,
+        actions=actions,
+        reward=sub(model.reward),
+        terminal=None if model.terminal is None else sub(model.terminal),
+    )
 
 
-def read_rddl(path: str | Path, instance: str | int | None = None, *,
-              initial_state: str | Path | bool | None = None, concurrency: str = "one",
-              invalid_penalty: float | None = None) -> Model:
+def read_rddl(
+    path: str | Path,
+    instance: str | int | None = None,
+    *,
+    initial_state: str | Path | bool | None = None,
+    concurrency: str = "one",
+    invalid_penalty: float | None = None,
+) -> Model:
     """Read an RDDL domain + instance into a ``Model``.
 
     ``path``: a .rddl file (instance, domain, or both) or a folder of .rddl/.rddl2 files;
@@ -661,8 +783,9 @@ def _init_folder(p: Path) -> Path | None:
         p = p.parent
     if not p.is_dir():
         return None
-    subs = [d for d in sorted(p.iterdir()) if d.is_dir() and "init" in d.name.lower()
-            and _rddl_files(d)]
+    subs = [
+        d for d in sorted(p.iterdir()) if d.is_dir() and "init" in d.name.lower() and _rddl_files(d)
+    ]
     return subs[0] if subs else None
 
 

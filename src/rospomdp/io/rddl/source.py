@@ -37,7 +37,7 @@ class Block:
 
     @property
     def text(self) -> str:
-        return self.file.clean[self.start:self.end]
+        return self.file.clean[self.start : self.end]
 
     @property
     def first_line(self) -> int:
@@ -101,8 +101,9 @@ def load_file(path: str | Path) -> RddlFile:
     f = RddlFile(str(p), raw)
     f.clean = blank_comments(raw)
     f._line_starts = [0] + [m.end() for m in re.finditer("\n", raw)]
-    f.pragmas = [(raw.count("\n", 0, m.start()) + 1, m.group(1).strip())
-                 for m in _PRAGMA.finditer(raw)]
+    f.pragmas = [
+        (raw.count("\n", 0, m.start()) + 1, m.group(1).strip()) for m in _PRAGMA.finditer(raw)
+    ]
     pos = 0
     while True:
         m = _BLOCK.search(f.clean, pos)
@@ -110,9 +111,10 @@ def load_file(path: str | Path) -> RddlFile:
             break
         end = matching_brace(f.clean, m.end() - 1)
         if end is None:
-            raise ModelError(f"the {m.group(1)} block '{m.group(2)}' is never closed "
-                             "(unbalanced braces)", SourceRef(f.path, f.line_of(m.start()),
-                                                              m.group(0)))
+            raise ModelError(
+                f"the {m.group(1)} block '{m.group(2)}' is never closed (unbalanced braces)",
+                SourceRef(f.path, f.line_of(m.start()), m.group(0)),
+            )
         # a trailing ';' after a block is tolerated by RDDL readers
         f.blocks.append(Block(m.group(1), m.group(2), m.start(), end, f))
         pos = end
@@ -155,12 +157,16 @@ def snippet(text: str, start: int, limit: int = 100) -> str:
     return s if len(s) <= limit else s[: limit - 3] + "..."
 
 
-def find(files: list[RddlFile], pattern: str, within: list[Block] | None = None,
-         group: int = 0) -> SourceRef | None:
+def find(
+    files: list[RddlFile], pattern: str, within: list[Block] | None = None, group: int = 0
+) -> SourceRef | None:
     """Where ``pattern`` (a regex) first occurs in the comment-free text, with its snippet."""
     rx = re.compile(pattern)
-    spans = [(b.file, b.start, b.end) for b in within] if within else \
-        [(f, 0, len(f.clean)) for f in files]
+    spans = (
+        [(b.file, b.start, b.end) for b in within]
+        if within
+        else [(f, 0, len(f.clean)) for f in files]
+    )
     for f, a, b in spans:
         m = rx.search(f.clean, a, b)
         if m:
@@ -174,6 +180,7 @@ def strip_dollar_objects(text: str) -> str:
 
     ``$name[`` is pyRDDLGym's external-function call and is left alone (refused elsewhere).
     """
+
     def repl(m: re.Match[str]) -> str:
         return m.group(0) if m.group(2) else " " + m.group(1)
 

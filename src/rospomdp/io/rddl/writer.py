@@ -44,24 +44,88 @@ from rospomdp.model.pomdp import Assignment, FluentDef, Model, Value
 NOOP_META = ("rddl", "noop")
 #: pyRDDLGym's identifier: a letter, then letters, digits, '-', '_', not ending in '-'/'_'
 _IDENT = re.compile(r"^[A-Za-z](?:[A-Za-z0-9_\-]*[A-Za-z0-9])?$")
-RESERVED = {"true", "false", "if", "then", "else", "switch", "case", "default", "otherwise",
-            "forall", "exists", "sum", "prod", "min", "max", "avg", "object", "int", "real",
-            "bool", "domain", "instance", "types", "pvariables", "cpfs", "reward", "horizon",
-            "discount", "objects", "level", "KronDelta", "DiracDelta", "Bernoulli",
-            "Discrete", "Normal", "Uniform", "pos-inf", "neg-inf", "terminate-when",
-            "termination", "requirements", "non-fluents", "init-state"}
-INFIX = {"=>": "=>", "<=>": "<=>", "==": "==", "!=": "~=", "<": "<", "<=": "<=", ">": ">",
-         ">=": ">=", "-": "-", "/": "/"}
+RESERVED = {
+    "true",
+    "false",
+    "if",
+    "then",
+    "else",
+    "switch",
+    "case",
+    "default",
+    "otherwise",
+    "forall",
+    "exists",
+    "sum",
+    "prod",
+    "min",
+    "max",
+    "avg",
+    "object",
+    "int",
+    "real",
+    "bool",
+    "domain",
+    "instance",
+    "types",
+    "pvariables",
+    "cpfs",
+    "reward",
+    "horizon",
+    "discount",
+    "objects",
+    "level",
+    "KronDelta",
+    "DiracDelta",
+    "Bernoulli",
+    "Discrete",
+    "Normal",
+    "Uniform",
+    "pos-inf",
+    "neg-inf",
+    "terminate-when",
+    "termination",
+    "requirements",
+    "non-fluents",
+    "init-state",
+}
+INFIX = {
+    "=>": "=>",
+    "<=>": "<=>",
+    "==": "==",
+    "!=": "~=",
+    "<": "<",
+    "<=": "<=",
+    ">": ">",
+    ">=": ">=",
+    "-": "-",
+    "/": "/",
+}
 NARY = {"and": " ^ ", "or": " | ", "+": " + ", "*": " * "}
-FUNC = ("min", "max", "abs", "sgn", "floor", "ceil", "round", "exp", "ln", "sqrt", "pow",
-        "mod", "div")
+FUNC = (
+    "min",
+    "max",
+    "abs",
+    "sgn",
+    "floor",
+    "ceil",
+    "round",
+    "exp",
+    "ln",
+    "sqrt",
+    "pow",
+    "mod",
+    "div",
+)
 
 
 def _ident(name: str, what: str) -> str:
     if not _IDENT.match(name) or name in RESERVED:
-        raise ModelError(f"{what} '{name}' is not a valid RDDL identifier",
-                         hint="RDDL names are letters, digits, '_' and '-', starting with a "
-                              "letter, ending with a letter or digit, and not a keyword")
+        raise ModelError(
+            f"{what} '{name}' is not a valid RDDL identifier",
+            hint="RDDL names are letters, digits, '_' and '-', starting with a "
+            "letter, ending with a letter or digit, and not a keyword",
+        )
     return name
 
 
@@ -85,8 +149,12 @@ def literal_types(model: Model) -> set[str]:
     exprs = [model.reward, *(a.precondition for a in model.actions.values())]
     exprs += [f.cpf.expr for f in model.fluents.values() if f.cpf is not None]
     exprs += [e for e in (model.terminal, model.goal.condition if model.goal else None) if e]
-    return {n.type for e in exprs for n in e.walk()
-            if isinstance(n, Obj) and n.type in model.types and not model.types[n.type].enum}
+    return {
+        n.type
+        for e in exprs
+        for n in e.walk()
+        if isinstance(n, Obj) and n.type in model.types and not model.types[n.type].enum
+    }
 
 
 def enum_renames(model: Model, as_enum: set[str]) -> dict[str, dict[str, str]]:
@@ -175,17 +243,24 @@ class _Renderer:
                 t = objs[0].type
                 # pyRDDLGym wants every value of the enum listed: the others get 0
                 have = {v.name for v in objs}
-                extra = [(Obj(t, o), Const(0.0)) for o in self.m.types[t].objects
-                         if o not in have]
+                extra = [(Obj(t, o), Const(0.0)) for o in self.m.types[t].objects if o not in have]
                 cases = ", ".join(f"{r(v)} : {r(p)}" for v, p in (*e.outcomes, *extra))
                 return f"Discrete({t}, {cases})"
             if all(isinstance(v, Const) and isinstance(v.value, bool) for v in vals):
                 p_true = [p for v, p in e.outcomes if v == TRUE]
-                p = p_true[0] if len(p_true) == 1 else \
-                    Op("+", tuple(p_true)) if p_true else Const(0.0)
+                p = (
+                    p_true[0]
+                    if len(p_true) == 1
+                    else Op("+", tuple(p_true))
+                    if p_true
+                    else Const(0.0)
+                )
                 return f"Bernoulli({r(p)})"
-            raise ModelError(f"Discrete over non-enum values has no RDDL form: {to_text(e)}",
-                             e.src, "use an enum type for the values")
+            raise ModelError(
+                f"Discrete over non-enum values has no RDDL form: {to_text(e)}",
+                e.src,
+                "use an enum type for the values",
+            )
         if isinstance(e, Normal):
             return f"Normal({r(e.mean)}, {r(e.var)})"
         if isinstance(e, Uniform):
@@ -204,14 +279,18 @@ def _rewrite(e: Expr, f) -> Expr:  # type: ignore[no-untyped-def]
 
 def _prime(model: Model, e: Expr) -> Expr:
     """A condition on s' written with next-state fluents (state fluents primed)."""
+
     def f(x: Expr) -> Expr | None:
         if isinstance(x, Fluent) and not x.primed:
             d = model.fluents.get(x.name)
             if d is not None and d.kind == "state":
                 return Fluent(x.name, tuple(_prime(model, a) for a in x.args), True, x.src)
             if d is not None and d.kind in ("interm", "observ"):
-                raise ModelError(f"a goal or terminal condition reading {d.kind} fluent "
-                                 f"'{x.name}' cannot be written as RDDL", x.src)
+                raise ModelError(
+                    f"a goal or terminal condition reading {d.kind} fluent "
+                    f"'{x.name}' cannot be written as RDDL",
+                    x.src,
+                )
         return None
 
     return _rewrite(e, f)
@@ -221,11 +300,18 @@ def _check_kinds(model: Model, e: Expr, allowed: set[str], what: str) -> None:
     for n in e.walk():
         if isinstance(n, Fluent):
             d = model.fluents.get(n.name)
-            kind = "next-state" if d is not None and d.kind == "state" and n.primed else \
-                d.kind if d is not None else "?"
+            kind = (
+                "next-state"
+                if d is not None and d.kind == "state" and n.primed
+                else d.kind
+                if d is not None
+                else "?"
+            )
             if kind not in allowed:
-                raise ModelError(f"{what} reads {kind} fluent '{n.name}', which RDDL does not "
-                                 "allow there", getattr(n, "src", None))
+                raise ModelError(
+                    f"{what} reads {kind} fluent '{n.name}', which RDDL does not allow there",
+                    getattr(n, "src", None),
+                )
 
 
 def render(model: Model) -> tuple[str, str]:
@@ -247,8 +333,9 @@ def render(model: Model) -> tuple[str, str]:
     for a in acts:
         _ident(a.name, "action")
         if a.name in m.fluents:
-            raise ModelError(f"action '{a.name}' has the name of a fluent; RDDL needs distinct "
-                             "names", a.src)
+            raise ModelError(
+                f"action '{a.name}' has the name of a fluent; RDDL needs distinct names", a.src
+            )
 
     # observation CPFs may read s only through interm copies
     copies: dict[str, str] = {}  # state fluent -> interm copy
@@ -276,8 +363,10 @@ def render(model: Model) -> tuple[str, str]:
             _check_kinds(m, f.cpf.expr, {"state", "interm", "nonfluent"}, f"interm '{f.name}'")
     _check_kinds(m, m.reward, {"state", "next-state", "interm", "nonfluent"}, "the reward")
 
-    DL: list[str] = [f"// RDDL written by rospomdp from model '{m.name}' "
-                    f"(content {m.content_hash})", f"domain {name} {{"]
+    DL: list[str] = [
+        f"// RDDL written by rospomdp from model '{m.name}' (content {m.content_hash})",
+        f"domain {name} {{",
+    ]
     reqs = ["reward-deterministic"] if not _stochastic(m.reward) else []
     if m.fluents_of("observ"):
         reqs.append("partially-observed")
@@ -298,23 +387,33 @@ def render(model: Model) -> tuple[str, str]:
     def sig(fname: str, params: tuple[str, ...]) -> str:
         return f"{fname}({', '.join(params)})" if params else fname
 
-    kind_word = {"state": "state-fluent", "nonfluent": "non-fluent", "interm": "interm-fluent",
-                 "observ": "observ-fluent"}
+    kind_word = {
+        "state": "state-fluent",
+        "nonfluent": "non-fluent",
+        "interm": "interm-fluent",
+        "observ": "observ-fluent",
+    }
     for f in m.fluents.values():
         if f.kind in ("state", "nonfluent"):
-            DL.append(f"    {sig(f.name, f.params)} : {{ {kind_word[f.kind]}, {f.range}, "
-                     f"default = {r.value(f, f.default)} }};")
+            DL.append(
+                f"    {sig(f.name, f.params)} : {{ {kind_word[f.kind]}, {f.range}, "
+                f"default = {r.value(f, f.default)} }};"
+            )
         elif f.kind == "interm":
-            DL.append(f"    {sig(f.name, f.params)} : {{ interm-fluent, {f.range}, "
-                     f"level = {max(1, f.level)} }};")
+            DL.append(
+                f"    {sig(f.name, f.params)} : {{ interm-fluent, {f.range}, "
+                f"level = {max(1, f.level)} }};"
+            )
         else:
             DL.append(f"    {sig(f.name, f.params)} : {{ observ-fluent, {f.range} }};")
     for sf, c in copies.items():
         d = m.fluents[sf]
         DL.append(f"    {sig(c, d.params)} : {{ interm-fluent, {d.range}, level = 1 }};")
     for a in acts:
-        DL.append(f"    {sig(a.name, tuple(t for _, t in a.params))} : "
-                 "{ action-fluent, bool, default = false };")
+        DL.append(
+            f"    {sig(a.name, tuple(t for _, t in a.params))} : "
+            "{ action-fluent, bool, default = false };"
+        )
     DL.append("  };")
     DL.append("  cpfs {")
 
@@ -328,8 +427,9 @@ def render(model: Model) -> tuple[str, str]:
         if f.kind == "state":
             if f.cpf is None:
                 vs = tuple(f"?x{i + 1}" for i in range(len(f.params)))
-                DL.append(f"    {lhs(f.name, vs, True)} = "
-                         f"{r(Fluent(f.name, tuple(Var(v) for v in vs)))};")
+                DL.append(
+                    f"    {lhs(f.name, vs, True)} = {r(Fluent(f.name, tuple(Var(v) for v in vs)))};"
+                )
             else:
                 DL.append(f"    {lhs(f.name, f.cpf.vars, True)} = {r(f.cpf.expr)};")
         elif f.kind == "interm":
@@ -344,8 +444,9 @@ def render(model: Model) -> tuple[str, str]:
     DL.append("  };")
     reward = m.reward
     if m.goal is not None:
-        reward = Op("+", (reward, If(_prime(m, m.goal.condition), Const(float(m.goal.reward)),
-                                     Const(0.0))))
+        reward = Op(
+            "+", (reward, If(_prime(m, m.goal.condition), Const(float(m.goal.reward)), Const(0.0)))
+        )
     DL.append(f"  reward = {r(reward)};")
     terms = [e for e in (m.terminal, m.goal.condition if m.goal else None) if e is not None]
     if terms:
@@ -366,7 +467,10 @@ def render(model: Model) -> tuple[str, str]:
     some_action = [
         f"(exists_{{{', '.join(f'{r(Var(v))} : {t}' for v, t in a.params)}}} "
         f"[{r(Action(a.name, tuple(Var(v) for v, _ in a.params)))}])"
-        if a.params else a.name for a in acts]
+        if a.params
+        else a.name
+        for a in acts
+    ]
     if not noop:
         if not acts:
             raise ModelError("the model has no action", m.src)
