@@ -5,9 +5,15 @@
 * time to the first decision in a new process, cold (empty numba and model caches) and warm
   (the same caches, second process), split into imports, model load, compile, plan.
 
-Targets (issue 3): >= 100,000 simulations/s on ARMadillo; first decision warm <= 2 s.
+Targets: >= 100,000 simulations/s on ARMadillo; first decision warm <= 2 s.
+
+``--baseline SRC`` also measures another revision's POMCP in the same run: ``SRC`` is the
+``src`` folder of a checkout of it (e.g. ``git archive main src | tar -x -C /tmp/base``, then
+``--baseline /tmp/base/src``); both run in alternating child processes, and the table prints
+CPU-second rates side by side with their ratio.
 
     .venv/bin/python benchmarks/pomcp.py [--model examples/armadillo] [--sims 200000]
+        [--baseline SRC] [--no-first-decision]
 """
 
 from __future__ import annotations
@@ -111,6 +117,55 @@ def sims_per_second(model_path: str, sims: int, repeats: int) -> tuple[list[floa
     return rates, meta
 
 
+def rate_child(model_path: str, sims: int) -> dict[str, float]:
+    """Simulations per CPU second of one fresh search (in a child process)."""
+    from rospomdp.belief import ParticleBelief
+    from rospomdp.compile import compile_model
+    from rospomdp.compile.rng import seed_stream
+    from rospomdp.io.loader import load_model
+    from rospomdp.solvers import SolverConfig, make_planner
+
+    compiled = compile_model(load_model(model_path))
+    belief = ParticleBelief.from_initial(compiled, 80, seed_stream(0))
+    planner = make_planner("pomcp", compiled, SolverConfig(seed=0))
+    planner.plan(belief, 1000)
+    planner.reset()
+    c0 = time.thread_time()
+    _, info = planner.plan(belief, sims)
+    return {"cpu_rate": info.simulations / (time.thread_time() - c0), "nodes": info.tree_nodes}
+
+
+def compare(model_path: str, baseline: str, sims: int, rounds: int) -> None:
+    """This checkout against ``baseline`` (a ``src`` folder), alternating child processes."""
+    here = str(ROOT / "src")
+    rates: dict[str, list[float]] = {"baseline": [], "this": []}
+    nodes: dict[str, int] = {}
+    for _ in range(rounds):
+        for name, src in (("baseline", baseline), ("this", here)):
+            env = dict(os.environ, PYTHONPATH=src, NUMBA_NUM_THREADS="1")
+            out = subprocess.run(
+                [sys.executable, __file__, "--rate-child", "--model", model_path,
+                 "--sims", str(sims)],
+                env=env, capture_output=True, text=True, timeout=900, check=False,
+            )  # fmt: skip
+            if out.returncode != 0:
+                raise SystemExit(f"{name} child failed:\n{out.stderr[-3000:]}")
+            res = json.loads(out.stdout.strip().splitlines()[-1])
+            rates[name].append(res["cpu_rate"])
+            nodes[name] = res["nodes"]
+    print(f"POMCP per CPU second, {sims} simulations, {rounds} alternating rounds:")
+    for name in ("baseline", "this"):
+        r = rates[name]
+        print(
+            f"  {name:9} best {max(r):>10,.0f}   median {statistics.median(r):>10,.0f}   "
+            f"tree {nodes[name]:,} nodes"
+        )
+    print(
+        f"  this / baseline: best {max(rates['this']) / max(rates['baseline']):.3f}x   "
+        f"median {statistics.median(rates['this']) / statistics.median(rates['baseline']):.3f}x"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--model", default=str(ROOT / "examples" / "armadillo"))
@@ -118,7 +173,16 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--child-sims", type=int, default=1000, help=argparse.SUPPRESS)
+    ap.add_argument("--baseline", default=None, metavar="SRC", help="another revision's src")
+    ap.add_argument("--rounds", type=int, default=5, help="alternating rounds with --baseline")
+    ap.add_argument("--no-first-decision", action="store_true", help="skip the cold/warm runs")
+    ap.add_argument("--rate-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.rate_child:
+        print(json.dumps(rate_child(args.model, args.sims)))
+        return
+    if args.baseline:
+        compare(args.model, args.baseline, args.sims, args.rounds)
     if args.child:
         print(json.dumps(first_decision(args.model, args.child_sims)))
         return
@@ -152,6 +216,8 @@ def main() -> None:
         f"chooses {meta['best_action']}"
     )
 
+    if args.no_first_decision:
+        return
     with tempfile.TemporaryDirectory(prefix="rospomdp-bench-") as tmp:
         env = dict(os.environ)
         env["NUMBA_CACHE_DIR"] = str(Path(tmp) / "numba")

@@ -19,6 +19,7 @@ from rospomdp.solvers import (
     make_planner,
 )
 from rospomdp.solvers import pomcp_kernel as K
+from rospomdp.solvers.tables import NO_TABLE
 from tests.solvers import pomdp_toys as T
 
 LISTEN, OPEN_LEFT, OPEN_RIGHT = 0, 1, 2
@@ -155,28 +156,7 @@ def test_batching_does_not_change_the_search():
     t = b_.tree
     b_.ip[K.I_MAXDEPTH] = b_.depth
     b_.ip[K.I_MERGE] = 1
-    K.search(
-        m.step,
-        m.legal,
-        b.particles,
-        3000,
-        t.nd,
-        t.nmask,
-        t.ed,
-        t.eq,
-        t.pq,
-        t.ht,
-        t.cnt,
-        t.lkey,
-        t.lidx,
-        t.lmask,
-        t.loff,
-        t.lpool,
-        b_.fp,
-        b_.ip,
-        b_.rng,
-        *b_._no_table,
-    )
+    K.search(m.step, m.legal, b.particles, 3000, t.arrays, t.lc, NO_TABLE, b_.fp, b_.ip, b_.rng)
     kids = b_.root_children()
     assert {k: v for k, v in a.root_children().items()} == kids
     assert info_a.tree_nodes == t.n_nodes
@@ -301,12 +281,7 @@ def test_random_legal_rollout_policy_is_uniform_over_legal_actions(tries, state)
         1,
         tries,
         seed_stream(tries * 10 + state),
-        t.lkey,
-        t.lidx,
-        t.lmask,
-        t.loff,
-        t.lpool,
-        t.cnt,
+        t.lc,
         out,
         np.empty(len(out)),
     )
@@ -326,12 +301,7 @@ def test_random_rollout_policy_is_uniform_over_all_actions():
         0,
         0,
         seed_stream(1),
-        t.lkey,
-        t.lidx,
-        t.lmask,
-        t.loff,
-        t.lpool,
-        t.cnt,
+        t.lc,
         out,
         np.empty(len(out)),
     )

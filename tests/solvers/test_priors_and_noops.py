@@ -30,11 +30,11 @@ def test_deterministic_outcomes_are_merged_into_one_transition():
     m = T.findcan()
     h, n = _table(m, [[1, 1, 0], [1, 2, 0]])
     for i in range(n):
-        s = h.states[i]
+        s = h.table.states[i]
         legal = [a for a in range(m.n_actions) if m.legal(s, a)]
-        lo, k = int(h.st_off[i]), int(h.st_nt[i])
-        assert list(h.ta[lo : lo + k]) == legal
-        assert np.allclose(h.tw[lo : lo + k], 1.0)
+        lo, k = int(h.table.st_off[i]), int(h.table.st_nt[i])
+        assert list(h.table.ta[lo : lo + k]) == legal
+        assert np.allclose(h.table.tw[lo : lo + k], 1.0)
 
 
 def test_q_values_are_exact():
@@ -80,9 +80,9 @@ def test_merged_weights_keep_the_outcome_frequencies():
     m = T.Toy("coin", _coin_step, _coin_legal, _coin_init, 1, 1, 0.9, 3, ("toss",))
     h, n = _table(m, [[0]], samples=4000)
     assert n == 3
-    lo, k = int(h.st_off[0]), int(h.st_nt[0])
-    assert k == 2 and h.tw[lo : lo + k].sum() == pytest.approx(1.0)
-    heads = float(h.tw[lo : lo + k][h.tr[lo : lo + k] == 1.0][0])
+    lo, k = int(h.table.st_off[0]), int(h.table.st_nt[0])
+    assert k == 2 and h.table.tw[lo : lo + k].sum() == pytest.approx(1.0)
+    heads = float(h.table.tw[lo : lo + k][h.table.tr[lo : lo + k] == 1.0][0])
     assert stats.binomtest(round(heads * 4000), 4000, P_HEADS).pvalue > 1e-3
     assert h.q(np.array([0]), 0, 1) == pytest.approx(heads)
 
@@ -154,7 +154,7 @@ def test_noop_redraws_make_the_rollout_uniform_over_state_changing_actions():
     t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree
     m = T.findcan()
     s0 = np.array([1, 1, 0], np.int64)
-    args = (t.lkey, t.lidx, t.lmask, t.loff, t.lpool, t.cnt)
+    args = (t.lc,)
     out = np.empty((30_000, 3), np.int64)
     rets = np.empty(len(out))
     K.rollout_successors(
@@ -177,7 +177,7 @@ def test_out_of_redraws_the_best_draw_of_the_step_stands():
     t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree
     m = T.boxed()
     s0 = np.zeros(1, np.int64)
-    args = (t.lkey, t.lidx, t.lmask, t.loff, t.lpool, t.cnt)
+    args = (t.lc,)
     out = np.empty((30_000, 1), np.int64)
     rets = np.empty(len(out))
     K.rollout_successors(m.step, m.legal, s0, 3, 0, 0, seed_stream(8), *args, out, rets, 4)

@@ -178,6 +178,7 @@ class SolverConfig:
     prior_states: int = 1
     mdp_leaf: str = "value"
     rollout_noop_redraws: int = 8
+    threads: int = 1
     seed: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
@@ -246,6 +247,8 @@ class SolverConfig:
             raise bad("prior_states", "an int >= 1 (1: the state that created the node)")
         if self.rollout_noop_redraws < 0:
             raise bad("rollout_noop_redraws", "an int >= 0 (0: off)")
+        if self.threads < 1:
+            raise bad("threads", "an int >= 1")
         if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):
             raise bad("legal_cache", "a power of two >= 16")
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import logging
 import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,8 @@ from rospomdp.solvers.base import (
     register_planner,
 )
 from rospomdp.solvers.mdp_heuristic import MDPHeuristic
+from rospomdp.solvers.tables import NO_TABLE
+from rospomdp.solvers.tables import legal_cache as legal_cache_arrays
 
 log = logging.getLogger(__name__)
 
@@ -43,34 +47,30 @@ def _pow2_at_least(n: int) -> int:
 
 
 class Tree:
-    """The search tree's flat arrays and the per-state legal-action cache (see the kernel)."""
+    """One search tree (``pomcp_kernel.TreeArrays``) and its legal-action cache
+    (``tables.LegalCache``), allocated for the kernel."""
 
     def __init__(self, n_actions: int, max_nodes: int, max_edges: int, legal_cache: int):
-        self.words = (n_actions + 63) // 64
-        self.nd = np.empty((max_nodes, 4), np.int64)
-        self.nmask = np.zeros((max_nodes, self.words), np.uint64)
-        self.ed = np.empty((max_edges, 5), np.int64)
-        self.eq = np.empty(max_edges, np.float64)
-        self.pq = np.empty(max_edges, np.float64)
-        self.ht = np.empty((_pow2_at_least(2 * max_nodes), 3), np.int64)
-        self.cnt = np.zeros(K.N_CNT, np.int64)
+        words = (n_actions + 63) // 64
+        self.arrays = K.TreeArrays(
+            np.empty((max_nodes, K.N_ND), np.int64),
+            np.zeros((max_nodes, words), np.uint64),
+            np.empty((max_edges, K.N_ED), np.int64),
+            np.empty(max_edges, np.float64),
+            np.empty(max_edges, np.float64),
+            np.empty((_pow2_at_least(2 * max_nodes), 3), np.int64),
+            np.zeros(K.N_CNT, np.int64),
+        )
+        self.nd, self.nmask, self.ed, self.eq, self.pq, self.ht, self.cnt = self.arrays
         self.nmap = np.empty(max_nodes, np.int64)
         self.emap = np.empty(max_edges, np.int64)
-        # legal-action cache: survives tree resets (legality of a state never changes)
-        n_ent = legal_cache
-        self.lkey = np.zeros(2 * n_ent, np.int64)
-        self.lidx = np.full(2 * n_ent, -1, np.int64)
-        self.lmask = np.zeros((n_ent + 1, self.words), np.uint64)
-        self.loff = np.zeros((n_ent + 1, 2), np.int64)
-        self.lpool = np.zeros(n_ent * min(n_actions, 16) + 2 * n_actions, np.int64)
+        self.lc = legal_cache_arrays(n_actions, legal_cache)  # survives tree resets
         self.reset()
 
     def reset(self) -> None:
-        lce, lcp = self.cnt[K.C_LCE], self.cnt[K.C_LCP]
         self.cnt[:] = 0
         self.cnt[K.C_ROOT] = -1
-        self.cnt[K.C_LCE], self.cnt[K.C_LCP] = lce, lcp
-        self.ht[:, 0] = -1
+        self.ht[:, K.HT_EDGE] = -1
 
     @property
     def root(self) -> int:
@@ -83,6 +83,16 @@ class Tree:
     @property
     def n_edges(self) -> int:
         return int(self.cnt[K.C_EDGES])
+
+
+@dataclass
+class _Worker:
+    """A root-parallel worker's tree, float / int kernel slots and random stream."""
+
+    tree: Tree
+    fp: np.ndarray
+    ip: np.ndarray
+    rng: np.ndarray
 
 
 class POMCP:
@@ -140,10 +150,17 @@ class POMCP:
                 config.mdp_max_states * 128,
             )
             self.ip[K.I_LEAF] = MDP_LEAVES[config.mdp_leaf]
-        z, zf = np.zeros(1, np.int64), np.zeros(1)
-        self._no_table = (
-            np.zeros(16, np.int64), np.full(16, -1, np.int64), np.zeros((1, 1)), z, z, z, z, zf, zf
-        )  # fmt: skip
+        # root-parallel workers beyond the first: their own tree, counters and stream
+        self._extra = [
+            _Worker(
+                Tree(self.n_actions, config.max_nodes, max_edges, config.legal_cache),
+                self.fp.copy(),
+                self.ip.copy(),
+                seed_stream(config.seed, w),
+            )
+            for w in range(1, config.threads)
+        ]
+        self._pool = ThreadPoolExecutor(config.threads) if config.threads > 1 else None
         self.reset()
 
     def _set_priors(self, table: bool) -> None:
@@ -170,12 +187,19 @@ class POMCP:
     # ---- Planner protocol --------------------------------------------------------------
     def reset(self) -> None:
         """New episode: empty tree, fresh random stream, forgotten reward range."""
-        self.tree.reset()
-        self.fp[K.F_RMIN] = np.inf
-        self.fp[K.F_RMAX] = -np.inf
-        self.fp[K.F_GN] = self.fp[K.F_GMEAN] = self.fp[K.F_GM2] = 0.0
         self.rng = seed_stream(self.config.seed)
+        for w in self._workers():
+            w.tree.reset()
+            w.fp[K.F_RMIN] = np.inf
+            w.fp[K.F_RMAX] = -np.inf
+            w.fp[K.F_GN] = w.fp[K.F_GMEAN] = w.fp[K.F_GM2] = 0.0
+        for i, w in enumerate(self._extra, 1):
+            w.rng[:] = seed_stream(self.config.seed, i)
         self._reused = False
+
+    def _workers(self) -> list[_Worker]:
+        """Worker 0 (this planner's own ``tree``/``fp``/``ip``/``rng``) and the others."""
+        return [_Worker(self.tree, self.fp, self.ip, self.rng), *self._extra]
 
     def plan(
         self,
@@ -207,63 +231,38 @@ class POMCP:
                     "random-legal rollouts instead",
                     self.config.mdp_max_states,
                 )
-        table = self._no_table
+        table = NO_TABLE
         self.fp[K.F_VSPREAD] = 0.0
         if self.mdp is not None and self.ip[K.I_LEAF] >= 1:
-            table = self.mdp.kernel_tables()
+            table = self.mdp.table
             self.fp[K.F_VSPREAD] = self.mdp.spread()
-        self._set_priors(table is not self._no_table)
+        self._set_priors(table is not NO_TABLE)
         self.ip[K.I_MAXDEPTH] = max(1, int(depth if depth is not None else self.depth))
         self.ip[K.I_MERGE] = 1
-        t.cnt[K.C_SIMS] = 0
-        t.cnt[K.C_DEPTH] = 0
-        t.cnt[K.C_FULL] = 0
-        step, legal = self.compiled.step, self.compiled.legal
+        workers = self._workers()
+        for w in workers:
+            w.ip[:] = self.ip
+            for slot in (K.F_C, K.F_CSCALE, K.F_GAMMA, K.F_VSPREAD):
+                w.fp[slot] = self.fp[slot]
+            w.tree.cnt[K.C_SIMS] = 0
+            w.tree.cnt[K.C_DEPTH] = 0
+            w.tree.cnt[K.C_FULL] = 0
+        n_w = len(workers)
+        shares = [None if bud.sims is None else bud.sims // n_w + (i < bud.sims % n_w)
+                  for i in range(n_w)]  # fmt: skip
         # the mdp table is built once per model region and is not charged (as before)
-        t0 = clock() - t_top
-        done = 0
-        batch = _FIRST_BATCH
-        while True:
-            n = batch if bud.sims is None else min(batch, bud.sims - done)
-            done += K.search(
-                step,
-                legal,
-                particles,
-                n,
-                t.nd,
-                t.nmask,
-                t.ed,
-                t.eq,
-                t.pq,
-                t.ht,
-                t.cnt,
-                t.lkey,
-                t.lidx,
-                t.lmask,
-                t.loff,
-                t.lpool,
-                self.fp,
-                self.ip,
-                self.rng,
-                *table,
-            )
-            elapsed = clock() - t0  # includes the root top-up
-            if bud.sims is not None and done >= bud.sims:
-                break
-            if bud.seconds is not None:
-                left = bud.seconds - elapsed
-                if left <= 0:
-                    break
-                rate = done / max(elapsed, 1e-9)
-                batch = int(min(max(rate * min(_BATCH_SECONDS, left), 16), 1 << 22))
-            else:
-                batch = min(batch * 4, 1 << 16)
-        wall = clock() - t0
-        if t.cnt[K.C_FULL]:
+        if self._pool is None:
+            wall = self._search(workers[0], particles, table, shares[0], bud.seconds, clock, t_top)
+        else:
+            jobs = [
+                self._pool.submit(self._search, w, particles, table, n, bud.seconds, clock, t_top)
+                for w, n in zip(workers, shares, strict=True)
+                if n is None or n > 0
+            ]
+            wall = max(j.result() for j in jobs)
+        if any(w.tree.cnt[K.C_FULL] for w in workers):
             log.debug("pomcp: tree full (%d refused expansions)", int(t.cnt[K.C_FULL]))
-        q = np.full(self.n_actions, np.nan)
-        nvis = np.zeros(self.n_actions, np.int64)
-        K.root_stats(t.nd, t.ed, t.eq, t.root, q, nvis)
+        q, nvis = self._root_values(workers)
         q[nvis == 0] = np.nan
         fallback = False
         if nvis.max() > 0:
@@ -284,19 +283,77 @@ class POMCP:
         info = PlanInfo(
             action=action,
             action_name=self.action_names[action],
-            simulations=int(t.cnt[K.C_SIMS]),
-            max_depth=int(t.cnt[K.C_DEPTH]),
+            simulations=sum(int(w.tree.cnt[K.C_SIMS]) for w in workers),
+            max_depth=max(int(w.tree.cnt[K.C_DEPTH]) for w in workers),
             wall_time=wall,
             q=q,
             n=nvis,
-            tree_nodes=t.n_nodes,
-            tree_edges=t.n_edges,
+            tree_nodes=sum(w.tree.n_nodes for w in workers),
+            tree_edges=sum(w.tree.n_edges for w in workers),
             reused=self._reused,
             fallback=fallback,
             ucb_c=float(c),
             action_names=self.action_names,
         )
         return action, info
+
+    def _search(
+        self,
+        w: _Worker,
+        particles: np.ndarray,
+        table: Any,
+        sims: int | None,
+        seconds: float | None,
+        clock: Any,
+        t_top: float,
+    ) -> float:
+        """One worker's searches until its share of the budget is spent; returns the time
+        taken (the root top-up ``t_top`` included)."""
+        step, legal = self.compiled.step, self.compiled.legal
+        t0 = clock() - t_top
+        done = 0
+        batch = _FIRST_BATCH
+        while True:
+            n = batch if sims is None else min(batch, sims - done)
+            done += K.search(step, legal, particles, n, w.tree.arrays, w.tree.lc, table, w.fp,
+                             w.ip, w.rng)  # fmt: skip
+            elapsed = clock() - t0  # includes the root top-up
+            if sims is not None and done >= sims:
+                break
+            if seconds is not None:
+                left = seconds - elapsed
+                if left <= 0:
+                    break
+                rate = done / max(elapsed, 1e-9)
+                batch = int(min(max(rate * min(_BATCH_SECONDS, left), 16), 1 << 22))
+            else:
+                batch = min(batch * 4, 1 << 16)
+        return clock() - t0
+
+    def _root_values(self, workers: list[_Worker]) -> tuple[np.ndarray, np.ndarray]:
+        """Per action: the root's mean return over every worker's tree (visit-weighted) and
+        the visits (NaN / 0 where no tree tried the action)."""
+        qsum = np.zeros(self.n_actions)
+        nvis = np.zeros(self.n_actions, np.int64)
+        if len(workers) == 1:  # one tree: its values as they are
+            q = np.full(self.n_actions, np.nan)
+            if workers[0].tree.root >= 0:
+                t = workers[0].tree
+                K.root_stats(t.nd, t.ed, t.eq, t.root, q, nvis)
+            q[nvis == 0] = np.nan
+            return q, nvis
+        for w in workers:
+            if w.tree.root < 0:
+                continue
+            q = np.full(self.n_actions, np.nan)
+            n = np.zeros(self.n_actions, np.int64)
+            K.root_stats(w.tree.nd, w.tree.ed, w.tree.eq, w.tree.root, q, n)
+            qsum += np.where(n > 0, q * n, 0.0)
+            nvis += n
+        with np.errstate(invalid="ignore", divide="ignore"):
+            q = qsum / nvis
+        q[nvis == 0] = np.nan
+        return q, nvis
 
     def _root_sample(self, belief: Any, particles: np.ndarray) -> np.ndarray:
         """The belief's particles plus exact posterior samples by history replay, up to
@@ -319,17 +376,19 @@ class POMCP:
 
     def update(self, action: int, obs: int) -> bool:
         """Re-root at the (action, obs) child if ``reuse_tree`` and it exists, else reset."""
-        t = self.tree
-        child = -1
-        if self.config.reuse_tree and t.root >= 0:
-            child = int(K.find_child(t.nd, t.ed, t.ht, t.root, int(action), int(obs)))
-        if child < 0:
-            t.reset()
-            self._reused = False
-            return False
-        K.reroot(child, t.nd, t.nmask, t.ed, t.eq, t.pq, t.ht, t.cnt, t.nmap, t.emap)
-        self._reused = True
-        return True
+        kept = []
+        for w in self._workers():
+            t = w.tree
+            child = -1
+            if self.config.reuse_tree and t.root >= 0:
+                child = int(K.find_child(t.nd, t.ed, t.ht, t.root, int(action), int(obs)))
+            if child < 0:
+                t.reset()
+            else:
+                K.reroot(child, t.nd, t.nmask, t.ed, t.eq, t.pq, t.ht, t.cnt, t.nmap, t.emap)
+            kept.append(child >= 0)
+        self._reused = kept[0]
+        return kept[0]
 
     def root_children(self) -> dict[int, tuple[int, float]]:
         """{action: (visits, Q)} at the current root (for tests and logs)."""

@@ -2,43 +2,62 @@
 
 The model's ``step``/``legal`` arrive as first-class functions (``types.FunctionType``,
 shared/notes/numba.md pattern B), so the kernel compiles once and loads from the disk cache in
-milliseconds for any model. The tree is flat arrays (see ``Tree``):
+milliseconds for any model (``kernel_cache``: the cache key covers every source file). The tree
+is a named tuple of flat arrays (``TreeArrays``; ``pomcp.Tree`` allocates it):
 
-* nodes ``nd[M, 4]`` = (visits, first edge, parent edge, states averaged into the node's
+* nodes ``nd[M, ND_*]`` = (visits, first edge, parent edge, states averaged into the node's
   priors) and ``nmask[M, W]``, the bitset of the node's candidate actions (one edge per
   candidate);
-* edges ``ed[E, 5]`` = (node, action, next edge of the node, visits, states averaged into the
-  edge's prior), ``eq[E]`` the mean return of taking the action at the node (virtual prior
+* edges ``ed[E, ED_*]`` = (node, action, next edge of the node, visits, states averaged into
+  the edge's prior), ``eq[E]`` the mean return of taking the action at the node (virtual prior
   visits included) and ``pq[E]`` the edge's prior value (a linked list per node: a node's
   candidate set grows as new states reach it);
-* children ``ht[H, 3]`` = (edge, obs, child): open addressing, linear probing, load <= 1/2;
-* a per-state cache of legal-action sets (``lkey``/``lidx`` hash -> entry; ``lmask`` bitset,
-  ``loff`` (offset, count) into ``lpool``, the list of legal actions). States are keyed by a
-  64-bit hash of the row (collision odds ~ n^2 / 2^64, ignored).
+* children ``ht[H, HT_*]`` = (edge, obs, child): open addressing, linear probing, load <= 1/2;
+* counters ``cnt[C_*]``.
 
-All counters live in ``cnt`` and all randomness in the caller's SplitMix64 stream, so N
-simulations give the same tree whether run in one call or in many batches.
+The legal-action cache and the MDP table are ``tables.LegalCache`` / ``tables.MDPTable``. All
+randomness is the caller's SplitMix64 stream, so N simulations give the same tree whether run
+in one call or in many batches.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
 
 from rospomdp.compile.api import LEGAL_FT, RNG, STEP_FT
 from rospomdp.compile.rng import randint
+from rospomdp.solvers.kernel_cache import kernel
+from rospomdp.solvers.tables import (
+    F64_1D,
+    I64_1D,
+    I64_2D,
+    LEGAL_CACHE_T,
+    MDP_TABLE_T,
+    U64_2D,
+    hash_state,
+    legal_entry,
+    legal_miss,
+    legal_probe,
+    mdp_best,
+    mdp_q,
+    state_index,
+    value_at,
+)
 
-KERNEL_VERSION = "pomcp-5"  # bump when the arrays' meaning changes
-
-I64_1D = types.Array(types.int64, 1, "C")
-I64_2D = types.Array(types.int64, 2, "C")
-U64_2D = types.Array(types.uint64, 2, "C")
-F64_1D = types.Array(types.float64, 1, "C")
-F64_2D = types.Array(types.float64, 2, "C")
-
+# node columns: visits, first edge, parent edge, states averaged into the node's priors
+ND_VISITS, ND_FIRST, ND_PARENT, ND_PSTATES = range(4)
+N_ND = 4
+# edge columns: node, action, next edge of the node, visits, states averaged into the prior
+ED_NODE, ED_ACT, ED_NEXT, ED_VISITS, ED_PSTATES = range(5)
+N_ED = 5
+# child table columns
+HT_EDGE, HT_OBS, HT_CHILD = range(3)
 # cnt[] slots
-C_NODES, C_EDGES, C_ROOT, C_HT, C_SIMS, C_DEPTH, C_LCE, C_LCP, C_FULL = range(9)
-N_CNT = 9
+C_NODES, C_EDGES, C_ROOT, C_HT, C_SIMS, C_DEPTH, C_FULL = range(7)
+N_CNT = 7
 # fp[] slots: absolute c (<0: auto), scale of auto c, discount, min / max one-step reward seen,
 # count / mean / sum of squared deviations of the simulations' root returns (Welford)
 # and the spread of the mdp table's values (F_VSPREAD, 0 = unknown)
@@ -68,35 +87,20 @@ _ONE = np.uint64(1)
 _NEG_INF = -np.inf
 
 
-def _hash_table(n: int) -> np.ndarray:
-    """Fixed odd pseudo-random int64 multipliers (SplitMix64 of the slot index)."""
-    x = np.arange(1, n + 1, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)
-    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    x ^= x >> np.uint64(31)
-    return (x | np.uint64(1)).view(np.int64)
+class TreeArrays(NamedTuple):
+    nd: np.ndarray
+    nmask: np.ndarray
+    ed: np.ndarray
+    eq: np.ndarray
+    pq: np.ndarray
+    ht: np.ndarray
+    cnt: np.ndarray
 
 
-_HASH_N = 4096
-_HASH_R = _hash_table(_HASH_N)  # a global array: frozen into the compiled code as a constant
+TREE_T = types.NamedTuple((I64_2D, U64_2D, I64_2D, F64_1D, F64_1D, I64_2D, I64_1D), TreeArrays)
 
 
-@njit(inline="always")
-def _hash_state(s):  # pragma: no cover - compiled
-    """64-bit hash of a state row: sum of slot * random multiplier (independent products, so
-    it pipelines: ~0.3 ns a slot against ~3.5 for a serial FNV chain), then a final mix."""
-    h = np.int64(0x2545F4914F6CDD1D)
-    n = s.shape[0]
-    for i in range(min(n, _HASH_N)):
-        h += s[i] * _HASH_R[i]
-    for i in range(_HASH_N, n):  # very long states: reuse multipliers, salted by the block
-        h += (s[i] ^ (i >> 12)) * _HASH_R[i & (_HASH_N - 1)]
-    h ^= h >> np.int64(31)
-    h *= np.int64(0x3C79AC492BA7B653)
-    h ^= h >> np.int64(29)
-    return h
-
-
+# ---- child table ----------------------------------------------------------------------------
 @njit(inline="always")
 def _ht_slot(e, obs, mask):  # pragma: no cover - compiled
     h = e * np.int64(0x1E3779B97F4A7C15) + obs * np.int64(0x632BE59BD9B4E019)
@@ -112,11 +116,11 @@ def ht_find(ht, e, obs):  # pragma: no cover - compiled
     mask = ht.shape[0] - 1
     i = _ht_slot(e, obs, mask)
     while True:
-        k = ht[i, 0]
+        k = ht[i, HT_EDGE]
         if k == -1:
             return -1
-        if k == e and ht[i, 1] == obs:
-            return ht[i, 2]
+        if k == e and ht[i, HT_OBS] == obs:
+            return ht[i, HT_CHILD]
         i = (i + 1) & mask
 
 
@@ -124,174 +128,84 @@ def ht_find(ht, e, obs):  # pragma: no cover - compiled
 def _ht_insert(ht, e, obs, child):  # pragma: no cover - compiled
     mask = ht.shape[0] - 1
     i = _ht_slot(e, obs, mask)
-    while ht[i, 0] != -1:
+    while ht[i, HT_EDGE] != -1:
         i = (i + 1) & mask
-    ht[i, 0] = e
-    ht[i, 1] = obs
-    ht[i, 2] = child
+    ht[i, HT_EDGE] = e
+    ht[i, HT_OBS] = obs
+    ht[i, HT_CHILD] = child
 
 
+# ---- nodes and edges ------------------------------------------------------------------------
 @njit(inline="always")
-def _legal_probe(s, lkey, lidx):  # pragma: no cover - compiled
-    """The cache entry of ``s``, or -1."""
-    h = _hash_state(s)
-    m = lkey.shape[0] - 1
-    i = h & m
-    while True:
-        ent = lidx[i]
-        if ent == -1:
-            return -1
-        if lkey[i] == h:
-            return ent
-        i = (i + 1) & m
-
-
-@njit(inline="always")
-def state_index(s, skey, sidx):  # pragma: no cover - compiled
-    """Index of ``s`` in an enumerated state table (``mdp_heuristic``), or -1."""
-    h = _hash_state(s)
-    m = skey.shape[0] - 1
-    i = h & m
-    while True:
-        k = sidx[i]
-        if k == -1:
-            return -1
-        if skey[i] == h:
-            return k
-        i = (i + 1) & m
-
-
-@njit(inline="always")
-def mdp_q(k, a, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
-    """Q(state k, action a) with ``left`` steps to go from the table (NaN: a not legal in k)."""
-    base = st_off[k]
-    found = False
-    acc = 0.0
-    col = left - 1 if left - 1 < vtab.shape[1] else vtab.shape[1] - 1
-    for idx in range(base, base + st_nt[k]):
-        if ta[idx] == a:
-            found = True
-            nx = tn[idx]
-            v = tr[idx]
-            if nx >= 0 and col > 0:
-                v += gamma * vtab[nx, col]
-            acc += tw[idx] * v
-        elif found:
-            break
-    return acc if found else np.nan
-
-
-@njit(inline="always")
-def _q_best(k, col, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
-    """The best action of table state k and its Q, successors valued by ``vtab[:, col]``
-    (col 0: the last step, no successor value); action -1 when none is legal. Transitions
-    of one action are contiguous: the shared core of value iteration and ``mdp_best``."""
-    base = st_off[k]
-    best = -np.inf
-    ba = -1
-    cur = -1
-    acc = 0.0
-    for idx in range(base, base + st_nt[k]):
-        if ta[idx] != cur:
-            if cur >= 0 and acc > best:
-                best = acc
-                ba = cur
-            cur = ta[idx]
-            acc = 0.0
-        nx = tn[idx]
-        v = tr[idx]
-        if nx >= 0 and col > 0:
-            v += gamma * vtab[nx, col]
-        acc += tw[idx] * v
-    if cur >= 0 and acc > best:
-        best = acc
-        ba = cur
-    return best, ba
-
-
-@njit(inline="always")
-def mdp_best(k, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
-    """The table's best action in state k with ``left`` steps to go (-1: none legal)."""
-    col = left - 1 if left - 1 < vtab.shape[1] else vtab.shape[1] - 1
-    return _q_best(k, col, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)[1]
+def _init_node(n, parent_edge, nd, nmask):  # pragma: no cover - compiled
+    nd[n, ND_VISITS] = 0
+    nd[n, ND_FIRST] = -1
+    nd[n, ND_PARENT] = parent_edge
+    nd[n, ND_PSTATES] = 0
+    for w in range(nmask.shape[1]):
+        nmask[n, w] = np.uint64(0)
 
 
 @njit
-def _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt):  # pragma: no cover
-    """Compute ``s``'s legal set with ``n_act`` legal calls and cache it if there is room.
-    When the cache is full the last row is a scratch entry recomputed on every call."""
-    h = _hash_state(s)
-    cap = lkey.shape[0]
-    i = h & (cap - 1)
-    while lidx[i] != -1:
-        i = (i + 1) & (cap - 1)
-    n_ent = cnt[C_LCE]
-    scratch = lmask.shape[0] - 1
-    pool_used = cnt[C_LCP]
-    full = n_ent >= scratch or 2 * (n_ent + 1) > cap or pool_used + n_act > lpool.shape[0] - n_act
-    ent = scratch if full else n_ent
-    off = lpool.shape[0] - n_act if full else pool_used
-    for w in range(lmask.shape[1]):
-        lmask[ent, w] = np.uint64(0)
-    k = 0
-    for a in range(n_act):
-        if legal(s, a):
-            lpool[off + k] = a
-            k += 1
-            lmask[ent, a >> 6] |= _ONE << np.uint64(a & 63)
-    loff[ent, 0] = off
-    loff[ent, 1] = k
-    if not full:
-        cnt[C_LCE] = n_ent + 1
-        cnt[C_LCP] = pool_used + k
-        lkey[i] = h
-        lidx[i] = ent
-    return ent
+def _new_child(e, obs, tree):  # pragma: no cover - compiled
+    """A node under (edge, obs) if the tree has room (else counted in ``C_FULL``)."""
+    nd, nmask, ht, cnt = tree.nd, tree.nmask, tree.ht, tree.cnt
+    n = cnt[C_NODES]
+    if n < nd.shape[0] and 2 * (cnt[C_HT] + 1) <= ht.shape[0]:
+        _init_node(n, e, nd, nmask)
+        _ht_insert(ht, e, obs, n)
+        cnt[C_NODES] = n + 1
+        cnt[C_HT] += 1
+    else:
+        cnt[C_FULL] += 1
 
 
 @njit
-def _add_edge(node, a, nd, nmask, ed, eq, cnt):  # pragma: no cover - compiled
+def _add_edge(node, a, tree):  # pragma: no cover - compiled
+    nd, nmask, ed, eq, cnt = tree.nd, tree.nmask, tree.ed, tree.eq, tree.cnt
     e = cnt[C_EDGES]
     if e >= ed.shape[0]:
         cnt[C_FULL] += 1
         return False
     cnt[C_EDGES] = e + 1
-    ed[e, 0] = node
-    ed[e, 1] = a
-    ed[e, 2] = nd[node, 1]
-    ed[e, 3] = 0
-    ed[e, 4] = 0
+    ed[e, ED_NODE] = node
+    ed[e, ED_ACT] = a
+    ed[e, ED_NEXT] = nd[node, ND_FIRST]
+    ed[e, ED_VISITS] = 0
+    ed[e, ED_PSTATES] = 0
     eq[e] = 0.0
-    nd[node, 1] = e
+    nd[node, ND_FIRST] = e
     nmask[node, a >> 6] |= _ONE << np.uint64(a & 63)
     return True
 
 
 @njit
-def _merge_add(node, ent, nd, nmask, ed, eq, cnt, loff, lpool):  # pragma: no cover
+def _merge_add(node, ent, tree, lc):  # pragma: no cover - compiled
     """Add an edge for each action of cache entry ``ent`` the node does not have yet."""
-    off = loff[ent, 0]
-    for j in range(loff[ent, 1]):
-        a = lpool[off + j]
+    nmask = tree.nmask
+    off = lc.off[ent, 0]
+    for j in range(lc.off[ent, 1]):
+        a = lc.pool[off + j]
         if (nmask[node, a >> 6] >> np.uint64(a & 63)) & _ONE == 0:
-            if not _add_edge(node, a, nd, nmask, ed, eq, cnt):
+            if not _add_edge(node, a, tree):
                 return
 
 
 @njit
-def _add_all(node, n_act, nd, nmask, ed, eq, cnt):  # pragma: no cover - compiled
-    if nd[node, 1] != -1:
+def _add_all(node, n_act, tree):  # pragma: no cover - compiled
+    if tree.nd[node, ND_FIRST] != -1:
         return
     for a in range(n_act - 1, -1, -1):
-        if not _add_edge(node, a, nd, nmask, ed, eq, cnt):
+        if not _add_edge(node, a, tree):
             return
 
 
+# ---- selection and the exploration constant -------------------------------------------------
 @njit(inline="always")
 def _eligible(e, ed, only_state, ent, lmask):  # pragma: no cover - compiled
     if not only_state:
         return True
-    a = ed[e, 1]
+    a = ed[e, ED_ACT]
     return (lmask[ent, a >> 6] >> np.uint64(a & 63)) & _ONE == _ONE
 
 
@@ -300,35 +214,35 @@ def _select(node, nd, ed, eq, c, rng, only_state, ent, lmask):  # pragma: no cov
     """UCB1: an untried candidate first (uniformly), else argmax Q + c sqrt(ln N / n)."""
     n_unv = 0
     n_cand = 0
-    e = nd[node, 1]
+    e = nd[node, ND_FIRST]
     while e != -1:
         if _eligible(e, ed, only_state, ent, lmask):
             n_cand += 1
-            if ed[e, 3] == 0:
+            if ed[e, ED_VISITS] == 0:
                 n_unv += 1
-        e = ed[e, 2]
+        e = ed[e, ED_NEXT]
     if n_cand == 0:
         return -1
     if n_unv > 0:
         k = randint(rng, n_unv)
-        e = nd[node, 1]
+        e = nd[node, ND_FIRST]
         while True:
-            if ed[e, 3] == 0 and _eligible(e, ed, only_state, ent, lmask):
+            if ed[e, ED_VISITS] == 0 and _eligible(e, ed, only_state, ent, lmask):
                 if k == 0:
                     return e
                 k -= 1
-            e = ed[e, 2]
-    log_n = np.log(max(nd[node, 0], 1))
+            e = ed[e, ED_NEXT]
+    log_n = np.log(max(nd[node, ND_VISITS], 1))
     best = _NEG_INF
     be = -1
-    e = nd[node, 1]
+    e = nd[node, ND_FIRST]
     while e != -1:
         if _eligible(e, ed, only_state, ent, lmask):
-            v = eq[e] + c * np.sqrt(log_n / ed[e, 3])
+            v = eq[e] + c * np.sqrt(log_n / ed[e, ED_VISITS])
             if v > best:
                 best = v
                 be = e
-        e = ed[e, 2]
+        e = ed[e, ED_NEXT]
     return be
 
 
@@ -364,11 +278,131 @@ def _note_reward(fp, r):  # pragma: no cover - compiled
 
 
 @njit(inline="always")
+def _note_return(fp, g):  # pragma: no cover - compiled
+    """Welford: the spread of the returns seen from the root (``I_CMODE`` 1)."""
+    gn = fp[F_GN] + 1.0
+    dlt = g - fp[F_GMEAN]
+    fp[F_GMEAN] += dlt / gn
+    fp[F_GM2] += dlt * (g - fp[F_GMEAN])
+    fp[F_GN] = gn
+
+
+# ---- priors: a new edge's virtual visits at a value from the model ----------------------------
+@njit
+def _prior_value(step, legal, s, s2, rng, a, left, k, tab, gamma, check_legal):  # pragma: no cover
+    """The prior of action ``a`` in state ``s`` (table index ``k``; -1: no table): the
+    table's Q with ``left`` steps to go, else the reward of one probe step (``s2`` is
+    scratch; with ``check_legal`` an illegal action gets no prior). NaN: no prior."""
+    if k >= 0:
+        return mdp_q(k, a, left, tab, gamma)
+    if check_legal and not legal(s, a):
+        return np.nan
+    _o, q, _d = step(s, a, s2, rng)
+    return q
+
+
+@njit(inline="always")
+def _start_prior(node, e, q, count, n0, nd, ed, eq, pq):  # pragma: no cover - compiled
+    """Edge ``e`` starts at prior ``q`` (a mean over ``count`` states) with n0 visits."""
+    eq[e] = q
+    ed[e, ED_VISITS] = n0
+    nd[node, ND_VISITS] += n0
+    pq[e] = q
+    ed[e, ED_PSTATES] = count
+
+
+@njit(inline="always")
+def _move_prior(e, new, count, n0, ed, eq, pq):  # pragma: no cover - compiled
+    """Replace edge ``e``'s prior (now a mean over ``count`` states) by ``new``: its n0
+    virtual visits move the running mean by n0 (new - old) / visits."""
+    eq[e] += n0 * (new - pq[e]) / ed[e, ED_VISITS]
+    pq[e] = new
+    ed[e, ED_PSTATES] = count
+
+
+@njit
+def _node_priors(
+    step, legal, s, s2, rng, node, left, k, tab, gamma, n0, join, tree
+):  # pragma: no cover
+    """The priors of ``node``'s edges from the state ``s`` that just reached it: new edges
+    (no visits yet) start at its values; with ``join`` this state instead enters the mean of
+    every edge that has a prior."""
+    nd, ed, eq, pq = tree.nd, tree.ed, tree.eq, tree.pq
+    e = nd[node, ND_FIRST]
+    while e != -1:
+        pn = ed[e, ED_PSTATES]
+        if (ed[e, ED_VISITS] == 0) if not join else (pn > 0):
+            a = ed[e, ED_ACT]
+            q = _prior_value(step, legal, s, s2, rng, a, left, k, tab, gamma, False)
+            if not np.isnan(q):
+                if join:
+                    _move_prior(e, pq[e] + (q - pq[e]) / (pn + 1), pn + 1, n0, ed, eq, pq)
+                else:
+                    _start_prior(node, e, q, 1, n0, nd, ed, eq, pq)
+        e = ed[e, ED_NEXT]
+
+
+@njit
+def _root_setup(step, legal, particles, s, s2, rng, tree, lc, tab, gamma, ip):  # pragma: no cover
+    """A new search from a new belief: the root's candidates are the union over every
+    particle (``I_CAND`` 0; every action in mode 2), and its priors the mean over the
+    particles of the table's Q (or of the probe reward, up to ``PRIOR_PROBES`` particles);
+    with ``I_PSTATES`` > 1 a reused root's priors are re-averaged over the new particles."""
+    nd, ed, eq, pq = tree.nd, tree.ed, tree.eq, tree.pq
+    n_part, n_state = particles.shape[0], particles.shape[1]
+    n_act = ip[I_NACT]
+    mode = ip[I_CAND]
+    n0 = ip[I_PRIOR]
+    m_prior = ip[I_PSTATES]
+    use_table = ip[I_LEAF] >= 1
+    max_depth = ip[I_MAXDEPTH]
+    root = tree.cnt[C_ROOT]
+    for p in range(n_part):
+        for j in range(n_state):
+            s[j] = particles[p, j]
+        if mode == 2:
+            _add_all(root, n_act, tree)
+        elif mode == 0:
+            _merge_add(root, legal_entry(legal, s, n_act, lc), tree, lc)
+    if n0 == 0:
+        return
+    qsum = np.zeros(n_act, np.float64)
+    qcnt = np.zeros(n_act, np.int64)
+    for p in range(n_part if use_table else min(n_part, PRIOR_PROBES)):
+        for j in range(n_state):
+            s[j] = particles[p, j]
+        k = state_index(s, tab.skey, tab.sidx) if use_table else -1
+        if use_table and k < 0:
+            continue
+        e = nd[root, ND_FIRST]
+        while e != -1:
+            if ed[e, ED_VISITS] == 0 or (m_prior > 1 and ed[e, ED_PSTATES] > 0):
+                a = ed[e, ED_ACT]
+                q = _prior_value(step, legal, s, s2, rng, a, max_depth, k, tab, gamma, True)
+                if not np.isnan(q):
+                    qsum[a] += q
+                    qcnt[a] += 1
+            e = ed[e, ED_NEXT]
+    e = nd[root, ND_FIRST]
+    while e != -1:
+        a = ed[e, ED_ACT]
+        if qcnt[a] > 0:
+            q = qsum[a] / qcnt[a]
+            if ed[e, ED_VISITS] == 0:
+                _start_prior(root, e, q, qcnt[a], n0, nd, ed, eq, pq)
+            elif m_prior > 1 and ed[e, ED_PSTATES] > 0:  # reused root: the new belief's mean
+                _move_prior(e, q, qcnt[a], n0, ed, eq, pq)
+        e = ed[e, ED_NEXT]
+    nd[root, ND_PSTATES] = max(nd[root, ND_PSTATES], m_prior)
+
+
+# ---- leaves -----------------------------------------------------------------------------------
+@njit(inline="always")
 def _seen_slot(seen, s):  # pragma: no cover - compiled
     """(hash, slot) of state ``s`` in a rollout's visited set ``seen`` (open addressing,
     linear probe; 0 marks an empty slot, hashes are odd): the slot holds ``hash`` if
     the state was seen, else it is the empty slot where it would go."""
-    h = _hash_state(s) | 1
+    h = hash_state(s) | 1
     m = seen.shape[0] - 1
     i = h & m
     while seen[i] != 0 and seen[i] != h:
@@ -376,35 +410,11 @@ def _seen_slot(seen, s):  # pragma: no cover - compiled
     return h, i
 
 
-# Hot paths below are written flat, on purpose: any numba function boundary (even an inlined
-# one) around code that makes a call costs ~2 atomic refcount updates per array argument,
-# which measured 2.5-3x the cost of a cached legal-set lookup. Only call-free helpers are
-# inlined; calls (legal-set misses, new edges) sit on cold branches of the caller.
 @njit
-def _rollout(
-    step,
-    legal,
-    s,
-    s2,
-    depth,
-    max_depth,
-    code,
-    tries,
-    rng,
-    n_act,
-    gamma,
-    lkey,
-    lidx,
-    lmask,
-    loff,
-    lpool,
-    cnt,
-    fp,
-    noop,
-    seen,
-):  # pragma: no cover - compiled
+def _rollout(step, legal, s, s2, depth, max_depth, pol, rng, lc, fp, seen):  # pragma: no cover
     """Discounted return of the default policy from ``s`` until ``max_depth`` or done; the
     final state is left in ``s2`` when an odd number of steps was taken, else in ``s``.
+    ``pol`` = (code, legal tries, actions, discount, no-op redraws).
 
     ``noop`` > 0: a drawn action that leads back to a state this rollout has already been
     in (the current one included: a check, a move into a wall) with reward <= 0 is redrawn,
@@ -418,14 +428,17 @@ def _rollout(
     "random-legal": uniform over the actions legal in the simulated state: ``tries``
     rejection draws, then the cached exact enumeration; a mixture of uniforms over the same
     set, so exactly uniform. New policies: add a code here and in ``base.ROLLOUTS``."""
+    code, tries, n_act, gamma, noop = pol
     g = 0.0
     disc = 1.0
     redraws = 0
     best_a = -1  # the best-rewarded redrawn action of this step
     best_r = _NEG_INF
     n_seen = 0
+    h = 0
+    i = 0
     if noop > 0:  # record the start state
-        h = _hash_state(s) | 1
+        h = hash_state(s) | 1
         seen[h & (seen.shape[0] - 1)] = h
         n_seen = 1
     while depth < max_depth:
@@ -439,13 +452,13 @@ def _rollout(
                     a = b
                     break
             if a < 0:
-                ent = _legal_probe(s, lkey, lidx)
+                ent = legal_probe(s, lc.key, lc.idx)
                 if ent < 0:
-                    ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
-                k = loff[ent, 1]
+                    ent = legal_miss(legal, s, n_act, lc)
+                k = lc.off[ent, 1]
                 if k == 0:
                     break  # nothing legal: the rollout ends here
-                a = lpool[loff[ent, 0] + randint(rng, k)]
+                a = lc.pool[lc.off[ent, 0] + randint(rng, k)]
         obs, r, done = step(s, a, s2, rng)
         _note_reward(fp, r)
         if noop > 0 and not done:
@@ -480,159 +493,99 @@ def _rollout(
     return g
 
 
+@njit
+def _blind_leaf(step, s, s2, u, u2, u_done, left, tab, gamma, rng):  # pragma: no cover
+    """The table's policy for the other particle ``u``, acted out in the true state ``s``:
+    a policy that does not know the hidden state (information in the tree is worth what it
+    is); when u's policy stops first, the true state's table value ends it."""
+    leaf = 0.0
+    disc = 1.0
+    t_b = 0
+    fin = False
+    while t_b < left and not u_done:
+        ku = state_index(u, tab.skey, tab.sidx)
+        if ku < 0:
+            break
+        a = mdp_best(ku, left - t_b, tab, gamma)
+        if a < 0:
+            break
+        _obs, r, done = step(s, a, s2, rng)
+        s, s2 = s2, s
+        leaf += disc * r
+        disc *= gamma
+        t_b += 1
+        if done:
+            fin = True
+            break
+        _o, _r, u_done = step(u, a, u2, rng)
+        u, u2 = u2, u
+    if not fin and t_b < left:
+        k = state_index(s, tab.skey, tab.sidx)
+        if k >= 0:
+            leaf += disc * value_at(tab, k, left - t_b)
+    return leaf
+
+
 @njit  # lazy and uncached: only the tests call it, so users never pay its compile
 def rollout_successors(
-    step,
-    legal,
-    s0,
-    n_act,
-    code,
-    tries,
-    rng,
-    lkey,
-    lidx,
-    lmask,
-    loff,
-    lpool,
-    cnt,
-    out,
-    rets,
-    noop=0,
-):  # pragma: no cover - compiled
+    step, legal, s0, n_act, code, tries, rng, lc, out, rets, noop=0
+):  # pragma: no cover
     """``out.shape[0]`` one-step rollouts from ``s0``, successor states in ``out`` and rewards
     in ``rets`` (drives the real rollout code, for the policy's statistical tests)."""
     fp = np.zeros(N_FP, np.float64)
     seen = np.zeros(ROLLOUT_SEEN, np.int64)
     s = np.empty(s0.shape[0], np.int64)
     s2 = np.empty(s0.shape[0], np.int64)
+    pol = (code, tries, n_act, 1.0, noop)
     for i in range(out.shape[0]):
         for j in range(s0.shape[0]):
             s[j] = s0[j]
             s2[j] = s0[j]
-        rets[i] = _rollout(
-            step,
-            legal,
-            s,
-            s2,
-            0,
-            1,
-            code,
-            tries,
-            rng,
-            n_act,
-            1.0,
-            lkey,
-            lidx,
-            lmask,
-            loff,
-            lpool,
-            cnt,
-            fp,
-            noop,
-            seen,
-        )
+        rets[i] = _rollout(step, legal, s, s2, 0, 1, pol, rng, lc, fp, seen)
         for j in range(s0.shape[0]):
             out[i, j] = s2[j]
 
 
+# ---- the search -------------------------------------------------------------------------------
 SEARCH_SIG = types.int64(
-    STEP_FT,
-    LEGAL_FT,
-    I64_2D,
-    types.int64,
-    I64_2D,
-    U64_2D,
-    I64_2D,
-    F64_1D,
-    F64_1D,
-    I64_2D,
-    I64_1D,
-    I64_1D,
-    I64_1D,
-    U64_2D,
-    I64_2D,
-    I64_1D,
-    F64_1D,
-    I64_1D,
-    RNG,
-    I64_1D,
-    I64_1D,
-    F64_2D,
-    I64_1D,
-    I64_1D,
-    I64_1D,
-    I64_1D,
-    F64_1D,
-    F64_1D,
+    STEP_FT, LEGAL_FT, I64_2D, types.int64, TREE_T, LEGAL_CACHE_T, MDP_TABLE_T, F64_1D, I64_1D, RNG
 )
 
 
-@njit(SEARCH_SIG, cache=True)
-def search(
-    step,
-    legal,
-    particles,
-    n_sims,
-    nd,
-    nmask,
-    ed,
-    eq,
-    pq,
-    ht,
-    cnt,
-    lkey,
-    lidx,
-    lmask,
-    loff,
-    lpool,
-    fp,
-    ip,
-    rng,
-    skey,
-    sidx,
-    vtab,
-    st_off,
-    st_nt,
-    ta,
-    tn,
-    tr,
-    tw,
-):  # pragma: no cover - compiled
+@kernel(SEARCH_SIG, nogil=True)
+def search(step, legal, particles, n_sims, tree, lc, tab, fp, ip, rng):  # pragma: no cover
     """Run ``n_sims`` POMCP simulations from root ``cnt[C_ROOT]``, each from a particle drawn
     uniformly; returns the number run. Backup: G = r + gamma G up the path, running means.
-    A new leaf is valued by the rollout policy, or by ``vtab[state, depth left]`` when
-    ``ip[I_LEAF]`` is set and the state is in the table ``skey``/``sidx``.
+    A new leaf is valued by the rollout policy, or by the table's ``V[state, depth left]``
+    when ``ip[I_LEAF]`` is 1 and the state is in it.
 
-    With the table on and ``ip[I_PRIOR]`` = n0 > 0, a new edge starts with n0 visits at the
-    table's Q value (the mean over the root's particles at the root; the state that
-    created the edge elsewhere), so an action the fully observable model prices at -100
-    is not tried once at every node before the search can tell. With ``ip[I_PSTATES]`` =
-    m > 1 the prior is the mean over the first m simulated states that reach the node (the
-    node's belief, not one hidden state), and a reused root's priors
-    are re-averaged over the new belief's particles."""
+    With ``ip[I_PRIOR]`` = n0 > 0, a new edge starts with n0 visits at the table's Q value
+    (the mean over the root's particles at the root; the state that created the edge
+    elsewhere), so an action the fully observable model prices at -100 is not tried once at
+    every node before the search can tell. With ``ip[I_PSTATES]`` = m > 1 the prior is the
+    mean over the first m simulated states that reach the node (the node's belief, not one
+    hidden state), and a reused root's priors are re-averaged over the new belief's
+    particles. The GIL is released: root-parallel workers search their own trees at once."""
+    nd, nmask, ed, eq, pq, ht, cnt = tree
+    lmask = lc.mask
     n_state = particles.shape[1]
     n_part = particles.shape[0]
     n_act = ip[I_NACT]
     max_depth = ip[I_MAXDEPTH]
-    code = ip[I_ROLLOUT]
-    tries = ip[I_TRIES]
     mode = ip[I_CAND]
     gamma = fp[F_GAMMA]
     n_words = nmask.shape[1]
     use_table = ip[I_LEAF] >= 1
     leaf_table = ip[I_LEAF] == 1
+    blind = ip[I_LEAF] == 3
     cmode = ip[I_CMODE]
-    v_cols = vtab.shape[1]
     n0 = ip[I_PRIOR]
     m_prior = ip[I_PSTATES]
-    blind = ip[I_LEAF] == 3
+    pol = (ip[I_ROLLOUT], ip[I_TRIES], n_act, gamma, ip[I_NOOP])
     u = np.empty(n_state, np.int64)  # blind leaves: the other particle, stepped alongside
     u2 = np.empty(n_state, np.int64)
     u_done = False
-    noop = ip[I_NOOP]
     seen = np.zeros(ROLLOUT_SEEN, np.int64)
-    qsum = np.zeros(n_act, np.float64)
-    qcnt = np.zeros(n_act, np.int64)
     s = np.empty(n_state, np.int64)
     s2 = np.empty(n_state, np.int64)
     path_e = np.empty(max_depth + 1, np.int64)
@@ -640,63 +593,10 @@ def search(
     if cnt[C_ROOT] < 0:
         cnt[C_ROOT] = 0
         cnt[C_NODES] = 1
-        nd[0, 0] = 0
-        nd[0, 1] = -1
-        nd[0, 2] = -1
-        nd[0, 3] = 0
-        for w in range(n_words):
-            nmask[0, w] = np.uint64(0)
+        _init_node(0, -1, nd, nmask)
     root = cnt[C_ROOT]
-    if ip[I_MERGE] == 1:  # root candidates: union over every particle of the belief
-        for p in range(n_part):
-            for j in range(n_state):
-                s[j] = particles[p, j]
-            if mode == 2:
-                if nd[root, 1] == -1:
-                    _add_all(root, n_act, nd, nmask, ed, eq, cnt)
-            elif mode == 0:
-                ent = _legal_probe(s, lkey, lidx)
-                if ent < 0:
-                    ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
-                _merge_add(root, ent, nd, nmask, ed, eq, cnt, loff, lpool)
-        if n0 > 0:  # root priors: the table's Q (or the probe reward) averaged over particles
-            for p in range(n_part if use_table else min(n_part, PRIOR_PROBES)):
-                for j in range(n_state):
-                    s[j] = particles[p, j]
-                k = state_index(s, skey, sidx) if use_table else -1
-                if use_table and k < 0:
-                    continue
-                e = nd[root, 1]
-                while e != -1:
-                    if ed[e, 3] == 0 or (m_prior > 1 and ed[e, 4] > 0):
-                        a = ed[e, 1]
-                        if use_table:
-                            q = mdp_q(k, a, max_depth, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)
-                        elif legal(s, a):
-                            _o, q, _d = step(s, a, s2, rng)
-                        else:
-                            q = np.nan
-                        if not np.isnan(q):
-                            qsum[a] += q
-                            qcnt[a] += 1
-                    e = ed[e, 2]
-            e = nd[root, 1]
-            while e != -1:
-                a = ed[e, 1]
-                if qcnt[a] > 0:
-                    q = qsum[a] / qcnt[a]
-                    if ed[e, 3] == 0:
-                        eq[e] = q
-                        ed[e, 3] = n0
-                        nd[root, 0] += n0
-                        pq[e] = q
-                        ed[e, 4] = qcnt[a]
-                    elif m_prior > 1 and ed[e, 4] > 0:  # reused root: the new belief's mean
-                        eq[e] += n0 * (q - pq[e]) / ed[e, 3]
-                        pq[e] = q
-                        ed[e, 4] = qcnt[a]
-                e = ed[e, 2]
-            nd[root, 3] = max(nd[root, 3], m_prior)
+    if ip[I_MERGE] == 1:
+        _root_setup(step, legal, particles, s, s2, rng, tree, lc, tab, gamma, ip)
         ip[I_MERGE] = 0
     for _ in range(n_sims):
         p = randint(rng, n_part)
@@ -716,66 +616,38 @@ def search(
             ent = -1
             added = False
             if mode == 2:
-                if nd[node, 1] == -1:
-                    _add_all(node, n_act, nd, nmask, ed, eq, cnt)
+                if nd[node, ND_FIRST] == -1:
+                    _add_all(node, n_act, tree)
                     added = True
             else:  # this state's legal set, merged into the node's candidates
-                ent = _legal_probe(s, lkey, lidx)
+                ent = legal_probe(s, lc.key, lc.idx)
                 if ent < 0:
-                    ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
+                    ent = legal_miss(legal, s, n_act, lc)
                 for w in range(n_words):
                     if lmask[ent, w] & ~nmask[node, w]:
-                        _merge_add(node, ent, nd, nmask, ed, eq, cnt, loff, lpool)
+                        _merge_add(node, ent, tree, lc)
                         added = True
                         break
-            if added and n0 > 0:  # priors for the new edges from this state's Q values
-                k = state_index(s, skey, sidx) if use_table else -1
+            if n0 > 0 and (added or nd[node, ND_PSTATES] < m_prior):
+                # new edges start at this state's values, or this state joins their mean
+                k = state_index(s, tab.skey, tab.sidx) if use_table else -1
                 if k >= 0 or not use_table:
-                    e = nd[node, 1]
-                    while e != -1:
-                        if ed[e, 3] == 0:
-                            a = ed[e, 1]
-                            if use_table:
-                                q = mdp_q(k, a, max_depth - depth, st_off, st_nt, ta, tn, tr,
-                                          tw, vtab, gamma)  # fmt: skip
-                            else:  # no table: the reward of one probe step (s2 is scratch)
-                                _o, q, _d = step(s, a, s2, rng)
-                            if not np.isnan(q):
-                                eq[e] = q
-                                ed[e, 3] = n0
-                                nd[node, 0] += n0
-                                pq[e] = q
-                                ed[e, 4] = 1
-                        e = ed[e, 2]
-                    if nd[node, 3] == 0:
-                        nd[node, 3] = 1
-            elif n0 > 0 and nd[node, 3] < m_prior:  # this state joins the priors' mean
-                k = state_index(s, skey, sidx) if use_table else -1
-                if k >= 0 or not use_table:
-                    nd[node, 3] += 1
-                    e = nd[node, 1]
-                    while e != -1:
-                        pn = ed[e, 4]
-                        if pn > 0:
-                            a = ed[e, 1]
-                            if use_table:
-                                q = mdp_q(k, a, max_depth - depth, st_off, st_nt, ta, tn, tr,
-                                          tw, vtab, gamma)  # fmt: skip
-                            else:
-                                _o, q, _d = step(s, a, s2, rng)
-                            if not np.isnan(q):
-                                old = pq[e]
-                                new = old + (q - old) / (pn + 1)
-                                pq[e] = new
-                                ed[e, 4] = pn + 1
-                                eq[e] += n0 * (new - old) / ed[e, 3]
-                        e = ed[e, 2]
+                    left = max_depth - depth
+                    if added:
+                        _node_priors(step, legal, s, s2, rng, node, left, k, tab, gamma, n0,
+                                     False, tree)  # fmt: skip
+                        if nd[node, ND_PSTATES] == 0:
+                            nd[node, ND_PSTATES] = 1
+                    else:
+                        nd[node, ND_PSTATES] += 1
+                        _node_priors(step, legal, s, s2, rng, node, left, k, tab, gamma, n0,
+                                     True, tree)  # fmt: skip
             e = _select(node, nd, ed, eq, c, rng, mode == 1, ent, lmask)
             if e < 0:
                 # no room for edges: estimate by a rollout; else nothing is legal: worth 0
-                roll = nd[node, 1] == -1 and cnt[C_EDGES] >= ed.shape[0]
+                roll = nd[node, ND_FIRST] == -1 and cnt[C_EDGES] >= ed.shape[0]
                 break
-            a = ed[e, 1]
+            a = ed[e, ED_ACT]
             obs, r, done = step(s, a, s2, rng)
             s, s2 = s2, s
             _note_reward(fp, r)
@@ -789,121 +661,56 @@ def search(
                 break
             child = ht_find(ht, e, obs)
             if child < 0:
-                n = cnt[C_NODES]
-                if n < nd.shape[0] and 2 * (cnt[C_HT] + 1) <= ht.shape[0]:
-                    nd[n, 0] = 0
-                    nd[n, 1] = -1
-                    nd[n, 2] = e
-                    nd[n, 3] = 0
-                    for w in range(n_words):
-                        nmask[n, w] = np.uint64(0)
-                    _ht_insert(ht, e, obs, n)
-                    cnt[C_NODES] = n + 1
-                    cnt[C_HT] += 1
-                else:
-                    cnt[C_FULL] += 1
+                _new_child(e, obs, tree)
                 roll = True
                 break
             node = child
-        if roll and blind and state_index(s, skey, sidx) >= 0:
-            # the table's policy for the other particle ``u``, acted out in the true state:
-            # a policy that does not know the hidden state (information in the tree is worth
-            # what it is); when u's policy stops first, the true state's table value ends it
-            left = max_depth - depth
-            disc = 1.0
-            t_b = 0
-            fin = False
-            while t_b < left and not u_done:
-                ku = state_index(u, skey, sidx)
-                if ku < 0:
-                    break
-                a = mdp_best(ku, left - t_b, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)
-                if a < 0:
-                    break
-                obs, r, done = step(s, a, s2, rng)
-                s, s2 = s2, s
-                leaf += disc * r
-                disc *= gamma
-                t_b += 1
-                if done:
-                    fin = True
-                    break
-                _o, _r, u_done = step(u, a, u2, rng)
-                u, u2 = u2, u
-            if not fin and t_b < left:
-                k = state_index(s, skey, sidx)
-                if k >= 0:
-                    rest = left - t_b
-                    leaf += disc * vtab[k, rest if rest < v_cols else v_cols - 1]
+        if roll and blind and state_index(s, tab.skey, tab.sidx) >= 0:
+            leaf = _blind_leaf(step, s, s2, u, u2, u_done, max_depth - depth, tab, gamma, rng)
             roll = False
         if roll and leaf_table:
-            k = state_index(s, skey, sidx)
+            k = state_index(s, tab.skey, tab.sidx)
             if k >= 0:
-                left = max_depth - depth
-                leaf = vtab[k, left if left < v_cols else v_cols - 1]
+                leaf = value_at(tab, k, max_depth - depth)
                 roll = False
         if roll:
-            leaf = _rollout(
-                step,
-                legal,
-                s,
-                s2,
-                depth,
-                max_depth,
-                code,
-                tries,
-                rng,
-                n_act,
-                gamma,
-                lkey,
-                lidx,
-                lmask,
-                loff,
-                lpool,
-                cnt,
-                fp,
-                noop,
-                seen,
-            )
+            leaf = _rollout(step, legal, s, s2, depth, max_depth, pol, rng, lc, fp, seen)
         if depth > cnt[C_DEPTH]:
             cnt[C_DEPTH] = depth
         g = leaf
         for i in range(depth - 1, -1, -1):
             g = path_r[i] + gamma * g
             e = path_e[i]
-            nd[ed[e, 0], 0] += 1
-            n = ed[e, 3] + 1
-            ed[e, 3] = n
+            nd[ed[e, ED_NODE], ND_VISITS] += 1
+            n = ed[e, ED_VISITS] + 1
+            ed[e, ED_VISITS] = n
             eq[e] += (g - eq[e]) / n
-        if depth > 0:  # Welford: the spread of returns seen from the root
-            gn = fp[F_GN] + 1.0
-            dlt = g - fp[F_GMEAN]
-            fp[F_GMEAN] += dlt / gn
-            fp[F_GM2] += dlt * (g - fp[F_GMEAN])
-            fp[F_GN] = gn
+        if depth > 0:
+            _note_return(fp, g)
         cnt[C_SIMS] += 1
     return n_sims
 
 
+# ---- the tree between decisions -----------------------------------------------------------
 @njit(cache=True)
 def find_child(nd, ed, ht, node, action, obs):  # pragma: no cover - compiled
     """The child of ``node`` under (action, obs), or -1."""
-    e = nd[node, 1]
+    e = nd[node, ND_FIRST]
     while e != -1:
-        if ed[e, 1] == action:
+        if ed[e, ED_ACT] == action:
             return ht_find(ht, e, obs)
-        e = ed[e, 2]
+        e = ed[e, ED_NEXT]
     return -1
 
 
 @njit(cache=True)
 def root_stats(nd, ed, eq, node, q, n):  # pragma: no cover - compiled
     """Fill per-action arrays with the node's edge values and visit counts."""
-    e = nd[node, 1]
+    e = nd[node, ND_FIRST]
     while e != -1:
-        q[ed[e, 1]] = eq[e]
-        n[ed[e, 1]] = ed[e, 3]
-        e = ed[e, 2]
+        q[ed[e, ED_ACT]] = eq[e]
+        n[ed[e, ED_ACT]] = ed[e, ED_VISITS]
+        e = ed[e, ED_NEXT]
 
 
 @njit(cache=True)
@@ -920,13 +727,13 @@ def reroot(new_root, nd, nmask, ed, eq, pq, ht, cnt, nmap, emap):  # pragma: no 
     nmap[new_root] = 0
     k = 1
     for i in range(new_root + 1, nn):
-        pe = nd[i, 2]
-        if pe >= 0 and nmap[ed[pe, 0]] >= 0:
+        pe = nd[i, ND_PARENT]
+        if pe >= 0 and nmap[ed[pe, ED_NODE]] >= 0:
             nmap[i] = k
             k += 1
     m = 0
     for e in range(ne):
-        if nmap[ed[e, 0]] >= 0:
+        if nmap[ed[e, ED_NODE]] >= 0:
             emap[e] = m
             m += 1
         else:
@@ -934,197 +741,39 @@ def reroot(new_root, nd, nmask, ed, eq, pq, ht, cnt, nmap, emap):  # pragma: no 
     for e in range(ne):
         t = emap[e]
         if t >= 0:
-            node = nmap[ed[e, 0]]
-            a = ed[e, 1]
-            nxt = ed[e, 2]
-            vis = ed[e, 3]
-            pn = ed[e, 4]
-            q = eq[e]
-            p = pq[e]
-            ed[t, 0] = node
-            ed[t, 1] = a
-            ed[t, 2] = emap[nxt] if nxt >= 0 else -1
-            ed[t, 3] = vis
-            ed[t, 4] = pn
-            eq[t] = q
-            pq[t] = p
+            nxt = ed[e, ED_NEXT]
+            node = nmap[ed[e, ED_NODE]]
+            for col in range(N_ED):
+                ed[t, col] = ed[e, col]
+            ed[t, ED_NODE] = node
+            ed[t, ED_NEXT] = emap[nxt] if nxt >= 0 else -1
+            eq[t] = eq[e]
+            pq[t] = pq[e]
     for i in range(new_root, nn):
         t = nmap[i]
         if t >= 0:
-            vis = nd[i, 0]
-            first = nd[i, 1]
-            pe = nd[i, 2]
-            ps = nd[i, 3]
-            nd[t, 0] = vis
-            nd[t, 1] = emap[first] if first >= 0 else -1
-            nd[t, 2] = emap[pe] if (pe >= 0 and i != new_root) else -1
-            nd[t, 3] = ps
+            first = nd[i, ND_FIRST]
+            pe = nd[i, ND_PARENT]
+            for col in range(N_ND):
+                nd[t, col] = nd[i, col]
+            nd[t, ND_FIRST] = emap[first] if first >= 0 else -1
+            nd[t, ND_PARENT] = emap[pe] if (pe >= 0 and i != new_root) else -1
             for w in range(nmask.shape[1]):
                 nmask[t, w] = nmask[i, w]
     keep = np.empty((cnt[C_HT], 3), np.int64)
     h = 0
     for i in range(ht.shape[0]):
-        e = ht[i, 0]
+        e = ht[i, HT_EDGE]
         if e >= 0 and emap[e] >= 0:
-            keep[h, 0] = emap[e]
-            keep[h, 1] = ht[i, 1]
-            keep[h, 2] = nmap[ht[i, 2]]
+            keep[h, HT_EDGE] = emap[e]
+            keep[h, HT_OBS] = ht[i, HT_OBS]
+            keep[h, HT_CHILD] = nmap[ht[i, HT_CHILD]]
             h += 1
-        ht[i, 0] = -1
+        ht[i, HT_EDGE] = -1
     for j in range(h):
-        _ht_insert(ht, keep[j, 0], keep[j, 1], keep[j, 2])
+        _ht_insert(ht, keep[j, HT_EDGE], keep[j, HT_OBS], keep[j, HT_CHILD])
     cnt[C_NODES] = k
     cnt[C_EDGES] = m
     cnt[C_HT] = h
     cnt[C_ROOT] = 0
     return k
-
-
-# ---- the mdp leaf value (``mdp_heuristic``), here so that one file's hash covers every
-# cached kernel that shares these helpers (numba.md pitfall g) --------------------------------
-# mc[] slots: states, transitions, status (0 ok, 1 overflow), states already expanded
-M_STATES, M_TRANS, M_STATUS, M_DONE = range(4)
-N_MC = 4
-
-
-EXTEND_SIG = types.int64(
-    STEP_FT, LEGAL_FT, I64_2D, types.int64, types.int64, types.float64, types.int64,
-    I64_1D, I64_1D, U64_2D, I64_2D, I64_1D, I64_1D,
-    I64_2D, I64_1D, I64_1D, I64_1D, I64_1D, I64_1D, I64_1D, F64_1D, F64_1D, F64_2D, I64_1D,
-)  # fmt: skip
-
-
-@njit
-def _insert(s, states, skey, sidx, mc):  # pragma: no cover - compiled
-    """Index of ``s``, adding it if new; -1 when the table is full."""
-    h = _hash_state(s)
-    m = skey.shape[0] - 1
-    i = h & m
-    while True:
-        k = sidx[i]
-        if k == -1:
-            break
-        if skey[i] == h:
-            return k
-        i = (i + 1) & m
-    n = mc[M_STATES]
-    if n >= states.shape[0] or 2 * (n + 1) > skey.shape[0]:
-        return -1
-    for j in range(s.shape[0]):
-        states[n, j] = s[j]
-    skey[i] = h
-    sidx[i] = n
-    mc[M_STATES] = n + 1
-    return n
-
-
-@njit(EXTEND_SIG, cache=True)
-def mdp_extend(
-    step,
-    legal,
-    roots,
-    n_act,
-    samples,
-    gamma,
-    seed,
-    lkey,
-    lidx,
-    lmask,
-    loff,
-    lpool,
-    cnt,
-    states,
-    skey,
-    sidx,
-    st_off,
-    st_nt,
-    ta,
-    tn,
-    tr,
-    tw,
-    vtab,
-    mc,
-):  # pragma: no cover - compiled
-    """Add ``roots`` and everything reachable from them, then redo value iteration when
-    anything was added. Returns the number of states, or -1 once the tables overflowed.
-
-    Each (state, legal action) is drawn ``samples`` times; equal outcomes (next state,
-    reward) are merged into one transition of weight count / samples, so a deterministic
-    action costs one transition. State i owns transitions ``st_off[i] .. + st_nt[i]``,
-    grouped by action ``ta``. V[i, 0] = 0; V[i, h] = max over a of sum w (r + gamma
-    V[i', h - 1]), terminal successors (i' = -1) worth 0 after their reward; no legal
-    action: V = 0."""
-    if mc[M_STATUS] != 0:
-        return -1
-    size = states.shape[1]
-    rng = np.zeros(1, np.uint64)
-    s = np.empty(size, np.int64)
-    s2 = np.empty(size, np.int64)
-    before = mc[M_STATES]
-    inv = 1.0 / samples
-    for p in range(roots.shape[0]):
-        for j in range(size):
-            s[j] = roots[p, j]
-        if _insert(s, states, skey, sidx, mc) < 0:
-            mc[M_STATUS] = 1
-            return -1
-    i = mc[M_DONE]
-    while i < mc[M_STATES]:
-        for j in range(size):
-            s[j] = states[i, j]
-        ent = _legal_probe(s, lkey, lidx)
-        if ent < 0:
-            ent = _legal_miss(legal, s, n_act, lkey, lidx, lmask, loff, lpool, cnt)
-        na = loff[ent, 1]
-        off = loff[ent, 0]
-        # the state's own stream: its sampled transitions (hence every value) depend on the
-        # state alone, not on the order states were found in (resume-safe, deterministic)
-        rng[0] = np.uint64(_hash_state(s) ^ seed)
-        t = mc[M_TRANS]
-        if t + na * samples > tn.shape[0]:
-            mc[M_STATUS] = 1
-            return -1
-        st_off[i] = t
-        for jj in range(na):
-            a = lpool[off + jj]  # read before stepping: a miss may rewrite the scratch row
-            first = t
-            for _ in range(samples):
-                _obs, r, done = step(s, a, s2, rng)
-                nxt = -1
-                if not done:
-                    nxt = _insert(s2, states, skey, sidx, mc)
-                    if nxt < 0:
-                        mc[M_STATUS] = 1
-                        return -1
-                k = first
-                while k < t and not (tn[k] == nxt and tr[k] == r):
-                    k += 1
-                if k < t:
-                    tw[k] += inv
-                else:
-                    ta[t] = a
-                    tn[t] = nxt
-                    tr[t] = r
-                    tw[t] = inv
-                    t += 1
-        st_nt[i] = t - st_off[i]
-        mc[M_TRANS] = t
-        i += 1
-        mc[M_DONE] = i
-    n = mc[M_STATES]
-    if n == before:
-        return n
-    horizon = vtab.shape[1] - 1
-    for k in range(n):
-        vtab[k, 0] = 0.0
-    for h in range(1, horizon + 1):
-        for k in range(n):
-            best, ba = _q_best(k, h - 1, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)
-            vtab[k, h] = best if ba >= 0 else 0.0
-    return n
-
-
-@njit(cache=True)
-def mdp_q_py(k, a, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma):  # pragma: no cover
-    """``mdp_q`` for the Python side (tests, ``MDPHeuristic.q``)."""
-    return mdp_q(k, a, left, st_off, st_nt, ta, tn, tr, tw, vtab, gamma)

@@ -1,0 +1,1 @@
+"""DESPOT kernel (placeholder until the planner lands)."""
