@@ -20,7 +20,7 @@ from tests.solvers import pomdp_toys as T
 def _heuristic(m, roots, horizon=6, max_states=64, seed=0):
     h = MDPHeuristic(m.state_size, horizon, max_states, 16, max_states * 128)
     tree = Tree(m.n_actions, 16, 64, 64)
-    n = h.extend(m, np.asarray(roots, np.int64), m.discount, seed, tree)
+    n = h.extend(m, np.asarray(roots, np.int64), m.discount, seed, tree.lc)
     return h, tree, n
 
 
@@ -51,7 +51,7 @@ def test_values_do_not_depend_on_discovery_order():
     roots, in another order, gives the same value to every shared state (resume-safe)."""
     m = T.findcan()
     a, _, _ = _heuristic(m, [[1, 1, 0]])
-    a.extend(m, np.array([[0, 2, 0]], np.int64), m.discount, 0, Tree(m.n_actions, 16, 64, 64))
+    a.extend(m, np.array([[0, 2, 0]], np.int64), m.discount, 0, Tree(m.n_actions, 16, 64, 64).lc)
     b, _, _ = _heuristic(m, [[0, 2, 0], [2, 1, 0]])
     for s in ([1, 1, 0], [0, 2, 0], [2, 1, 0], [1, 2, 0]):
         for d in range(7):

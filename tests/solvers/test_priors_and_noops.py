@@ -20,7 +20,7 @@ from tests.solvers import pomdp_toys as T
 
 def _table(m, roots, horizon=6, max_states=64, samples=16, seed=0):
     h = MDPHeuristic(m.state_size, horizon, max_states, samples, max_states * 128)
-    n = h.extend(m, np.asarray(roots, np.int64), m.discount, seed, Tree(m.n_actions, 16, 64, 64))
+    n = h.extend(m, np.asarray(roots, np.int64), m.discount, seed, Tree(m.n_actions, 16, 64, 64).lc)
     return h, n
 
 

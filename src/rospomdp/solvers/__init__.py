@@ -1,7 +1,9 @@
 """Online planners behind one ``Planner`` interface, built by name with ``make_planner``.
 
 ``make_planner("pomcp", compiled, SolverConfig(...))`` gives POMCP (Silver & Veness 2010) over
-the cached numba kernel in ``pomcp_kernel``; other solvers register with ``register_planner``.
+the cached numba kernel in ``pomcp_kernel``; ``"despot"`` gives AR-DESPOT (Ye et al. 2017,
+``despot_kernel``; its settings are ``SolverConfig.despot``). Both take their model-derived
+bounds from ``bounds``; other solvers register with ``register_planner``.
 """
 
 from rospomdp.solvers.base import (
@@ -10,6 +12,7 @@ from rospomdp.solvers.base import (
     ROLLOUTS,
     Budget,
     CompiledLike,
+    DespotConfig,
     PlanInfo,
     Planner,
     PlanningError,
@@ -20,15 +23,18 @@ from rospomdp.solvers.base import (
     make_planner,
     register_planner,
 )
+from rospomdp.solvers.despot import DESPOT
 from rospomdp.solvers.pomcp import POMCP
 
 __all__ = [
     "CANDIDATES",
+    "DESPOT",
     "MDP_LEAVES",
     "POMCP",
     "ROLLOUTS",
     "Budget",
     "CompiledLike",
+    "DespotConfig",
     "PlanInfo",
     "Planner",
     "PlanningError",

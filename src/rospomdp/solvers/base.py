@@ -65,6 +65,75 @@ class CompiledLike(Protocol):
     action_names: tuple[str, ...]
 
 
+#: DESPOT lower-bound policies -> kernel code (``despot_kernel.LOWER_*``; ``auto``: the table
+#: policy when the MDP table is on, else random-legal rollouts)
+DESPOT_LOWER: dict[str, int] = {"table": 0, "rollout": 1, "best": 2, "auto": -1}
+
+
+@dataclass(frozen=True)
+class DespotConfig:
+    """AR-DESPOT's own settings (Ye, Somani, Hsu & Lee, JAIR 2017; defaults as in their
+    code and ARDESPOT.jl); the shared ones (budget, depth, seed, threads, table size) are
+    ``SolverConfig``'s."""
+
+    scenarios: int = field(
+        default=500, metadata={"help": "K, the sampled scenarios (root state + random stream)"}
+    )
+    lam: float = field(
+        default=0.01,
+        metadata={"help": "lambda, the regularisation: value charged per policy-tree node"},
+    )
+    xi: float = field(
+        default=0.95,
+        metadata={"help": "xi, the share of the root's gap a node's excess uncertainty targets"},
+    )
+    depth: int | None = field(
+        default=90,
+        metadata={"help": "search depth D in steps (capped by the planner depth; none: no cap)"},
+    )
+    lower: str = field(
+        default="auto",
+        metadata={
+            "help": "lower-bound policy: table (the MDP table's best action for the scenarios' "
+            "mean Q), rollout (random-legal per scenario), best (the better), auto (table "
+            "when the MDP table is on, else rollout)",
+            "choices": tuple(DESPOT_LOWER),
+        },
+    )
+    gap: float = field(
+        default=0.0, metadata={"help": "stop once the root's upper - lower bound is at most this"}
+    )
+    max_nodes: int = field(default=1 << 18, metadata={"help": "belief-node capacity of the tree"})
+    pool_mb: int = field(
+        default=256,
+        metadata={"help": "memory for the scenario states stored in the tree, in MB"},
+    )
+
+    def __post_init__(self) -> None:
+        def bad(name: str, expected: str) -> SolverConfigError:
+            return SolverConfigError(
+                f"despot config: {name}={getattr(self, name)!r}; expected {expected}"
+            )
+
+        if self.scenarios < 1:
+            raise bad("scenarios", "an int >= 1")
+        if not (math.isfinite(self.lam) and self.lam >= 0):
+            raise bad("lam", "a finite number >= 0")
+        if not 0 <= self.xi <= 1:
+            raise bad("xi", "a number in [0, 1]")
+        if self.depth is not None and self.depth < 1:
+            raise bad("depth", "an int >= 1 or None")
+        if self.lower not in DESPOT_LOWER:
+            hint = did_you_mean(self.lower, DESPOT_LOWER)
+            raise bad("lower", f"one of {sorted(DESPOT_LOWER)}" + (f" ({hint})" if hint else ""))
+        if not self.gap >= 0:
+            raise bad("gap", "a number >= 0")
+        if self.max_nodes < 16:
+            raise bad("max_nodes", "an int >= 16")
+        if self.pool_mb < 1:
+            raise bad("pool_mb", "an int >= 1")
+
+
 @dataclass(frozen=True)
 class SolverConfig:
     """Planner settings; every field maps one for one onto a CLI flag.
@@ -179,6 +248,7 @@ class SolverConfig:
     mdp_leaf: str = "value"
     rollout_noop_redraws: int = 8
     threads: int = 1
+    despot: DespotConfig = field(default_factory=DespotConfig)
     seed: int = 0
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 

@@ -20,6 +20,7 @@ import numpy as np
 from rospomdp.solvers.tables import (
     M_STATES,
     M_STATUS,
+    LegalCache,
     MDPTable,
     mdp_extend,
     mdp_q_py,
@@ -50,12 +51,15 @@ class MDPHeuristic:
     def vtab(self) -> np.ndarray:
         return self.table.vtab
 
-    def extend(self, compiled: Any, roots: np.ndarray, gamma: float, seed: int, tree: Any) -> int:
-        """Enumerate from ``roots`` (shares the tree's legal-action cache); -1 = overflow."""
+    def extend(
+        self, compiled: Any, roots: np.ndarray, gamma: float, seed: int, lc: LegalCache
+    ) -> int:
+        """Enumerate from ``roots`` (filling the planner's legal-action cache ``lc``); -1 =
+        overflow."""
         self._gamma = float(gamma)
         return int(mdp_extend(
             compiled.step, compiled.legal, roots, int(compiled.n_actions), self.samples,
-            float(gamma), int(seed) & 0x7FFFFFFFFFFFFFFF, tree.lc, self.table,
+            float(gamma), int(seed) & 0x7FFFFFFFFFFFFFFF, lc, self.table,
         ))  # fmt: skip
 
     def index(self, state: np.ndarray) -> int:

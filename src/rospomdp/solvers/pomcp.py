@@ -32,6 +32,7 @@ from rospomdp.solvers.base import (
     SolverConfigError,
     register_planner,
 )
+from rospomdp.solvers.bounds import auto_legal_tries
 from rospomdp.solvers.mdp_heuristic import MDPHeuristic
 from rospomdp.solvers.tables import NO_TABLE
 from rospomdp.solvers.tables import legal_cache as legal_cache_arrays
@@ -132,7 +133,7 @@ class POMCP:
         self.ip[K.I_ROLLOUT] = ROLLOUTS[config.rollout]
         self.ip[K.I_NACT] = self.n_actions
         tries = config.legal_tries
-        self.ip[K.I_TRIES] = self._auto_tries() if tries is None else tries
+        self.ip[K.I_TRIES] = auto_legal_tries(compiled) if tries is None else tries
         self.ip[K.I_CAND] = CANDIDATES[config.candidates]
         self.ip[K.I_CMODE] = UCB_MODES[config.ucb_c_mode]
         self.ip[K.I_NOOP] = config.rollout_noop_redraws
@@ -168,21 +169,6 @@ class POMCP:
         n0, scale = self.config.priors_and_scale(table)
         self.ip[K.I_PRIOR] = n0
         self.fp[K.F_CSCALE] = scale
-
-    def _auto_tries(self, n_states: int = 8, n_probe: int = 64) -> int:
-        """Rejection tries worth making: expected cost 1/f legal calls for legal fraction f,
-        against one state hash for the cached enumeration."""
-        rng = seed_stream(0x1E6A1)
-        s = np.empty(self.compiled.state_size, np.int64)
-        gen = np.random.default_rng(0x1E6A1)
-        hits = total = 0
-        for _ in range(n_states):
-            self.compiled.init(s, rng)
-            acts = gen.integers(0, self.n_actions, min(n_probe, self.n_actions))
-            hits += sum(bool(self.compiled.legal(s, int(a))) for a in acts)
-            total += len(acts)
-        frac = hits / max(total, 1)
-        return 0 if frac < 0.25 else 2 if frac < 0.75 else 4
 
     # ---- Planner protocol --------------------------------------------------------------
     def reset(self) -> None:
@@ -224,7 +210,7 @@ class POMCP:
         t = self.tree
         if self.mdp is not None and self.ip[K.I_LEAF] >= 1:
             gamma = float(self.compiled.discount)
-            if self.mdp.extend(self.compiled, particles, gamma, self.config.seed, t) < 0:
+            if self.mdp.extend(self.compiled, particles, gamma, self.config.seed, t.lc) < 0:
                 self.ip[K.I_LEAF] = 0
                 log.warning(
                     "pomcp: more than %d reachable states; the mdp leaf value is off, "
