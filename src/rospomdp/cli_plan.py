@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import re
 import sys
 from typing import Any
 
@@ -18,16 +17,19 @@ EXIT_OK = 0
 
 
 # ---- solver flags, one per SolverConfig field ----------------------------------------------
-def _field_help() -> dict[str, str]:
-    from rospomdp.solvers.base import SolverConfig
-
-    doc = SolverConfig.__doc__ or ""
-    out: dict[str, str] = {}
-    for m in re.finditer(r"\* ((?:``\w+``(?: / )?)+): (.*?)(?=\n    \* |\Z)", doc, re.S):
-        text = " ".join(m.group(2).split())
-        for name in re.findall(r"``(\w+)``", m.group(1)):
-            out[name] = text
-    return out
+def _field_help(f: dataclasses.Field[Any]) -> str:
+    """A config field's flag help: its ``help`` metadata and its default (argparse lists
+    the choices)."""
+    text = f.metadata.get("help", "")
+    default = f.default
+    shown = (
+        "none"
+        if default is None
+        else str(default).lower()
+        if isinstance(default, bool)
+        else default
+    )
+    return f"{text} (default: {shown})"
 
 
 #: SolverConfig fields that have a dedicated, friendlier flag (or none).
@@ -36,15 +38,46 @@ _SPECIAL = {
     "sims_per_move": "--sims",
     "particles": "--particles",
     "seed": "--seed",
+    "despot": None,
     "extra": None,
 }
 
 
+def _flag_type(f: dataclasses.Field[Any]) -> Any:
+    if isinstance(f.default, bool):
+        return _bool
+    kind = {int: int, float: float, str: str}.get(type(f.default))
+    if kind is None:  # Optional fields: from the annotation text
+        ann = str(f.type)
+        kind = int if "int" in ann else float if "float" in ann else str
+    return _optional(kind) if "None" in str(f.type) else kind
+
+
+def _add_fields(g: Any, cls: type, prefix: str, dest_prefix: str, skip: Any) -> None:
+    for f in dataclasses.fields(cls):
+        if f.name in skip:
+            continue
+        flag = "--" + prefix + f.name.replace("_", "-")
+        kind = _flag_type(f)
+        choices = f.metadata.get("choices")
+        # choices shown, not enforced by argparse: the config's own check says "did you mean"
+        if kind is _bool:
+            metavar = "BOOL"
+        elif choices:
+            metavar = "{" + ",".join(choices) + "}"
+        else:
+            metavar = f.name.upper()
+        g.add_argument(
+            flag, type=kind, default=None, dest=dest_prefix + f.name, metavar=metavar,
+            help=_field_help(f),
+        )  # fmt: skip
+
+
 def add_solver_args(p: argparse.ArgumentParser) -> None:
     from rospomdp.solvers import available_planners
-    from rospomdp.solvers.base import SolverConfig
+    from rospomdp.solvers.base import DespotConfig, SolverConfig
 
-    g = p.add_argument_group("planner (SolverConfig fields)")
+    g = p.add_argument_group("planner (rospomdp.solvers.SolverConfig)")
     g.add_argument(
         "--solver",
         default="pomcp",
@@ -57,31 +90,20 @@ def add_solver_args(p: argparse.ArgumentParser) -> None:
         type=float,
         metavar="SECONDS",
         default=None,
-        help="planning time per decision (default 1.0)",
+        help="planning time per decision (default: 1.0)",
     )
     budget.add_argument(
         "--sims",
         type=int,
         metavar="N",
         default=None,
-        help="simulations per decision instead of a time budget (deterministic)",
+        help="simulations (POMCP) or trials (DESPOT) per decision instead of a time budget "
+        "(deterministic)",
     )
-    g.add_argument("--particles", type=int, default=80, help="belief particles (default 80)")
-    helps = _field_help()
-    for f in dataclasses.fields(SolverConfig):
-        if f.name in _SPECIAL:
-            continue
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default
-        h = helps.get(f.name, "") + f" (default: {default})"
-        if isinstance(default, bool):
-            g.add_argument(flag, type=_bool, metavar="BOOL", default=None, help=h)
-        else:
-            kind = {int: int, float: float, str: str}.get(type(default), None)
-            if kind is None:  # Optional fields: infer from the annotation text
-                ann = str(f.type)
-                kind = int if "int" in ann else float if "float" in ann else str
-            g.add_argument(flag, type=kind, default=None, dest=f.name, help=h)
+    g.add_argument("--particles", type=int, default=80, help="belief particles (default: 80)")
+    _add_fields(g, SolverConfig, "", "", _SPECIAL)
+    d = p.add_argument_group("DESPOT (rospomdp.solvers.DespotConfig, with --solver despot)")
+    _add_fields(d, DespotConfig, "despot-", "despot__", ())
 
 
 def _bool(text: str) -> bool:
@@ -92,13 +114,30 @@ def _bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
+def _optional(kind: Any) -> Any:
+    """``kind``, or None for the text ``none`` (a field whose None means automatic)."""
+
+    def conv(text: str) -> Any:
+        return None if text.lower() == "none" else kind(text)
+
+    conv.__name__ = kind.__name__
+    return conv
+
+
 def solver_config(args: argparse.Namespace) -> Any:
-    from rospomdp.solvers.base import SolverConfig
+    from rospomdp.solvers.base import DespotConfig, SolverConfig
 
     kw: dict[str, Any] = {}
     for f in dataclasses.fields(SolverConfig):
         if f.name not in _SPECIAL and getattr(args, f.name, None) is not None:
             kw[f.name] = getattr(args, f.name)
+    dkw = {
+        f.name: getattr(args, "despot__" + f.name)
+        for f in dataclasses.fields(DespotConfig)
+        if getattr(args, "despot__" + f.name, None) is not None
+    }
+    if dkw:
+        kw["despot"] = DespotConfig(**dkw)
     if args.sims is not None:
         kw["sims_per_move"], kw["time_per_move"] = args.sims, None
     elif args.time is not None:

@@ -134,122 +134,120 @@ class DespotConfig:
             raise bad("pool_mb", "an int >= 1")
 
 
+def _opt(default: Any, help: str, choices: Any = None) -> Any:
+    """A config field with its CLI help (and choices) as metadata: the one place the flag's
+    text lives (``cli_plan.add_solver_args`` reads it)."""
+    meta: dict[str, Any] = {"help": help}
+    if choices is not None:
+        meta["choices"] = tuple(choices)
+    return field(default=default, metadata=meta)
+
+
 @dataclass(frozen=True)
 class SolverConfig:
-    """Planner settings; every field maps one for one onto a CLI flag.
+    """Planner settings; every field maps one for one onto a CLI flag, whose text is the
+    field's ``help`` metadata. The fields up to ``rollout_noop_redraws`` are POMCP's (its
+    tree, rollouts and priors); ``despot`` holds AR-DESPOT's own; the rest (budget, depth,
+    belief size, MDP table size, threads, seed) are shared. ``benchmarks/results/README.md``
+    has the measurements behind the defaults."""
 
-    * ``ucb_c`` / ``ucb_c_scale``: UCB1 exploration constant on the return scale. ``None``
-      (default) is scale-aware: ``ucb_c_scale`` times a spread of the model's values chosen
-      by ``ucb_c_mode``, which makes one default fit models of any reward scale.
-      ``ucb_c_scale=None`` (default) is 0.2 when ``prior_visits`` is on and 1 when it is
-      off: the priors' values are sharper, so less exploration finds the same actions.
-    * ``ucb_c_mode``: what the automatic c is scaled to. ``"reward"``: ``Rmax - Rmin``, the
-      smallest and largest one-step rewards seen so far in simulation (ARMadillo's
-      -3400..+1300 gives 4700; default). ``"return"``: the standard deviation of the discounted returns of the
-      simulations so far (from the root; the reward spread until 32 were seen). A rare huge
-      penalty (RockSample's -100 moves) sets the reward spread for good, but barely moves the
-      spread of returns once the search avoids it; but it shrinks as the search concentrates
-      (self-reinforcing). ``"value"``: the spread (max - min) of the
-      fully observable MDP values of the enumerated reachable states (``rollout="mdp"``), a
-      model-derived range of achievable returns that a -100 move does not widen and that
-      does not collapse; the reward spread while the table is off or unknown.
-    * ``max_depth``: search depth (tree + rollout) in steps; ``None`` = the model's horizon.
-    * ``rollout``: how a new leaf is valued, one of ``ROLLOUTS``: ``random`` (uniform over all
-      actions), ``random-legal`` (uniform over the state's legal actions), ``mdp`` (the
-      fully observable MDP value of the leaf's state for the depth left, computed from the
-      model by enumerating the states reachable from the belief; random-legal rollouts when
-      there are more than ``mdp_max_states``).
-    * ``mdp_max_states`` / ``mdp_samples``: size limit of that enumeration, and the draws of
-      each (state, legal action) used to estimate its outcome distribution.
-    * ``prior_visits``: a new tree edge starts with this many virtual visits at a value from
-      the model itself: the MDP table's Q value for the action when the table is on, else
-      the reward of one probe step of the action (averaged over the root's particles at the
-      root, up to 256 probes without a table). So an action the model prices at -100 is not
-      tried once at every node (0: off, every new edge is tried once first, plain POMCP).
-      ``None`` (default, auto): 0 while the MDP table is on, 10 when the model has none
-      (too many states, or another ``rollout``). With a table its leaf values already price
-      such moves, and a deep node's table prior comes from the one state that created it,
-      so with hidden state it is overconfident (ARMadillo world 2 at 1 s: 5 invalid picks
-      in 30 episodes with 10, against 13 in 200 without). Without one, nothing else keeps
-      the tree from trying every -100 move at every node (RockSample(15,15): 0.00 in 100
-      steps without priors). RockSample with a table runs with ``prior_visits=10,
-      ucb_c_mode="value"``.
-    * ``prior_states``: how many simulated states a node's priors average (default 1: the
-      state that created the node, as above). With m > 1 each of the first m states to
-      reach a node adds its Q values (or probe rewards) to the mean, so a deep node's prior
-      is the fully observable value of the node's belief (QMDP) rather than of one hidden
-      state, and a reused root's priors are re-averaged over the new belief's particles.
-      Each of those visits costs one table lookup per action (one probe step per action
-      without a table).
-    * ``mdp_leaf``: with ``rollout="mdp"``, how the table values a new leaf, one of
-      ``MDP_LEAVES``: ``value``, the leaf state's own value (it knows the hidden state, so
-      below the leaf information looks free: QMDP-like, optimistic); ``blind``, the return
-      of the table's policy for *another* root particle, stepped along the same path and
-      acted out in the leaf's state (a policy that does not know the hidden state, so the
-      tree above pays to find out; the leaf state's value ends it if that policy stops
-      first); ``rollout``, random-legal rollouts, the table kept for ``prior_visits``.
-    * ``rollout_noop_redraws``: a rollout action that leaves the state unchanged with reward
-      <= 0 (a free sensing action, a move into a wall) is redrawn up to this many times per
-      step; a rollout sees no observations, so such a step can only delay and cost. So is
-      a step back to any state the rollout has been in: it walks in no circles (default 8;
-      0: off, plain uniform rollouts). A step out of redraws takes its best-rewarded draw
-      (a boxed-in rollout revisits for free rather than paying a wall's penalty).
-    * ``candidates``: which actions a tree node considers, one of ``CANDIDATES``.
-    * ``max_nodes`` / ``max_edges``: tree capacity (nodes; (node, action) pairs, default
-      ``4 * max_nodes``). A full tree keeps searching with rollouts from its frontier.
-    * ``particles``: belief size the execution loop keeps (used by ``ParticleBelief``).
-    * ``root_particles`` / ``root_replay_tries``: when the belief holds fewer than
-      ``root_particles`` states, the planner tops up its *search* sample (not the belief) with
-      exact posterior samples: fresh initial states run through the belief's action /
-      observation history and kept iff every observation matches (at most
-      ``root_replay_tries`` replays, inside the time budget). A 0.96 posterior kept as 80
-      particles often shows 80/80 on one world, so the search sees no risk; 1000 exact
-      samples show the other world about 40 times. 0 (or a belief without history) turns it off.
-    * ``time_per_move`` / ``sims_per_move``: the default budget; when both are set the first
-      reached stops the search; when neither is, 1 s. ``sims_per_move`` alone makes plans
-      fully deterministic.
-    * ``budget_clock``: what a seconds budget counts: ``"wall"`` (default: what a robot
-      waits) or ``"cpu"``, the planning thread's CPU time (``time.thread_time``), so a
-      benchmark on a shared machine charges each planner the compute it actually got;
-      ``PlanInfo.wall_time`` is then CPU seconds.
-    * ``reuse_tree``: keep the subtree under the executed (action, observation) child.
-    * ``fallback``: ``"raise"`` (``PlanningError``) or the name of a safe action to return
-      when no root action was simulated.
-    * ``legal_tries``: rejection tries for a uniform legal rollout action before the exact
-      enumeration (cached per state) takes over; the result is exactly uniform either way.
-      ``None`` (default) picks by the legal fraction of sampled initial states: 0 tries when
-      few actions are legal (ARMadillo: 5 of 307), up to 4 when most are (RockSample).
-    * ``legal_cache``: distinct states whose legal-action sets are cached (power of two).
-    * ``seed``: the planner's random stream (``rospomdp.compile.rng.seed_stream``).
-    """
-
-    ucb_c: float | None = None
-    ucb_c_scale: float | None = None
-    ucb_c_mode: str = "reward"
-    max_depth: int | None = None
-    rollout: str = "mdp"
-    candidates: str = "union"
-    max_nodes: int = 1 << 19
-    max_edges: int | None = None
-    particles: int = 80
-    root_particles: int = 0
-    root_replay_tries: int = 20_000
-    time_per_move: float | None = None
-    budget_clock: str = "wall"
-    sims_per_move: int | None = None
-    reuse_tree: bool = True
-    fallback: str = "raise"
-    legal_tries: int | None = None
-    legal_cache: int = 1 << 16
-    mdp_max_states: int = 1 << 15
-    mdp_samples: int = 16
-    prior_visits: int | None = None
-    prior_states: int = 1
-    mdp_leaf: str = "value"
-    rollout_noop_redraws: int = 8
-    threads: int = 1
-    despot: DespotConfig = field(default_factory=DespotConfig)
-    seed: int = 0
+    ucb_c: float | None = _opt(
+        None,
+        "POMCP: UCB1 exploration constant on the return scale (none: automatic, ucb-c-scale "
+        "times the spread chosen by ucb-c-mode)",
+    )
+    ucb_c_scale: float | None = _opt(
+        None,
+        "POMCP: factor of the automatic exploration constant (none: 0.2 with prior visits "
+        "on, else 1)",
+    )
+    ucb_c_mode: str = _opt(
+        "reward",
+        "POMCP: what the automatic constant scales: reward (largest minus smallest one-step "
+        "reward seen), return (standard deviation of the root returns), value (spread of the "
+        "MDP table's values)",
+        UCB_MODES,
+    )
+    max_depth: int | None = _opt(None, "search depth in steps (none: the model's horizon)")
+    rollout: str = _opt(
+        "mdp",
+        "POMCP leaf value: random (uniform over all actions), random-legal (uniform over the "
+        "state's legal actions), mdp (the fully observable MDP value from the model; "
+        "random-legal beyond mdp-max-states)",
+        ROLLOUTS,
+    )
+    candidates: str = _opt(
+        "union",
+        "POMCP: actions a node considers: union (legal in some state that reached it, so "
+        "hidden-state illegality is priced), state (legal in the simulated state), all",
+        CANDIDATES,
+    )
+    max_nodes: int = _opt(1 << 19, "POMCP tree capacity in nodes (a full tree keeps rolling out)")
+    max_edges: int | None = _opt(
+        None, "POMCP tree capacity in (node, action) pairs (none: 4 x max-nodes)"
+    )
+    particles: int = _opt(80, "belief particles the execution loop keeps")
+    root_particles: int = _opt(
+        0,
+        "POMCP: top the search sample up to this many exact posterior samples, found by "
+        "replaying the action/observation history from fresh initial states (0: off)",
+    )
+    root_replay_tries: int = _opt(
+        20_000, "POMCP: most history replays spent finding root-particles samples"
+    )
+    time_per_move: float | None = _opt(None, "seconds of search per decision")
+    budget_clock: str = _opt(
+        "wall",
+        "what a seconds budget counts: wall (what a robot waits) or cpu (the planning "
+        "thread's CPU time, fair on a shared machine)",
+        ("wall", "cpu"),
+    )
+    sims_per_move: int | None = _opt(
+        None, "simulations (POMCP) or trials (DESPOT) per decision; alone, plans are deterministic"
+    )
+    reuse_tree: bool = _opt(True, "POMCP: keep the subtree under the executed step")
+    fallback: str = _opt(
+        "raise", "when no root action was simulated: raise, or the name of a safe action"
+    )
+    legal_tries: int | None = _opt(
+        None,
+        "rejection draws of a random legal action before the cached enumeration (none: by "
+        "the legal fraction of sampled states)",
+    )
+    legal_cache: int = _opt(1 << 16, "states whose legal-action sets are cached (power of two)")
+    mdp_max_states: int = _opt(
+        1 << 15, "most reachable states enumerated for the MDP table (more: table off)"
+    )
+    mdp_samples: int = _opt(16, "draws per (state, legal action) estimating the MDP table")
+    prior_visits: int | None = _opt(
+        None,
+        "POMCP: virtual visits of a new edge at the model's value for it (MDP Q, or one probe "
+        "step's reward); 0: off; none: 0 with the MDP table, 10 without",
+    )
+    prior_states: int = _opt(
+        1,
+        "POMCP: simulated states a node's priors average (1: the state that created it; "
+        "more: the node's belief, QMDP-like)",
+    )
+    mdp_leaf: str = _opt(
+        "value",
+        "POMCP with rollout mdp: value (the leaf state's table value), blind (the table "
+        "policy of another particle, acted out in the leaf state), rollout (random-legal "
+        "leaves, table kept for the priors)",
+        MDP_LEAVES,
+    )
+    rollout_noop_redraws: int = _opt(
+        8,
+        "POMCP rollouts: redraws of an action that returns to a visited state at no gain "
+        "(0: plain uniform rollouts)",
+    )
+    threads: int = _opt(
+        1, "root-parallel workers, each with its own tree and random stream (POMCP, DESPOT)"
+    )
+    despot: DespotConfig = field(
+        default_factory=lambda: DespotConfig(), metadata={"help": "AR-DESPOT's own settings"}
+    )
+    seed: int = _opt(0, "the planner's random stream")
     extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
     def priors_and_scale(self, table: bool) -> tuple[int, float]:
