@@ -97,8 +97,8 @@ def add_solver_args(p: argparse.ArgumentParser) -> None:
         type=int,
         metavar="N",
         default=None,
-        help="simulations (POMCP) or trials (DESPOT) per decision instead of a time budget "
-        "(deterministic)",
+        help="simulations (POMCP) or trials (DESPOT) per decision instead of a time budget, "
+        "which makes plans deterministic (default: the time budget)",
     )
     g.add_argument("--particles", type=int, default=80, help="belief particles (default: 80)")
     _add_fields(g, SolverConfig, "", "", _SPECIAL)
