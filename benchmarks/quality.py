@@ -20,8 +20,11 @@ Long runs can be split into chunks of seeds (``--seed 0 --episodes 25``, ``--see
 each with its own ``--json``; ``--merge`` checks that the chunks ran the same settings on
 distinct seeds and prints the table of them all.
 
-Planner settings: every ``SolverConfig`` field is a flag, ``--solver-<field>``, e.g.
-``--solver-ucb-c 10 --solver-rollout random``. The episode settings are ``--time``/``--sims``,
+Planner settings: ``--planner pomcp`` (default) or ``--planner despot``; every
+``SolverConfig`` field is a flag, ``--solver-<field>``, e.g. ``--solver-ucb-c 10
+--solver-rollout random``, and every ``DespotConfig`` field ``--despot-<field>``, e.g.
+``--planner despot --despot-scenarios 500``; DESPOT's rows are named ``rospomdp-despot``.
+The episode settings are ``--time``/``--sims``,
 ``--particles`` and ``--horizon``.
 Results go to stdout. Progress goes to stderr. ``--json FILE`` writes every episode and the
 summary rows. Episode logs (rospomdp's JSON lines) go to ``--workdir``/logs.
@@ -80,7 +83,7 @@ PUBLISHED = {
 }
 
 #: SolverConfig fields the runner sets itself (per episode or from its own flags).
-_OWN_FIELDS = {"seed", "extra", "time_per_move", "sims_per_move", "particles"}
+_OWN_FIELDS = {"seed", "extra", "time_per_move", "sims_per_move", "particles", "despot"}
 
 log = logging.getLogger("quality")
 
@@ -156,7 +159,7 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
     compiled = compiled_model(folder, _cache_dir(job.domain, job.workdir))
     t_model = time.perf_counter() - t0
     scfg = SolverConfig(
-        **job.solver,
+        **solver_kwargs(job.solver),
         seed=job.seed,
         particles=job.particles,
         time_per_move=job.time_per_move,
@@ -177,7 +180,7 @@ def run_episode(job: EpisodeJob) -> EpisodeRecord:
     secs = tuple(float(r.planning.get("wall_time", 0.0)) for r in res.records)
     return EpisodeRecord(
         domain=job.domain,
-        planner="rospomdp",
+        planner="rospomdp" if job.planner == "pomcp" else f"rospomdp-{job.planner}",
         seed=job.seed,
         discounted=float(res.discounted_return),
         undiscounted=float(res.total_reward),
@@ -427,7 +430,9 @@ def build_parser() -> argparse.ArgumentParser:
         default=D.HORIZON,
         help=f"step cap per episode = planning horizon ({D.HORIZON})",
     )
-    ap.add_argument("--planner", default="pomcp", help="registered planner name (pomcp)")
+    ap.add_argument(
+        "--planner", default="pomcp", help="registered planner name: pomcp or despot (pomcp)"
+    )
     ap.add_argument(
         "--workers",
         type=int,
@@ -478,16 +483,48 @@ def build_parser() -> argparse.ArgumentParser:
             metavar=tp.__name__ if isinstance(tp, type) else str(tp).replace("typing.", ""),
             help=f"{f.name} (default {getattr(defaults, f.name)!r})",
         )
+    g = ap.add_argument_group("DESPOT config (rospomdp.solvers.DespotConfig, one flag a field)")
+    from rospomdp.solvers.base import DespotConfig
+
+    dhints = typing.get_type_hints(DespotConfig)
+    for f in dataclasses.fields(DespotConfig):
+        g.add_argument(
+            f"--despot-{f.name.replace('_', '-')}",
+            dest=f"despot__{f.name}",
+            type=_converter(dhints[f.name]),
+            default=None,
+            help=f"{f.metadata.get('help', f.name)} (default {f.default!r})",
+        )
     return ap
 
 
 def solver_overrides(ns: argparse.Namespace) -> dict[str, Any]:
-    """The SolverConfig fields given on the command line."""
-    out = {}
+    """The SolverConfig fields given on the command line (``despot``: a dict of the
+    DespotConfig fields given, so the run's JSON records them as they were typed)."""
+    from rospomdp.solvers.base import DespotConfig
+
+    out: dict[str, Any] = {}
     for f, _ in _solver_fields():
         v = getattr(ns, f"solver__{f.name}", None)
         if v is not None:
             out[f.name] = v
+    despot = {}
+    for f in dataclasses.fields(DespotConfig):
+        v = getattr(ns, f"despot__{f.name}", None)
+        if v is not None:
+            despot[f.name] = v
+    if despot:
+        out["despot"] = despot
+    return out
+
+
+def solver_kwargs(solver: dict[str, Any]) -> dict[str, Any]:
+    """``solver_overrides`` as SolverConfig keyword arguments."""
+    from rospomdp.solvers.base import DespotConfig
+
+    out = dict(solver)
+    if "despot" in out:
+        out["despot"] = DespotConfig(**out["despot"])
     return out
 
 
@@ -499,7 +536,9 @@ def make_jobs(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> l
     from rospomdp.solvers.base import SolverConfig, SolverConfigError
 
     try:  # refuse bad flags now, not in a worker after the models compiled
-        SolverConfig(**solver, time_per_move=t, sims_per_move=ns.sims, particles=ns.particles)
+        SolverConfig(
+            **solver_kwargs(solver), time_per_move=t, sims_per_move=ns.sims, particles=ns.particles
+        )
     except SolverConfigError as exc:
         raise SystemExit(f"quality.py: {exc}") from None
     return [
