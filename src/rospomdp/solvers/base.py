@@ -103,6 +103,13 @@ class DespotConfig:
     gap: float = field(
         default=0.0, metadata={"help": "stop once the root's upper - lower bound is at most this"}
     )
+    exact_scenarios: bool = field(
+        default=True,
+        metadata={
+            "help": "top the belief's particles up to K states with exact posterior samples "
+            "(history replay, at most root-replay-tries) before drawing the scenarios"
+        },
+    )
     max_nodes: int = field(default=1 << 18, metadata={"help": "belief-node capacity of the tree"})
     pool_mb: int = field(
         default=256,
@@ -417,6 +424,33 @@ class Planner(Protocol):
     def reset(self) -> None:
         """Forget everything searched so far (new episode)."""
         ...
+
+
+def posterior_sample(
+    compiled: CompiledLike,
+    belief: Any,
+    particles: np.ndarray,
+    want: int,
+    tries: int,
+    rng: np.ndarray,
+) -> np.ndarray:
+    """The belief's particles plus exact posterior samples up to ``want`` states: fresh
+    initial states run through the belief's action / observation history, kept iff every
+    observation matches (at most ``tries`` replays). The belief itself is not changed; a
+    belief without a replayable history gives its particles as they are."""
+    from rospomdp.belief.particles import replay_fill
+
+    history = getattr(belief, "history", None)
+    n = particles.shape[0]
+    ok = history is not None and getattr(belief, "replayable", False)
+    if want <= n or not ok or tries == 0:
+        return particles
+    out = np.empty((want, particles.shape[1]), np.int64)
+    out[:n] = particles
+    acts = np.array([a for a, _ in history], np.int64)
+    obss = np.array([o for _, o in history], np.int64)
+    k, _tries = replay_fill(compiled.step, compiled.init, acts, obss, out, n, want, int(tries), rng)
+    return out[: int(k)]
 
 
 PlannerFactory = Callable[[CompiledLike, SolverConfig], Planner]

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from rospomdp.compile.rng import seed_stream
 from rospomdp.errors import did_you_mean
 from rospomdp.solvers import despot_kernel as D
 from rospomdp.solvers.base import (
@@ -31,6 +32,7 @@ from rospomdp.solvers.base import (
     PlanningError,
     SolverConfig,
     SolverConfigError,
+    posterior_sample,
     register_planner,
 )
 from rospomdp.solvers.bounds import ModelBounds, auto_legal_tries
@@ -104,6 +106,7 @@ class DESPOT:
             self.workers.append(_Worker(tree, lc, fp, ip))
         self._pool = ThreadPoolExecutor(config.threads) if config.threads > 1 else None
         self._decision = 0
+        self._replay_rng = seed_stream(config.seed, 0x5CE)
 
     # ---- Planner protocol --------------------------------------------------------------
     def reset(self) -> None:
@@ -130,8 +133,13 @@ class DESPOT:
             )
         if particles.shape[0] == 0:
             raise PlanningError("plan: the belief has no particles")
-        table = self.bounds.prepare(particles, self.workers[0].lc)
         dc = self.config.despot
+        if dc.exact_scenarios:
+            particles = posterior_sample(
+                self.compiled, belief, particles, dc.scenarios, self.config.root_replay_tries,
+                self._replay_rng,
+            )  # fmt: skip
+        table = self.bounds.prepare(particles, self.workers[0].lc)
         lower = DESPOT_LOWER[dc.lower]
         if lower < 0:
             lower = D.LOWER_TABLE if table is not NO_TABLE else D.LOWER_ROLLOUT

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from rospomdp.belief.particles import replay_fill
 from rospomdp.compile.rng import seed_stream
 from rospomdp.errors import did_you_mean
 from rospomdp.solvers import pomcp_kernel as K
@@ -30,6 +29,7 @@ from rospomdp.solvers.base import (
     PlanningError,
     SolverConfig,
     SolverConfigError,
+    posterior_sample,
     register_planner,
 )
 from rospomdp.solvers.bounds import auto_legal_tries
@@ -342,23 +342,11 @@ class POMCP:
         return q, nvis
 
     def _root_sample(self, belief: Any, particles: np.ndarray) -> np.ndarray:
-        """The belief's particles plus exact posterior samples by history replay, up to
-        ``root_particles`` (see ``SolverConfig``); the belief itself is not changed."""
-        want = self.config.root_particles
-        history = getattr(belief, "history", None)
-        n = particles.shape[0]
-        ok = history is not None and getattr(belief, "replayable", False)
-        if want <= n or not ok or self.config.root_replay_tries == 0:
-            return particles
-        out = np.empty((want, particles.shape[1]), np.int64)
-        out[:n] = particles
-        acts = np.array([a for a, _ in history], np.int64)
-        obss = np.array([o for _, o in history], np.int64)
-        k, _tries = replay_fill(
-            self.compiled.step, self.compiled.init, acts, obss, out, n, want,
-            int(self.config.root_replay_tries), self.rng,
+        """The belief's particles topped up to ``root_particles`` (``posterior_sample``)."""
+        return posterior_sample(
+            self.compiled, belief, particles, self.config.root_particles,
+            self.config.root_replay_tries, self.rng,
         )  # fmt: skip
-        return out[: int(k)]
 
     def update(self, action: int, obs: int) -> bool:
         """Re-root at the (action, obs) child if ``reuse_tree`` and it exists, else reset."""
