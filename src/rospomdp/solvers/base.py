@@ -94,9 +94,9 @@ class DespotConfig:
     lower: str = field(
         default="auto",
         metadata={
-            "help": "lower-bound policy: table (the MDP table's best action for the scenarios' "
-            "mean Q), rollout (random-legal per scenario), best (the better), auto (table "
-            "when the MDP table is on, else rollout)",
+            "help": "lower-bound policy: table (the MDP table's best action for the first "
+            "running scenario, played in all), rollout (random-legal per scenario), best (the "
+            "better), auto (table when the MDP table is on, else rollout)",
             "choices": tuple(DESPOT_LOWER),
         },
     )

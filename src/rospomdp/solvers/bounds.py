@@ -8,7 +8,7 @@
   from the belief's particles: an estimate, not a proof, for rewards never sampled).
 * **lower**: the value of policies that do not know the hidden state, computed on the
   planner's own scenarios by its kernel (``despot_kernel``): the table's best action for the
-  scenarios' mean Q, random-legal rollouts, or the better of the two.
+  first running scenario played in all of them, random-legal rollouts, or the better.
 
 The prices of invalid actions come from the model (``CompiledModel.invalid_penalty``).
 """

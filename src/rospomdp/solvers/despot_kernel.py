@@ -36,6 +36,7 @@ from rospomdp.solvers.tables import (
     LEGAL_CACHE_T,
     MDP_TABLE_T,
     legal_entry,
+    mdp_best,
     state_index,
     value_at,
 )
@@ -59,15 +60,15 @@ N_AF = 4
 C_NODES, C_ANODES, C_POOL, C_TRIALS, C_STEPS, C_DEPTH, C_FULL = range(7)
 N_CNT = 7
 # fp[] slots: discount, lambda, xi, the per-step reward bound of the upper bound without a
-# table, the invalid-action penalty (the table lower bound's price of an illegal action),
-# the root gap that ends the search
+# table, the model's invalid-action penalty (kept for the record), the root gap that ends
+# the search
 F_GAMMA, F_LAMBDA, F_XI, F_RMAX, F_INVALID, F_EPS = range(6)
 N_FP = 6
 # ip[] slots: max depth, actions, scenarios K, lower bound (LOWER_* code), legal tries
 I_DEPTH, I_NACT, I_K, I_LOWER, I_TRIES = range(5)
 N_IP = 5
-#: lower-bound policies: the table's best action for the scenarios' mean Q (one action for
-#: all scenarios: a policy that does not know the hidden state), random-legal rollouts per
+#: lower-bound policies: the table's best action for the first running scenario, played in
+#: all of them (a policy that does not know the hidden state), random-legal rollouts per
 #: scenario, the better of the two
 LOWER_TABLE, LOWER_ROLLOUT, LOWER_BEST = 0, 1, 2
 
@@ -149,72 +150,32 @@ def _rollout_value(
 
 @njit
 def _table_policy_value(
-    step, ids, states, n, d0, seed, tab, fp, ip, live, nxt, acc, cntl, rng, cnt
+    step, ids, states, n, d0, seed, tab, fp, ip, live, nxt, rng, cnt
 ):  # pragma: no cover
     """Mean return over scenarios ``ids[:n]`` (states ``states[:n]``, overwritten) of the
-    policy that plays, at each step, the action with the best mean table Q over the live
-    scenarios (an illegal action is priced at the invalid penalty plus the state's value). It
-    chooses one action for all scenarios from their states as a set, so it does not know
-    which one is true: a real policy of the belief, and its value a lower bound."""
+    policy that plays, at each step, the MDP table's best action for the first scenario still
+    running, in every scenario. It picks actions from the scenarios as a set (not from the
+    true one), so it is a real policy of the belief and its value a lower bound; following one
+    scenario's optimal path, it commits and ends (a blind mean-Q policy can walk in circles)."""
     gamma = fp[F_GAMMA]
-    pen = fp[F_INVALID]
     dmax = ip[I_DEPTH]
-    n_act = ip[I_NACT]
     total = 0.0
     disc = 1.0
     for j in range(n):
         live[j] = 1
-    n_live = n
+    lead = 0
     for d in range(d0, dmax):
-        if n_live == 0:
+        while lead < n and live[lead] == 0:
+            lead += 1
+        if lead == n:
             break
-        left = dmax - d
-        cols = tab.vtab.shape[1]
-        col = left - 1 if left - 1 < cols else cols - 1
-        base = 0.0
-        for a in range(n_act):
-            acc[a] = 0.0
-            cntl[a] = 0
-        found = False
-        for j in range(n):
-            if live[j] == 0:
-                continue
-            k = state_index(states[j], tab.skey, tab.sidx)
-            if k < 0:
-                continue
-            found = True
-            stay = pen + (gamma * tab.vtab[k, col] if col > 0 else 0.0)
-            base += stay
-            off = tab.st_off[k]
-            cur = -1
-            q = 0.0
-            for t in range(off, off + tab.st_nt[k]):
-                a = tab.ta[t]
-                if a != cur:
-                    if cur >= 0:
-                        acc[cur] += q - stay
-                        cntl[cur] += 1
-                    cur = a
-                    q = 0.0
-                nx = tab.tn[t]
-                v = tab.tr[t]
-                if nx >= 0 and col > 0:
-                    v += gamma * tab.vtab[nx, col]
-                q += tab.tw[t] * v
-            if cur >= 0:
-                acc[cur] += q - stay
-                cntl[cur] += 1
-        if not found:
+        k = state_index(states[lead], tab.skey, tab.sidx)
+        if k < 0:
             break
-        best = -np.inf
-        ba = -1
-        for a in range(n_act):
-            if cntl[a] > 0 and base + acc[a] > best:
-                best = base + acc[a]
-                ba = a
+        ba = mdp_best(k, dmax - d, tab, gamma)
         if ba < 0:
             break
-        for j in range(n):
+        for j in range(lead, n):
             if live[j] == 0:
                 continue
             scenario_stream(rng, seed, ids[j], d)
@@ -223,7 +184,6 @@ def _table_policy_value(
             total += disc * r
             if done:
                 live[j] = 0
-                n_live -= 1
             else:
                 for c in range(states.shape[1]):
                     states[j, c] = nxt[c]
@@ -235,7 +195,7 @@ def _table_policy_value(
 def _node_bounds(step, legal, b, tree, lc, tab, fp, ip, seed, scr, rng):  # pragma: no cover
     """Set the new node ``b``'s bounds from its scenarios (``scr``: scratch arrays)."""
     bi, bf, pid, pst, cnt = tree.bi, tree.bf, tree.pid, tree.pst, tree.cnt
-    ss, s1, s2, live, acc, cntl, _cand = scr
+    ss, s1, s2, live, _cand = scr
     off, n, d = bi[b, B_OFF], bi[b, B_N], bi[b, B_DEPTH]
     dmax = ip[I_DEPTH]
     left = dmax - d
@@ -254,8 +214,7 @@ def _node_bounds(step, legal, b, tree, lc, tab, fp, ip, seed, scr, rng):  # prag
                 for c in range(pst.shape[1]):
                     ss[j, c] = pst[off + j, c]
             ids = pid[off : off + n]
-            low = _table_policy_value(step, ids, ss, n, d, seed, tab, fp, ip, live, s1, acc, cntl,
-                                      rng, cnt)  # fmt: skip
+            low = _table_policy_value(step, ids, ss, n, d, seed, tab, fp, ip, live, s1, rng, cnt)
         if not use_table or mode != LOWER_TABLE:
             g = 0.0
             for j in range(n):
@@ -361,7 +320,7 @@ def _expand(
     k = ip[I_K]
     gamma = fp[F_GAMMA]
     off, n, d = bi[b, B_OFF], bi[b, B_N], bi[b, B_DEPTH]
-    cand = scr[6]  # the candidate set (1.0 = candidate)
+    cand = scr[4]  # the candidate set (1.0 = candidate)
     for a in range(n_act):
         cand[a] = 0.0
     n_cand = 0
@@ -505,8 +464,6 @@ def search(step, legal, roots, seed, n_trials, tree, lc, tab, fp, ip):  # pragma
         np.empty(size, np.int64),
         np.empty(size, np.int64),
         np.empty(k, np.int64),
-        np.empty(n_act, np.float64),
-        np.empty(n_act, np.int64),
         np.empty(n_act, np.float64),
     )
     obs_buf = np.empty(k, np.int64)
