@@ -442,8 +442,7 @@ def posterior_sample(
 
     history = getattr(belief, "history", None)
     n = particles.shape[0]
-    ok = history is not None and getattr(belief, "replayable", False)
-    if want <= n or not ok or tries == 0:
+    if want <= n or history is None or not getattr(belief, "replayable", False) or tries == 0:
         return particles
     out = np.empty((want, particles.shape[1]), np.int64)
     out[:n] = particles
