@@ -7,7 +7,8 @@ regularised lower bound. The tree is rebuilt at every decision (no reuse), as in
 
 A "simulation" of the budget is one trial (a descent from the root, expanding one node: K or
 fewer steps per action there, plus the new nodes' bound rollouts); ``PlanInfo.simulations``
-counts trials. With ``threads`` > 1 each worker builds its own tree over its own scenarios
+counts trials, ``PlanInfo.q`` holds each root action's regularised lower bound (the value
+the choice maximises) and ``PlanInfo.n`` the trials through it. With ``threads`` > 1 each worker builds its own tree over its own scenarios
 (root-parallel, releasing the GIL) and the root actions' lower bounds are averaged.
 """
 
