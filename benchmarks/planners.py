@@ -4,8 +4,9 @@ steps per second (DESPOT), and the scaling with threads, in one run.
 Each cell plans from the model's initial belief (80 particles) for ``--seconds`` of wall clock
 (threads need the wall clock: CPU seconds would count each thread's own), with a fresh planner
 per repeat, best and median over ``--repeats``. The speed-up column is the N-thread rate over
-the 1-thread rate of the same planner, measured in the same run. On a shared machine the
-load average printed first says how much of the cores the run could have.
+the 1-thread rate of the same planner, measured in the same run; "cores used" is the
+process's CPU seconds per wall second, so a speed-up below the thread count shows whether
+the threads lacked free cores (a shared machine) or work. The load average is printed first.
 
     .venv/bin/python benchmarks/planners.py [--model examples/armadillo]
         [--model benchmarks/domains/rocksample_7_8] [--threads 1 2] [--seconds 2]
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import time
 from pathlib import Path
 from typing import Any
 
@@ -30,11 +32,13 @@ def measure(compiled: Any, planner: str, threads: int, seconds: float, repeats: 
 
     belief = ParticleBelief.from_initial(compiled, 80, seed_stream(0))
     cfg = SolverConfig(seed=0, threads=threads)
-    rates, steps, converged = [], [], 0
+    rates, steps, cores, converged = [], [], [], 0
     make_planner(planner, compiled, cfg).plan(belief, 50)  # load the kernels, build the table
     for r in range(repeats):
         p = make_planner(planner, compiled, SolverConfig(seed=r, threads=threads))
+        cpu = time.process_time()
         _, info = p.plan(belief, float(seconds))
+        cores.append((time.process_time() - cpu) / info.wall_time)
         rates.append(info.simulations / info.wall_time)
         if planner == "despot":
             n = sum(int(w.tree.cnt[D.C_STEPS]) for w in p.workers)
@@ -44,6 +48,7 @@ def measure(compiled: Any, planner: str, threads: int, seconds: float, repeats: 
         "best": max(rates),
         "median": statistics.median(rates),
         "steps": statistics.median(steps) if steps else None,
+        "cores": statistics.median(cores),
         "converged": converged,
     }
 
@@ -68,7 +73,7 @@ def main() -> None:
         print(f"\n{Path(model).name}: {compiled.n_actions} actions, state of {compiled.state_size}")
         print(
             f"  {'planner':8} {'threads':>7} {'per second (best)':>18} {'(median)':>10} "
-            f"{'speed-up':>9} {'sim steps/s':>12}"
+            f"{'speed-up':>9} {'cores used':>10} {'sim steps/s':>12}"
         )
         for planner in args.planners:
             unit = "sims" if planner == "pomcp" else "trials"
@@ -84,7 +89,7 @@ def main() -> None:
                 )
                 print(
                     f"  {planner:8} {th:>7} {m['best']:>12,.0f} {unit:<5} {m['median']:>10,.0f} "
-                    f"{m['median'] / base:>8.2f}x {steps}{note}"
+                    f"{m['median'] / base:>8.2f}x {m['cores']:>10.2f} {steps}{note}"
                 )
 
 
