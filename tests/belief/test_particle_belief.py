@@ -160,7 +160,8 @@ def test_summaries():
     worlds = b.worlds(top=2)
     assert [tuple(w) for w, _ in worlds] == [(1, 1, 0), (1, 2, 0)]
     assert [p for _, p in worlds] == [0.6, 0.3]
-    assert b.goal_probability() is None  # the toy has no goal hook
+    with pytest.raises(RospomdpError, match="has no goal"):  # the toy has no goal hook
+        b.goal_probability()
     assert b.goal_probability(lambda s: bool(s[2] == 1)) == pytest.approx(0.1)
     m.goal = lambda s: bool(s[1] == 2)
     try:

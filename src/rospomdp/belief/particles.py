@@ -20,8 +20,8 @@ import numpy as np
 from numba import njit, types
 
 from rospomdp.compile.api import INIT_FT, INVALID_OBS, RNG, STEP_FT
-from rospomdp.compile.rng import randint
-from rospomdp.errors import RospomdpError
+from rospomdp.compile.rng import randint, seed_stream
+from rospomdp.errors import ModelError, RospomdpError, did_you_mean
 
 log = logging.getLogger(__name__)
 
@@ -142,6 +142,12 @@ class ParticleBelief:
     are the model's initial belief conditioned on ``history`` (true for ``from_initial`` and
     its updates), so fresh initial samples replayed through the history are exact samples of
     the same belief (the planner's root top-up relies on it; a hand-made belief is not).
+    ``rng`` is the stream ``update`` draws from when it is given none (a ``seed_stream`` array
+    or an int seed; default seed 0), so a seeded belief replays the same updates.
+
+    Read it by ground fluent name (``object_at(can,corridor)``): ``marginal_table()``,
+    ``probability(name)``, ``distribution(name)``, ``most_likely_worlds()``,
+    ``goal_probability()``.
     """
 
     def __init__(
@@ -151,6 +157,7 @@ class ParticleBelief:
         n_target: int | None = None,
         history: Sequence[tuple[int, int]] = (),
         replayable: bool = False,
+        rng: np.ndarray | int | None = None,
     ):
         parts = np.ascontiguousarray(particles, dtype=np.int64)
         if parts.ndim != 2 or parts.shape[1] != compiled.state_size or parts.shape[0] == 0:
@@ -163,40 +170,70 @@ class ParticleBelief:
         self.n_target = int(n_target or parts.shape[0])
         self.history: list[tuple[int, int]] = [(int(a), int(o)) for a, o in history]
         self.replayable = bool(replayable)
+        self.rng = _stream(rng)
 
     @classmethod
-    def from_initial(cls, compiled: Any, n: int, rng: np.ndarray) -> ParticleBelief:
-        """``n`` samples of the model's initial belief drawn with stream ``rng``."""
+    def from_initial(cls, compiled: Any, n: int, rng: np.ndarray | int = 0) -> ParticleBelief:
+        """``n`` samples of the model's initial belief drawn with stream ``rng`` (a
+        ``seed_stream`` array, advanced in place, or an int seed); later updates without an
+        ``rng`` of their own continue that stream."""
         if n < 1:
             raise ValueError(f"a belief needs at least one particle; got n={n}")
+        stream = _stream(rng)
         out = np.empty((int(n), int(compiled.state_size)), np.int64)
-        sample_initial(compiled.init, out, rng)
-        return cls(compiled, out, replayable=True)
+        sample_initial(compiled.init, out, stream)
+        return cls(compiled, out, replayable=True, rng=stream)
 
     def __len__(self) -> int:
         return int(self.particles.shape[0])
 
+    def __repr__(self) -> str:
+        """``ParticleBelief(80 particles, 2 worlds; object_at(can,corridor)=0.60, ...)``:
+        the size, the distinct states, and the fluents the particles disagree on."""
+        n_worlds = len(np.unique(self.particles, axis=0))
+        parts = [f"{len(self)} particles, {n_worlds} distinct state{'s' * (n_worlds != 1)}"]
+        uncertain = ", ".join(f"{k}={v:.2f}" for k, v in self.uncertain().items())
+        if uncertain:
+            parts.append(uncertain)
+        if self._goal_test() is not None:
+            parts.append(f"P(goal)={self.goal_probability():.2f}")
+        return f"ParticleBelief({'; '.join(parts)})"
+
     def copy(self) -> ParticleBelief:
         return ParticleBelief(
-            self.compiled, self.particles.copy(), self.n_target, self.history, self.replayable
+            self.compiled,
+            self.particles.copy(),
+            self.n_target,
+            self.history,
+            self.replayable,
+            self.rng.copy(),
         )
 
     # ---- update ------------------------------------------------------------------------
     def update(
         self,
-        action: int,
-        obs: int,
-        rng: np.ndarray,
+        action: int | str,
+        obs: int | str,
+        rng: np.ndarray | int | None = None,
         max_tries: int | None = None,
         min_survivors: int | None = None,
         replay_tries: int | None = None,
     ) -> UpdateStats:
         """Condition on the executed ``action`` and the real ``obs`` (-1 = invalid action).
 
+        ``action`` may be a ground action name and ``obs`` an observation symbol (of a compiled
+        model: ``"sense_object(armadillo,can,corridor)"``, ``"observed_true"``); ``rng``
+        defaults to the belief's own stream.
+
         Rejection first (``max_tries``, default ``max(10000, 200 n)``); if fewer than
         ``min_survivors`` (default ``n_target``) were kept, the rest is drawn by history
         replay (``replay_tries``, default the same). Raises ``BeliefDepletedError`` (belief
         unchanged) when nothing explains ``obs``; otherwise replaces the particles."""
+        if isinstance(action, str):
+            action = int(self.compiled.action_index(action))
+        if isinstance(obs, str):
+            obs = int(self.compiled.obs_id(action, obs))
+        rng = self.rng if rng is None else _stream(rng)
         n = self.n_target
         max_tries = int(max_tries if max_tries is not None else max(10_000, 200 * n))
         min_survivors = n if min_survivors is None else int(min_survivors)
@@ -227,24 +264,70 @@ class ParticleBelief:
 
     # ---- summaries ---------------------------------------------------------------------
     def state_names(self) -> list[str]:
+        """The ground fluent name of every state slot (``s[i]`` when the model has none)."""
         names = getattr(self.compiled, "state_names", None)
-        if names is None:
-            return [f"s[{i}]" for i in range(self.particles.shape[1])]
-        return list(names)
+        if names:
+            return list(names)
+        model = getattr(self.compiled, "model", None)
+        if model is not None:
+            g = model.grounding
+            return [g.key_name(model, k) for k in g.state.keys]
+        return [f"s[{i}]" for i in range(self.particles.shape[1])]
+
+    def _slot(self, fluent: int | str) -> int:
+        if not isinstance(fluent, str):
+            return int(fluent)
+        names = self.state_names()
+        key = fluent.replace(" ", "")
+        if key in names:
+            return names.index(key)
+        raise ModelError(
+            f"'{fluent}' is not a ground state fluent of this belief",
+            None,
+            did_you_mean(key, names) or f"expected one of {', '.join(names[:8])}, ...",
+        )
+
+    def _value_name(self, slot: int, v: int) -> bool | int | str:
+        """A state value as the model names it (a bool, an object name), else the int."""
+        model = getattr(self.compiled, "model", None)
+        if model is None:
+            return int(v)
+        f = model.fluents[model.grounding.state.keys[slot][0]]
+        if f.range == "bool":
+            return bool(v)
+        if f.range in model.types:
+            objs = model.types[f.range].objects
+            if 0 <= v < len(objs):
+                return objs[v].lstrip("@")
+        return int(v)
 
     def marginals(self) -> np.ndarray:
         """P(slot != 0) for every state slot: for a bool fluent, the probability it holds."""
         return (self.particles != 0).mean(axis=0)
 
     def marginal_table(self, names: Sequence[str] | None = None) -> dict[str, float]:
-        """{ground fluent name: P(true)} in state order."""
+        """{ground fluent name: P(true)} in state order (for a non-bool fluent: P(value != 0))."""
         names = list(names) if names is not None else self.state_names()
         return {nm: float(p) for nm, p in zip(names, self.marginals(), strict=True)}
 
-    def distribution(self, slot: int) -> dict[int, float]:
-        """{value: probability} of one state slot (int / enum fluents)."""
+    def uncertain(self) -> dict[str, float]:
+        """The entries of ``marginal_table`` strictly between 0 and 1 (what is not known)."""
+        return {k: p for k, p in self.marginal_table().items() if 0.0 < p < 1.0}
+
+    def probability(self, fluent: str | int) -> float:
+        """P(a bool ground fluent holds), by name (``object_at(can,corridor)``) or slot."""
+        return float(self.marginals()[self._slot(fluent)])
+
+    def distribution(self, fluent: int | str) -> dict[Any, float]:
+        """{value: probability} of one state fluent, by slot (int values) or by ground fluent
+        name (values as the model names them: ``True``/``False``, object names)."""
+        slot = self._slot(fluent)
         vals, counts = np.unique(self.particles[:, slot], return_counts=True)
-        return {int(v): c / len(self) for v, c in zip(vals, counts, strict=True)}
+        name = isinstance(fluent, str)
+        return {
+            (self._value_name(slot, int(v)) if name else int(v)): float(c / len(self))
+            for v, c in zip(vals, counts, strict=True)
+        }
 
     def worlds(self, top: int | None = 5) -> list[tuple[np.ndarray, float]]:
         """The distinct states, most frequent first, with their probabilities."""
@@ -254,14 +337,52 @@ class ParticleBelief:
             order = order[:top]
         return [(rows[i], counts[i] / len(self)) for i in order]
 
-    def goal_probability(self, goal: Callable[[np.ndarray], bool] | None = None) -> float | None:
-        """P(goal holds) under the belief, from ``goal(state_row)`` or the compiled model's
-        ``goal`` hook; None when neither exists."""
-        goal = goal or getattr(self.compiled, "goal", None)
-        if goal is None:
+    def most_likely_worlds(
+        self, top: int | None = 3, varying_only: bool = True
+    ) -> list[tuple[dict[str, Any], float]]:
+        """``worlds(top)`` by name: ({ground fluent: value}, probability), most likely first.
+        ``varying_only`` keeps the fluents whose value differs between particles (the rest
+        is known)."""
+        names = self.state_names()
+        cols = range(len(names))
+        if varying_only:
+            cols = [j for j in cols if np.any(self.particles[:, j] != self.particles[0, j])]
+        return [
+            ({names[j]: self._value_name(j, int(row[j])) for j in cols}, float(p))
+            for row, p in self.worlds(top)
+        ]
+
+    def _goal_test(self) -> Callable[[np.ndarray], bool] | None:
+        hook = getattr(self.compiled, "goal", None)
+        if hook is not None:
+            return hook  # type: ignore[no-any-return]
+        model = getattr(self.compiled, "model", None)
+        if model is None or model.goal is None:
             return None
+        from rospomdp.model.interpreter import array_to_state, holds
+
+        cond = model.goal.condition
+        return lambda row: holds(model, cond, array_to_state(model, row))
+
+    def goal_probability(self, goal: Callable[[np.ndarray], bool] | None = None) -> float:
+        """P(goal holds) under the belief, from ``goal(state_row)``, else the compiled
+        model's ``goal`` hook, else the model's goal condition. Raises ``RospomdpError`` for a
+        model without a goal (an RDDL model that runs to its horizon)."""
+        goal = goal or self._goal_test()
+        if goal is None:
+            name = getattr(getattr(self.compiled, "model", None), "name", "this model")
+            raise RospomdpError(f"{name} has no goal; it runs to its horizon")
         rows, counts = np.unique(self.particles, axis=0, return_counts=True)
         hit = sum(
             int(c) for r, c in zip(rows, counts, strict=True) if goal(np.ascontiguousarray(r))
         )
         return hit / len(self)
+
+
+def _stream(rng: np.ndarray | int | None) -> np.ndarray:
+    """A SplitMix64 stream: ``rng`` itself (shared, advanced in place) or one made from a seed."""
+    if rng is None:
+        return seed_stream(0)
+    if isinstance(rng, (int, np.integer)):
+        return seed_stream(int(rng))
+    return rng

@@ -63,6 +63,15 @@ class CompiledModel:
     _action_coding: tuple[int, ...] = field(repr=False)
     _sym_tables: dict[int, dict[str, int]] = field(default_factory=dict, repr=False, compare=False)
 
+    def __repr__(self) -> str:
+        """One line: which model, its sizes, and whether the code came from the cache."""
+        how = "generated" if self.generated else f"from cache ({self.cache_hits} numba hits)"
+        return (
+            f"CompiledModel({self.model.name!r}: {self.n_actions} actions, "
+            f"{self.state_size} state slots, horizon {self.horizon}, discount "
+            f"{self.discount:g}; {how}, loaded in {self.load_seconds:.2f} s)"
+        )
+
     # ---- states ----------------------------------------------------------------------------
     def state_from_dict(self, state: Mapping[GroundKey, Value]) -> np.ndarray:
         return state_to_array(self.model, state)

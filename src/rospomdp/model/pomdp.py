@@ -187,6 +187,21 @@ class Model:
     notes: tuple[str, ...] = field(default=(), compare=False)
     src: SourceRef | None = field(default=None, compare=False, repr=False)
 
+    def __repr__(self) -> str:
+        """One line of sizes (the dataclass repr would print every expression)."""
+        counts = {k: len(self.fluents_of(k)) for k in ("state", "observ")}  # type: ignore[arg-type]
+        try:
+            g = self.grounding
+            ground = f"{g.state.size} ground state fluents, {len(g.actions)} ground actions, "
+        except Exception:  # a model too broken to ground still gets a repr
+            ground = ""
+        goal = "a goal" if self.goal is not None else "no goal"
+        return (
+            f"Model({self.name!r}: {counts['state']} state / {counts['observ']} observation "
+            f"fluent schemas, {len(self.actions)} action schemas, {ground}{goal}, "
+            f"horizon {self.horizon}, discount {self.discount:g})"
+        )
+
     # ---- ground view -------------------------------------------------------------------
     def objects(self, type_name: str) -> tuple[str, ...]:
         return self.types[type_name].objects

@@ -300,6 +300,21 @@ class PlanInfo:
     ucb_c: float = 0.0
     action_names: tuple[str, ...] = field(default=(), repr=False, compare=False)
 
+    def __repr__(self) -> str:
+        """One line: the choice, the search's size, and the three most visited root actions
+        (``to_dict`` has everything)."""
+        top = [int(i) for i in np.argsort(-self.n, kind="stable")[:3] if self.n[i] > 0]
+        names = self.action_names
+        root = ", ".join(
+            f"{names[i] if names else i}: q={self.q[i]:.4g} n={int(self.n[i])}" for i in top
+        )
+        extra = (" reused" if self.reused else "") + (" fallback" if self.fallback else "")
+        return (
+            f"PlanInfo({self.action_name!r}, {self.simulations} simulations in "
+            f"{self.wall_time:.2f} s, depth {self.max_depth}, {self.tree_nodes} nodes{extra}; "
+            f"root {root})"
+        )
+
     def to_dict(self, top: int | None = 10) -> dict[str, Any]:
         """JSON-friendly form; ``top`` keeps the most visited root actions only."""
         order = [int(i) for i in np.argsort(-self.n, kind="stable") if self.n[i] > 0]
