@@ -72,7 +72,7 @@ def test_both_folders_same_summary(capsys):
 
 def test_bad_folder_one_line_error(capsys, tmp_path):
     code, out, err = run(capsys, "check", str(tmp_path))
-    assert code == 2 and out == ""
+    assert code == 1 and out == ""  # 1: not a model
     assert err.count("\n") == 1 and err.startswith("error: ")
     assert "neither an environment*.xml" in err
 
@@ -83,7 +83,7 @@ def test_bad_model_file_error_names_file_and_line(capsys, tmp_path):
     f = folder / "pick_unknown.xml"
     f.write_text(f.read_text().replace('name="pickable"', 'name="pickabel"'))
     code, out, err = run(capsys, "check", str(folder))
-    assert code == 2 and out == ""
+    assert code == 1 and out == ""  # a reader error is a fault of the model, like a check's
     lines = err.splitlines()
     assert len(lines) == 1
     assert "pick_unknown.xml:" in lines[0] and "undefined state variable 'pickabel'" in lines[0]
@@ -98,7 +98,7 @@ def test_xml_bomb_via_cli(capsys, tmp_path):
         "<a>&b;</a>\n"
     )
     code, _, err = run(capsys, "check", str(folder))
-    assert code == 2 and "bomb.xml:2:" in err and "DTD" in err and "Traceback" not in err
+    assert code == 1 and "bomb.xml:2:" in err and "DTD" in err and "Traceback" not in err
 
 
 def test_maintain_plp_reported_documentation_only(capsys, tmp_path):
@@ -158,5 +158,5 @@ def test_model_check_failure_exits_1(capsys, tmp_path):
     (tmp_path / "bad.rddl").write_text(BAD_RDDL)
     code, out, err = run(capsys, "check", str(tmp_path))
     assert code == 1 and out == ""
-    assert err.startswith("error: the model has 1 fault(s):")
+    assert err.startswith("error: the model has 1 fault:")
     assert "bad.rddl:8:" in err and "probability 1.5 outside [0, 1]" in err

@@ -73,7 +73,8 @@ def test_ros_scaffold(capsys, tmp_path):
     assert (tmp_path / "s" / "mapping.yaml").exists()
 
 
-def test_missing_model_is_one_line_error(capsys):
+def test_missing_model_is_a_usage_error(capsys):
     assert main(["run", "no/such/folder"]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1
+    usage, error = capsys.readouterr().err.splitlines()
+    assert usage == "usage: rospomdp run MODEL [options]"
+    assert error.startswith("error: argument MODEL: no such file or folder: no/such/folder")

@@ -1,9 +1,16 @@
 """The ``rospomdp`` command: argument parsing, what the user sees, and exit codes.
 
 Each subcommand is two small functions: ``_add_<name>(subparsers)`` declares its arguments and
-``cmd_<name>(args) -> int`` runs it. Exit codes: 0 success, 1 the model check failed, 2 bad
-input or usage (a ``RospomdpError`` is shown as one ``error: ...`` line, no traceback), 3 an
-internal error (a bug; ``-vv`` shows its traceback).
+``cmd_<name>(args) -> int`` runs it. Every error a user can cause is one ``error: ...`` line on
+stderr (a model check lists its faults under it), never a traceback. Exit codes (``EXIT_*``):
+
+* 0 done (``run``/``demo``: the goal was reached or believed, or a model without a goal ran
+  to its end);
+* 1 the model is wrong: a reader error (file:line) or a fault ``check_model`` found;
+* 2 usage or other bad input: a bad flag or value, a missing path, a log that does not fit;
+* 3 ``run``/``demo`` stopped before the goal (step limit, or the executor could not go on);
+* 4 internal error: a bug in rospomdp (``-vv`` shows its traceback);
+* 130 interrupted (Ctrl-C); 141 the output pipe was closed (``| head``), as for SIGPIPE.
 """
 
 from __future__ import annotations
@@ -11,16 +18,125 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
-from collections.abc import Callable, Sequence
-from typing import Any
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Any, NoReturn
 
-from rospomdp.errors import ModelCheckError, RospomdpError
+from rospomdp.errors import ModelCheckError, ModelError, RospomdpError
 
 EXIT_OK = 0
-EXIT_CHECK_FAILED = 1
+EXIT_MODEL = 1
 EXIT_ERROR = 2
-EXIT_INTERNAL = 3
+EXIT_NOT_REACHED = 3
+EXIT_INTERNAL = 4
+EXIT_INTERRUPTED = 130
+EXIT_PIPE = 141
+
+
+# ----------------------------------------------------------------------------- parsing
+class Parser(argparse.ArgumentParser):
+    """argparse with a short error: the usage line, the error, and where the help is."""
+
+    def error(self, message: str) -> NoReturn:
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_ERROR, f"error: {message} (see '{self.prog} --help')\n")
+
+
+def model_path(text: str) -> str:
+    """argparse type of a MODEL argument: an existing file or folder."""
+    if not Path(text).exists():
+        raise argparse.ArgumentTypeError(f"no such file or folder: {text}")
+    return text
+
+
+def int_at_least(low: int) -> Callable[[str], int]:
+    """argparse type: an int >= ``low`` (``--episodes 0`` is refused, not run)."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {v}")
+        return v
+
+    parse.__name__ = f"int >= {low}"
+    return parse
+
+
+def probability(text: str) -> float:
+    """argparse type: a probability in (0, 1]."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}") from None
+    if not 0.0 < v <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {v:g}")
+    return v
+
+
+def plural(n: int, word: str) -> str:
+    """``1 step``, ``2 steps``."""
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+# ----------------------------------------------------------------------------- status lines
+def note(text: str) -> None:
+    """A status line for the user (stderr, so ``--json`` output stays clean)."""
+    print(text, file=sys.stderr, flush=True)
+
+
+@contextmanager
+def timed_phase(what: str, after: float = 1.0, stream: IO[str] | None = None) -> Iterator[None]:
+    """Say what a slow phase does: on a terminal a spinner with the elapsed time appears once
+    it has taken ``after`` seconds; when it took longer than that, one line with the time is
+    left behind (the only output when stderr is not a terminal)."""
+    err = stream or sys.stderr
+    t0 = time.perf_counter()
+    prog: Any = None
+    lock = threading.Lock()
+    done = False
+
+    def show() -> None:
+        nonlocal prog
+        from rich.console import Console
+        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+        with lock:
+            if done:
+                return
+            prog = Progress(
+                SpinnerColumn(),
+                TextColumn(what),
+                TimeElapsedColumn(),
+                console=Console(file=err),
+                transient=True,
+            )
+            prog.add_task(what, total=None)
+            prog.start()
+
+    timer = threading.Timer(after, show) if err.isatty() else None
+    if timer is not None:
+        timer.daemon = True
+        timer.start()
+    try:
+        yield
+    finally:
+        with lock:
+            done = True
+            if timer is not None:
+                timer.cancel()
+            if prog is not None:
+                prog.stop()
+        dt = time.perf_counter() - t0
+        if dt > after:
+            print(f"{what}: {dt:.1f} s", file=err, flush=True)
 
 
 # ----------------------------------------------------------------------------- shared
@@ -39,14 +155,17 @@ def load_with_notes(path: str, invalid_penalty: float | None = None) -> tuple[An
     return load_model(path, **options), []
 
 
+MODEL_HELP = "a PLP folder (with an environment*.xml), an RDDL file, or a folder of RDDL files"
+
+
 def _add_model_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("path", metavar="MODEL", help="a PLP folder (with environment*.xml) or RDDL")
+    p.add_argument("path", metavar="MODEL", type=model_path, help=MODEL_HELP)
     p.add_argument(
         "--invalid-penalty",
         type=float,
         metavar="X",
         default=None,
-        help="reward of an invalid action, e.g. -3400 (overrides the model's; PLP default -400)",
+        help="reward of an invalid action, e.g. -3400 (default: the model's; PLP -400)",
     )
 
 
@@ -54,6 +173,7 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
 def _add_check(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "check",
+        usage="%(prog)s MODEL [--json] [--invalid-penalty X]",
         help="read and check a model; print what was built",
         description="Read a PLP folder or RDDL model, check it, and print objects, fluents, "
         "ground actions, observations, the initial belief, goal, reward, horizon and discount. "
@@ -87,19 +207,28 @@ def _plan_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
     return [add_run, add_eval, add_convert, add_demo, add_ros]
 
 
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_check, *_plan_commands()]
+def commands() -> list[Callable[[argparse._SubParsersAction], None]]:
+    """Every subcommand's ``add`` function (built on use: ``cli_plan`` imports this module)."""
+    return [_add_check, *_plan_commands()]
+
+
+EPILOG = (
+    "exit codes: 0 done; 1 the model is wrong; 2 usage or bad input; 3 run stopped before "
+    "the goal; 4 internal error (a bug); 130 interrupted; 141 output pipe closed"
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rospomdp",
         description="Online POMDP planning for ROS robots described by PLPs or RDDL.",
+        epilog=EPILOG,
     )
     parser.add_argument(
         "-v", "--verbose", action="count", default=0, help="log more (-v info, -vv debug) to stderr"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in COMMANDS:
+    for add in commands():
         add(sub)
     return parser
 
@@ -108,8 +237,26 @@ def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split("\n"))
 
 
+def _pipe_closed() -> int:
+    """The reader of our stdout went away (``| head``): stop quietly. stdout is pointed at
+    /dev/null so the interpreter's final flush does not complain again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a real file (captured by a test)
+        pass
+    return EXIT_PIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``rospomdp`` command line; returns the exit code."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        return _pipe_closed()
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -120,16 +267,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except ModelCheckError as e:
-        print(f"error: the model has {len(e.faults)} fault(s):", file=sys.stderr)
+        print(f"error: the model has {plural(len(e.faults), 'fault')}:", file=sys.stderr)
         for f in e.faults:
             print(f"  {_one_line(f)}", file=sys.stderr)
-        return EXIT_CHECK_FAILED
+        return EXIT_MODEL
+    except ModelError as e:
+        print(f"error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_MODEL
     except RospomdpError as e:
         print(f"error: {_one_line(e)}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        raise
     except Exception as e:  # a bug, not bad input: say so; -vv shows the traceback
         if args.verbose >= 2:
             raise

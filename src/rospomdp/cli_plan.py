@@ -14,7 +14,17 @@ import re
 import sys
 from typing import Any
 
-EXIT_OK = 0
+from rospomdp.cli import (
+    EXIT_NOT_REACHED,
+    EXIT_OK,
+    MODEL_HELP,
+    int_at_least,
+    model_path,
+    note,
+    plural,
+    probability,
+    timed_phase,
+)
 
 
 # ---- solver flags, one per SolverConfig field ----------------------------------------------
@@ -119,46 +129,56 @@ def episode_config(args: argparse.Namespace) -> Any:
     )
 
 
+#: the help of the episode flags ``run``, ``eval`` and ``demo`` share
+WORLD_HELP = "fix the true world to option N (1-based) of the initial choice (default: sampled)"
+SEED_HELP = "random seed of the world, the belief and the planner (default 0)"
+MAX_STEPS_HELP = "step limit (default: the model's; the horizon for RDDL, 100 for PLP)"
+GOAL_BELIEF_HELP = (
+    "stop when the belief gives the goal probability >= P, for executors that do not "
+    "report the goal (default 0.99)"
+)
+PENALTY_HELP = "reward of an invalid action (default: the model's)"
+CACHE_HELP = "compiled-model cache folder (default: $ROSPOMDP_CACHE or ~/.cache/rospomdp/compiled)"
+
+
 def _add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("path", metavar="MODEL", help="a PLP folder (with environment*.xml) or RDDL")
+    p.add_argument("path", metavar="MODEL", type=model_path, help=MODEL_HELP)
+    p.add_argument("--world", type=int_at_least(1), metavar="N", default=None, help=WORLD_HELP)
+    p.add_argument("--seed", type=int_at_least(0), metavar="S", default=0, help=SEED_HELP)
     p.add_argument(
-        "--world",
-        type=int,
-        metavar="N",
-        default=None,
-        help="fix the true world to option N of the initial choice (1-based)",
-    )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument(
-        "--max-steps",
-        type=int,
-        default=None,
-        metavar="N",
-        help="step limit (default: the horizon for RDDL, 100 for PLP models)",
+        "--max-steps", type=int_at_least(1), default=None, metavar="N", help=MAX_STEPS_HELP
     )
     p.add_argument(
-        "--goal-belief",
-        type=float,
-        default=0.99,
-        metavar="P",
-        help="stop when P(goal) >= P under the belief, for executors that do not "
-        "report the goal (default 0.99)",
+        "--goal-belief", type=probability, default=0.99, metavar="P", help=GOAL_BELIEF_HELP
     )
-    p.add_argument(
-        "--invalid-penalty",
-        type=float,
-        metavar="X",
-        default=None,
-        help="reward of an invalid action (overrides the model's)",
-    )
-    p.add_argument("--cache-dir", default=None, help="compiled-model cache folder")
+    p.add_argument("--invalid-penalty", type=float, metavar="X", default=None, help=PENALTY_HELP)
+    p.add_argument("--cache-dir", default=None, metavar="DIR", help=CACHE_HELP)
     add_solver_args(p)
+
+
+def _compile(args: argparse.Namespace, path: str) -> Any:
+    """Load, check and compile the model, saying so when that takes a while."""
+    from rospomdp.execution.session import compile_path
+
+    with timed_phase(f"loaded and compiled {path}"):
+        return compile_path(path, args.invalid_penalty, args.cache_dir)
+
+
+def _announce(args: argparse.Namespace, command: str, path: str) -> None:
+    """The first line a run prints: what it is about to do (before the slow imports)."""
+    budget = f"{args.sims} simulations" if args.sims is not None else f"{args.time or 1.0:g} s"
+    world = f", world {args.world}" if args.world is not None else ""
+    note(
+        f"rospomdp {command}: {path} with {args.solver} ({budget} per decision, "
+        f"{args.particles} particles, seed {args.seed}{world})"
+    )
 
 
 # ---- run ------------------------------------------------------------------------------------
 def add_run(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run",
+        usage="%(prog)s MODEL [options]",
         help="plan and act until the goal, printing each step",
         description="Plan online with POMCP over a particle belief and act in a "
         "simulated world (default) or on a robot through a dispatcher.",
@@ -199,9 +219,8 @@ def _executor(args: argparse.Namespace, compiled: Any) -> Any:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from rospomdp.execution.session import compile_path
-
-    compiled = compile_path(args.path, args.invalid_penalty, args.cache_dir)
+    _announce(args, "run", args.path)
+    compiled = _compile(args, args.path)
     return _run_and_report(args, compiled, _executor(args, compiled))
 
 
@@ -241,6 +260,8 @@ def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> i
     summary = result.as_dict()
     pt = result.planning_times
     summary["mean_planning_time"] = sum(pt) / len(pt) if pt else 0.0
+    # a model without a goal succeeds by running to its end (the step limit)
+    ended = result.reached_goal or (compiled.model.goal is None and result.reason == "step limit")
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
@@ -251,32 +272,47 @@ def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> i
             if rewarded
             else "rewards not reported by the executor"
         )
+        reason = result.reason
+        if compiled.model.goal is None and reason == "step limit":
+            reason = "done (the model has no goal; it ran to its step limit)"
         print(
-            f"\n{result.reason}: {result.steps} steps, {money}, "
+            f"\n{reason}: {plural(result.steps, 'step')}, {money}, "
             f"{summary['mean_planning_time']:.2f} s planning per decision"
         )
-    return EXIT_OK if result.reached_goal else 3
+    return EXIT_OK if ended else EXIT_NOT_REACHED
 
 
 # ---- eval -----------------------------------------------------------------------------------
 def add_eval(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "eval",
+        usage="%(prog)s MODEL [--episodes N] [--workers K] [options]",
         help="run seeded episodes in parallel and summarise them",
         description="Run N seeded episodes (seeds SEED..SEED+N-1) in parallel "
         "processes; print success rate, discounted and undiscounted return with "
         "95% confidence intervals, mean steps and planning time per decision.",
     )
     _add_common(p)
-    p.add_argument("--episodes", type=int, default=20, metavar="N")
+    p.add_argument(
+        "--episodes",
+        type=int_at_least(1),
+        default=20,
+        metavar="N",
+        help="how many episodes, with seeds SEED..SEED+N-1 (default 20)",
+    )
     p.add_argument(
         "--workers",
-        type=int,
+        type=int_at_least(1),
         default=None,
         metavar="K",
         help="parallel processes (default: the number of cores)",
     )
-    p.add_argument("--log-dir", default=None, help="write each episode's log here")
+    p.add_argument(
+        "--log-dir",
+        default=None,
+        metavar="DIR",
+        help="write each episode's log here (episode-SEED.jsonl)",
+    )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=cmd_eval)
 
@@ -284,6 +320,9 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
 def cmd_eval(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import evaluate
 
+    _announce(args, "eval", args.path)
+    has_goal = _compile(args, args.path).model.goal is not None  # workers load it from cache
+    note(f"running {plural(args.episodes, 'episode')} ...")
     progress_cb, close = _progress(args.episodes, quiet=args.json)
     try:
         res = evaluate(
@@ -307,17 +346,20 @@ def cmd_eval(args: argparse.Namespace) -> int:
         return EXIT_OK
     lo, hi = d["success_rate_ci95"]
     print(f"episodes            {res.episodes}")
-    print(f"success rate        {d['success_rate']:.3f}  (95% CI {lo:.3f}..{hi:.3f})")
-    for key, label in (
-        ("discounted_return", "discounted return"),
-        ("undiscounted_return", "undiscounted return"),
-        ("steps", "steps"),
-        ("planning_time_per_decision", "planning s/decision"),
+    if has_goal:
+        print(f"success rate        {d['success_rate']:.3f}  (95% CI {lo:.3f}..{hi:.3f})")
+    else:
+        print("success rate        n/a (the model has no goal)")
+    for key, label, sign in (
+        ("discounted_return", "discounted return", "+"),
+        ("undiscounted_return", "undiscounted return", "+"),
+        ("steps", "steps", ""),
+        ("planning_time_per_decision", "planning s/decision", ""),
     ):
         s = d[key]
         print(
-            f"{label:<19} {s['mean']:+.2f} ± {s['stderr']:.2f} (s.e.)  "
-            f"95% CI {s['ci95_low']:+.2f}..{s['ci95_high']:+.2f}"
+            f"{label:<19} {s['mean']:{sign}.2f} ± {s['stderr']:.2f} (s.e.)  "
+            f"95% CI {s['ci95_low']:{sign}.2f}..{s['ci95_high']:{sign}.2f}"
         )
     print(f"wall time           {res.wall_time:.1f} s")
     return EXIT_OK
@@ -350,21 +392,16 @@ def _progress(total: int, quiet: bool) -> tuple[Any, Any]:
 def add_convert(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "convert",
+        usage="%(prog)s MODEL [--to rddl] OUTDIR",
         help="write a model in another format (RDDL)",
         description="Write any model (PLP-built ones included) as an RDDL domain "
         "and instance that pyRDDLGym parses and rospomdp reads back to the same "
         "ground model.",
     )
-    p.add_argument("path", metavar="MODEL", help="a PLP folder or RDDL model")
-    p.add_argument("--to", choices=["rddl"], default="rddl", help="output format (rddl)")
+    p.add_argument("path", metavar="MODEL", type=model_path, help=MODEL_HELP)
+    p.add_argument("--to", choices=["rddl"], default="rddl", help="output format (default rddl)")
     p.add_argument("outdir", metavar="OUTDIR", help="folder to write into (created)")
-    p.add_argument(
-        "--invalid-penalty",
-        type=float,
-        metavar="X",
-        default=None,
-        help="reward of an invalid action (overrides the model's)",
-    )
+    p.add_argument("--invalid-penalty", type=float, metavar="X", default=None, help=PENALTY_HELP)
     p.set_defaults(func=cmd_convert)
 
 
@@ -390,29 +427,36 @@ EXAMPLE = "examples/armadillo"
 def add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
+        usage="%(prog)s [--ros] [--world N] [options]",
         help="the ARMadillo task, in simulation or through real ROS",
         description="Plan the ARMadillo can-fetching task. With --ros: start a "
         "rosmaster on a free loopback port, the simulated robot node (skills as "
         "ROS services), the dispatcher, and plan through TCP -> dispatcher -> "
         "rospy services.",
     )
-    p.add_argument("--model", default=EXAMPLE, help=f"model folder (default {EXAMPLE})")
+    p.add_argument(
+        "--model", default=EXAMPLE, metavar="MODEL", help=f"model folder (default {EXAMPLE})"
+    )
     p.add_argument("--ros", action="store_true", help="act through real ROS services")
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     g = p.add_argument_group("episode")
     g.add_argument(
         "--world",
-        type=int,
+        type=int_at_least(1),
         metavar="N",
         default=1,
         help="true world: 1 = can at the corridor, 2 = outside lab 211 (default 1)",
     )
-    g.add_argument("--seed", type=int, default=0)
-    g.add_argument("--max-steps", type=int, default=None, metavar="N")
-    g.add_argument("--goal-belief", type=float, default=0.99, metavar="P")
-    g.add_argument("--invalid-penalty", type=float, metavar="X", default=None)
-    g.add_argument("--cache-dir", default=None)
+    g.add_argument("--seed", type=int_at_least(0), metavar="S", default=0, help=SEED_HELP)
+    g.add_argument(
+        "--max-steps", type=int_at_least(1), default=None, metavar="N", help=MAX_STEPS_HELP
+    )
+    g.add_argument(
+        "--goal-belief", type=probability, default=0.99, metavar="P", help=GOAL_BELIEF_HELP
+    )
+    g.add_argument("--invalid-penalty", type=float, metavar="X", default=None, help=PENALTY_HELP)
+    g.add_argument("--cache-dir", default=None, metavar="DIR", help=CACHE_HELP)
     add_solver_args(p)
     p.set_defaults(func=cmd_demo)
 
@@ -447,9 +491,13 @@ def add_ros(sub: argparse._SubParsersAction) -> None:
         description="Write a skill-mapping file for the dispatcher and one .srv "
         "definition per action schema, from the model's action parameters.",
     )
-    s.add_argument("path", metavar="MODEL")
-    s.add_argument("outdir", metavar="OUTDIR")
-    s.add_argument("--package", default="rospomdp_skills", help="ROS package name of the .srv")
+    s.add_argument("path", metavar="MODEL", type=model_path, help=MODEL_HELP)
+    s.add_argument("outdir", metavar="OUTDIR", help="folder to write into (created)")
+    s.add_argument(
+        "--package",
+        default="rospomdp_skills",
+        help="ROS package name of the .srv files (default rospomdp_skills)",
+    )
     s.set_defaults(func=cmd_ros_scaffold)
 
 
