@@ -344,7 +344,7 @@ class ParticleBelief:
         ``varying_only`` keeps the fluents whose value differs between particles (the rest
         is known)."""
         names = self.state_names()
-        cols = range(len(names))
+        cols = list(range(len(names)))
         if varying_only:
             cols = [j for j in cols if np.any(self.particles[:, j] != self.particles[0, j])]
         return [
