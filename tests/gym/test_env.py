@@ -116,7 +116,8 @@ def test_planning_through_the_env_reaches_the_goal(compiled):
         a, _ = planner.plan(belief)
         _, r, terminated, truncated, info = env.step(a)
         belief.update(a, info["observation"])
-        planner.update(a, compiled.obs_id(a, info["observation"]))
+        planner.update(a, info["obs_id"])
+        assert info["obs_id"] == compiled.obs_id(a, info["observation"])
     assert terminated and r > 1000  # the goal's 1400 minus the last step's cost
 
 

@@ -32,7 +32,8 @@ class POMDPEnv(gymnasium.Env[np.int64, np.int64]):
     ``model``: a model path (PLP folder or RDDL), a ``Model`` or a ``CompiledModel``.
     ``world``: fix the true world to option N of the initial choice (as ``--world``).
     ``max_steps``: truncate after this many steps (default: the model's episode length).
-    ``info`` of every step names the action and the observation symbol.
+    ``info`` of every step names the action and the observation symbol, and gives the
+    compiled model's observation id (``obs_id``, what ``Planner.update`` takes).
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 4}
@@ -91,7 +92,7 @@ class POMDPEnv(gymnasium.Env[np.int64, np.int64]):
         truncated = not terminated and self._t >= self.max_steps
         reward = float(out.reward or 0.0)
         self._last = f"t={self._t} {g.name} -> {symbol} r={reward:+g}"
-        info = {"action": g.name, "observation": symbol}
+        info = {"action": g.name, "observation": symbol, "obs_id": int(out.extra["obs_id"])}
         return np.int64(self._symbol_index[symbol]), reward, terminated, truncated, info
 
     def render(self) -> str | None:
