@@ -2,7 +2,7 @@
 
 Every compiled sampler takes its stream as an argument (no hidden global state), so the same
 seed replays the same episode in any process or thread, and parallel workers get independent
-streams (``seed_stream(seed, worker)``). About 1 ns per draw (shared/notes/numba.md §3).
+streams (``seed_stream(seed, worker)``). About 1 ns per draw.
 
 SplitMix64 is counter-based: output ``k`` (0-based) after state ``x`` is
 ``mix64(x + (k+1)*G)``. ``out_at`` + ``skip`` let generated loops take their draws without a
