@@ -37,4 +37,30 @@ if [ -d "$DIST/rospy" ]; then
   SITE=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
   echo "$(pwd)/$LINKS" > "$SITE/rospomdp-ros.pth"
 fi
+# Compile the planners' shared numba kernels now, once (numba caches them beside their sources;
+# about a minute), so a first `rospomdp run` compiles only its own model. The warm-up plans a
+# few steps of ARMadillo with every registered planner through the public API, with a
+# throw-away model cache so the example does not land in the user's.
+echo "setup: compiling the planners' numba kernels (once; about a minute the first time) ..."
+SECONDS=0
+WARM_CACHE=$(mktemp -d)
+ROSPOMDP_CACHE="$WARM_CACHE" .venv/bin/python - <<'PY'
+from rospomdp.belief import ParticleBelief
+from rospomdp.gym import POMDPEnv
+from rospomdp.solvers import SolverConfig, available_planners, make_planner
+
+world = POMDPEnv("examples/armadillo", world=2)
+for name in available_planners():
+    belief = ParticleBelief.from_initial(world.compiled, 50, rng=0)
+    config = SolverConfig(sims_per_move=300, root_particles=100, seed=0)
+    planner = make_planner(name, world.compiled, config)
+    world.reset(seed=0)
+    for _ in range(3):
+        action, info = planner.plan(belief)
+        _, _, done, _, step = world.step(action)
+        belief.update(action, step["observation"])
+        planner.update(action, step["obs_id"])
+PY
+rm -rf "$WARM_CACHE"
+echo "setup: kernels ready (${SECONDS} s)"
 echo "setup: done ($(.venv/bin/python --version), rospomdp $(.venv/bin/python -c 'import rospomdp; print(rospomdp.__version__)'))"

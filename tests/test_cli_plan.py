@@ -75,6 +75,6 @@ def test_ros_scaffold(capsys, tmp_path):
 
 def test_missing_model_is_a_usage_error(capsys):
     assert main(["run", "no/such/folder"]) == 2
-    usage, error = capsys.readouterr().err.splitlines()
+    usage, error = capsys.readouterr().err.splitlines()[-2:]
     assert usage == "usage: rospomdp run MODEL [options]"
     assert error.startswith("error: argument MODEL: no such file or folder: no/such/folder")

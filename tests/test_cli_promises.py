@@ -43,6 +43,11 @@ instance coin1 {
 """
 
 
+def without_kernel_note(err: str) -> list[str]:
+    """stderr's lines but the note a slow parser build adds (loaded machine, cold kernels)."""
+    return [ln for ln in err.splitlines() if not ln.startswith(cli.KERNELS_NOTE)]
+
+
 def run(capsys, *argv: str) -> tuple[int, str, str]:
     code = main(list(argv))
     out, err = capsys.readouterr()
@@ -106,12 +111,12 @@ def test_closed_pipe_ends_quietly():
         p.stdout.close()  # what head does after its lines
         err = p.stderr.read().decode()
         code = p.wait(120)
-    assert err == "" and code == cli.EXIT_PIPE
+    assert without_kernel_note(err) == [] and code == cli.EXIT_PIPE
 
 
 def test_bad_flag_value_is_a_short_usage_and_the_error(capsys):
     code, out, err = run(capsys, "run", ARM, "--particles", "many")
-    lines = err.splitlines()
+    lines = without_kernel_note(err)
     assert code == 2 and out == "" and len(lines) == 2, err
     assert lines[0] == "usage: rospomdp run MODEL [options]"
     assert lines[1].startswith("error: argument --particles: invalid int value: 'many'")
@@ -131,7 +136,7 @@ def test_bad_flag_value_is_a_short_usage_and_the_error(capsys):
 def test_nonsense_values_are_refused(capsys, argv):
     code, out, err = run(capsys, *argv)
     assert code == 2 and out == ""
-    assert err.splitlines()[-1].startswith(f"error: argument {argv[2]}: expected")
+    assert without_kernel_note(err)[-1].startswith(f"error: argument {argv[2]}: expected")
 
 
 def _help(capsys, *argv: str) -> str:
@@ -188,7 +193,7 @@ def test_eval_table_signs_only_on_returns(capsys):
 
 def test_run_says_first_what_it_does(capsys):
     code, _, err = run(capsys, "run", ARM, "--sims", "300", "--max-steps", "1", "--world", "2")
-    assert err.splitlines()[0] == (
+    assert without_kernel_note(err)[0] == (
         "rospomdp run: examples/armadillo with pomcp (300 simulations per decision, "
         "80 particles, seed 0, world 2)"
     )
@@ -202,7 +207,7 @@ def test_first_line_comes_before_the_model_is_loaded(tmp_path):
         [sys.executable, "-m", "rospomdp.cli", "run", str(tmp_path)],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
-    first, *rest = r.stderr.splitlines()
+    first, *rest = without_kernel_note(r.stderr)
     assert first.startswith(f"rospomdp run: {tmp_path} with pomcp")
     assert r.returncode == 1 and rest[-1].startswith("error: ")
 
@@ -224,6 +229,14 @@ def test_slow_phase_shows_a_spinner_on_a_terminal():
     with os.fdopen(slave, "w") as tty:
         with cli.timed_phase("compiling Z", after=0.05, stream=tty):
             time.sleep(0.6)
-    shown = os.read(master, 65536).decode(errors="replace")
+    import select
+
+    chunks = []
+    while select.select([master], [], [], 0.5)[0]:
+        try:
+            chunks.append(os.read(master, 65536))
+        except OSError:  # the slave side is closed and drained
+            break
     os.close(master)
+    shown = b"".join(chunks).decode(errors="replace")
     assert "compiling Z" in shown and re.search(r"compiling Z: \d+\.\d s", shown)

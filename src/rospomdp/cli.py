@@ -256,8 +256,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _pipe_closed()
 
 
+#: said when building the parser (which loads the planners) is slow: their shared numba
+#: kernels compile on first use unless ``scripts/setup.sh`` compiled them
+KERNELS_NOTE = "loading the planners (their numba kernels compile once if setup did not)"
+
+
 def _main(argv: Sequence[str] | None) -> int:
-    parser = build_parser()
+    with timed_phase(KERNELS_NOTE, after=5.0):
+        parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: --help (0) or a usage error (2)

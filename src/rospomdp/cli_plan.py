@@ -157,11 +157,25 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def _compile(args: argparse.Namespace, path: str) -> Any:
-    """Load, check and compile the model, saying so when that takes a while."""
+    """Load, check and compile the model, saying so when that takes a while: the compiler's
+    own progress records (``rospomdp.compile.progress``: what compiles, for how long) when it
+    has them, else one timed line for the whole phase."""
     from rospomdp.execution.session import compile_path
 
-    with timed_phase(f"loaded and compiled {path}"):
-        return compile_path(path, args.invalid_penalty, args.cache_dir)
+    try:
+        from rospomdp.compile.progress import (  # type: ignore[import-not-found,unused-ignore]
+            show_compile_progress,
+        )
+    except ImportError:
+        with timed_phase(f"loaded and compiled {path}"):
+            return compile_path(path, args.invalid_penalty, args.cache_dir)
+    if not _PROGRESS_SHOWN:
+        _PROGRESS_SHOWN.append(show_compile_progress(sys.stderr))
+    return compile_path(path, args.invalid_penalty, args.cache_dir)
+
+
+#: the compile-progress handler, installed once per process
+_PROGRESS_SHOWN: list[Any] = []
 
 
 def _announce(args: argparse.Namespace, command: str, path: str) -> None:
