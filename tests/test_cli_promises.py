@@ -240,3 +240,14 @@ def test_slow_phase_shows_a_spinner_on_a_terminal():
     os.close(master)
     shown = b"".join(chunks).decode(errors="replace")
     assert "compiling Z" in shown and re.search(r"compiling Z: \d+\.\d s", shown)
+
+
+def test_user_errors_outside_rospomdp_errors_are_one_line(capsys, tmp_path):
+    """A path that cannot be written and a malformed executor URL are the user's, not bugs."""
+    taken = tmp_path / "taken"
+    taken.write_text("")
+    code, _, err = run(capsys, "convert", ARM, str(taken))
+    assert code == 2 and without_kernel_note(err) == [f"error: {taken}: File exists"]
+    code, _, err = run(capsys, "run", ARM, "--executor", "bogus", "--max-steps", "1")
+    assert code == 2 and without_kernel_note(err)[-1].startswith("error: executor URL 'bogus'")
+    assert "internal error" not in err

@@ -237,6 +237,22 @@ def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split("\n"))
 
 
+#: user-facing errors of modules that do not derive from ``RospomdpError`` (the dispatcher
+#: client and the stdlib-only wire format): (module, class), looked up only when loaded
+_FOREIGN_USER_ERRORS = (
+    ("rospomdp.execution.dispatcher", "DispatcherError"),
+    ("rospomdp.protocol.wire", "ProtocolError"),
+)
+
+
+def _foreign_user_error(e: BaseException) -> bool:
+    for module, name in _FOREIGN_USER_ERRORS:
+        cls = getattr(sys.modules.get(module), name, None)
+        if isinstance(cls, type) and isinstance(e, cls):
+            return True
+    return False
+
+
 def _pipe_closed() -> int:
     """The reader of our stdout went away (``| head``): stop quietly. stdout is pointed at
     /dev/null so the interpreter's final flush does not complain again."""
@@ -288,7 +304,14 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         raise
+    except OSError as e:  # a path the user gave: missing, not writable, already there
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
+        return EXIT_ERROR
     except Exception as e:  # a bug, not bad input: say so; -vv shows the traceback
+        if _foreign_user_error(e):
+            print(f"error: {_one_line(e)}", file=sys.stderr)
+            return EXIT_ERROR
         if args.verbose >= 2:
             raise
         print(
