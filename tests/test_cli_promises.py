@@ -251,3 +251,10 @@ def test_user_errors_outside_rospomdp_errors_are_one_line(capsys, tmp_path):
     code, _, err = run(capsys, "run", ARM, "--executor", "bogus", "--max-steps", "1")
     assert code == 2 and without_kernel_note(err)[-1].startswith("error: executor URL 'bogus'")
     assert "internal error" not in err
+
+
+def test_version(capsys):
+    from rospomdp import __version__
+
+    code, out, _ = run(capsys, "--version")
+    assert code == 0 and out == f"rospomdp {__version__}\n"

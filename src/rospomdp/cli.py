@@ -227,10 +227,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "-v", "--verbose", action="count", default=0, help="log more (-v info, -vv debug) to stderr"
     )
+    parser.add_argument("--version", action="version", version=f"rospomdp {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in commands():
         add(sub)
     return parser
+
+
+def _version() -> str:
+    from rospomdp import __version__
+
+    return __version__
 
 
 def _one_line(e: BaseException) -> str:

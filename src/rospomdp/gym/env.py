@@ -102,7 +102,7 @@ class POMDPEnv(gymnasium.Env[np.int64, np.int64]):
     def __repr__(self) -> str:
         return (
             f"POMDPEnv({self.compiled.model.name!r}: {self.action_space.n} actions, "
-            f"{self.observation_space.n} observations, max {self.max_steps} steps)"
+            f"{self.observation_space.n} observations, at most {self.max_steps} steps)"
         )
 
 
