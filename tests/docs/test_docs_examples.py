@@ -79,4 +79,11 @@ def test_docs_link_only_to_files_in_the_repository():
                 missing.append(f"{page.relative_to(root)}: {target}")
         if "shared folder" in text or "shared/notes" in text:
             missing.append(f"{page.relative_to(root)}: a pointer outside the repository")
+    for path in POINTER_FREE_CODE:
+        if "shared/notes" in (root / path).read_text():
+            missing.append(f"{path}: a pointer outside the repository")
     assert not missing, missing
+
+
+#: source files whose comments were fixed to point only inside the repository
+POINTER_FREE_CODE = ["src/rospomdp/compile/rng.py"]
