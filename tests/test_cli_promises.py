@@ -103,15 +103,18 @@ def test_model_errors_exit_1_usage_errors_exit_2(capsys, tmp_path):
 
 # ---- the terminal ---------------------------------------------------------------------
 def test_closed_pipe_ends_quietly():
-    """``rospomdp check MODEL | head -2``: no 'internal error: BrokenPipeError'."""
-    cmd = [sys.executable, "-m", "rospomdp.cli", "check", ARM]
-    with subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as p:
-        assert p.stdout is not None and p.stderr is not None
-        p.stdout.readline()
-        p.stdout.close()  # what head does after its lines
-        err = p.stderr.read().decode()
-        code = p.wait(120)
-    assert without_kernel_note(err) == [] and code == cli.EXIT_PIPE
+    """``rospomdp check MODEL | head -2``: no 'internal error: BrokenPipeError'. The reader
+    is gone before the first write, so every write fails (no race with the pipe's buffer)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "rospomdp.cli", "check", ARM],
+            stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=120,
+        )  # fmt: skip
+    finally:
+        os.close(write_end)
+    assert without_kernel_note(r.stderr) == [] and r.returncode == cli.EXIT_PIPE
 
 
 def test_bad_flag_value_is_a_short_usage_and_the_error(capsys):

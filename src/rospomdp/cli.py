@@ -329,5 +329,25 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_INTERNAL
 
 
+def console() -> NoReturn:
+    """The ``rospomdp`` executable: ``main``, then a fast exit. Tearing down numba's loaded
+    machine code costs about 0.3 s of CPU at interpreter exit (measured: ``import
+    rospomdp.solvers`` then exit, against ``os._exit``); every file, log, process and socket is
+    closed by then, so only the standard streams and logging are flushed first."""
+    code = main()
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        code = _pipe_closed()
+    except (OSError, ValueError):
+        pass
+    try:
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    logging.shutdown()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()
