@@ -249,12 +249,11 @@ def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> i
         belief = "  ".join(f"{k}={v:.2f}" for k, v in rec.belief.items())
         r = "" if rec.reward is None else f"  r={rec.reward:+.0f}"
         sims = rec.planning.get("simulations", 0)
-        print(
+        line = (
             f"{rec.t + 1:3d}  {rec.action:<55} -> {rec.observation or rec.status:<15}{r}"
-            f"  [{sims} sims]  {belief}",
-            file=out,
-            flush=True,
+            f"  [{sims} sims]  {belief}"
         )
+        print(line.rstrip(), file=out, flush=True)
 
     try:
         result = run_one(
