@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from rospomdp import cli
+from rospomdp import cli, cli_common
 from rospomdp.cli import main
 
 ARM = "examples/armadillo"
@@ -62,8 +62,13 @@ def goal_less(tmp_path) -> str:
 
 # ---- exit codes -------------------------------------------------------------------------
 def test_exit_codes_are_distinct_and_documented():
-    codes = [cli.EXIT_OK, cli.EXIT_MODEL, cli.EXIT_ERROR, cli.EXIT_NOT_REACHED]
-    codes += [cli.EXIT_INTERNAL, cli.EXIT_INTERRUPTED, cli.EXIT_PIPE]
+    codes = [
+        cli_common.EXIT_OK,
+        cli_common.EXIT_MODEL,
+        cli_common.EXIT_ERROR,
+        cli_common.EXIT_NOT_REACHED,
+    ]
+    codes += [cli_common.EXIT_INTERNAL, cli_common.EXIT_INTERRUPTED, cli_common.EXIT_PIPE]
     assert len(set(codes)) == len(codes)
     readme = Path("README.md").read_text()
     for code in codes:
@@ -77,13 +82,13 @@ def test_internal_error_has_its_own_code(capsys, monkeypatch):
 
     monkeypatch.setattr(cli, "cmd_check", broken)
     code, out, err = run(capsys, "check", ARM)
-    assert code == cli.EXIT_INTERNAL != cli.EXIT_NOT_REACHED
+    assert code == cli_common.EXIT_INTERNAL != cli_common.EXIT_NOT_REACHED
     assert err.startswith("internal error: ZeroDivisionError") and err.count("\n") == 1
 
 
 def test_run_stopped_before_the_goal_exits_3(capsys):
     code, out, _ = run(capsys, "run", ARM, "--sims", "300", "--max-steps", "1")
-    assert code == cli.EXIT_NOT_REACHED == 3
+    assert code == cli_common.EXIT_NOT_REACHED == 3
     assert "step limit: 1 step," in out  # not "1 steps"
 
 
@@ -114,7 +119,7 @@ def test_closed_pipe_ends_quietly():
         )  # fmt: skip
     finally:
         os.close(write_end)
-    assert without_kernel_note(r.stderr) == [] and r.returncode == cli.EXIT_PIPE
+    assert without_kernel_note(r.stderr) == [] and r.returncode == cli_common.EXIT_PIPE
 
 
 def test_bad_flag_value_is_a_short_usage_and_the_error(capsys):
@@ -217,11 +222,11 @@ def test_first_line_comes_before_the_model_is_loaded(tmp_path):
 
 def test_slow_phase_leaves_one_line_off_a_terminal():
     buf = io.StringIO()
-    with cli.timed_phase("compiled X", after=0.05, stream=buf):
+    with cli_common.timed_phase("compiled X", after=0.05, stream=buf):
         time.sleep(0.1)
     assert re.fullmatch(r"compiled X: \d+\.\d s\n", buf.getvalue())
     buf = io.StringIO()
-    with cli.timed_phase("compiled Y", after=5.0, stream=buf):
+    with cli_common.timed_phase("compiled Y", after=5.0, stream=buf):
         pass
     assert buf.getvalue() == ""
 
@@ -230,7 +235,7 @@ def test_slow_phase_leaves_one_line_off_a_terminal():
 def test_slow_phase_shows_a_spinner_on_a_terminal():
     master, slave = os.openpty()
     with os.fdopen(slave, "w") as tty:
-        with cli.timed_phase("compiling Z", after=0.05, stream=tty):
+        with cli_common.timed_phase("compiling Z", after=0.05, stream=tty):
             time.sleep(0.6)
     import select
 

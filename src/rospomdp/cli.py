@@ -20,123 +20,23 @@ import json
 import logging
 import os
 import sys
-import threading
-import time
-from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
-from pathlib import Path
-from typing import IO, Any, NoReturn
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
 
+from rospomdp.cli_common import (
+    EXIT_ERROR,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_MODEL,
+    EXIT_OK,
+    EXIT_PIPE,
+    MODEL_HELP,
+    Parser,
+    model_path,
+    plural,
+    timed_phase,
+)
 from rospomdp.errors import ModelCheckError, ModelError, RospomdpError
-
-EXIT_OK = 0
-EXIT_MODEL = 1
-EXIT_ERROR = 2
-EXIT_NOT_REACHED = 3
-EXIT_INTERNAL = 4
-EXIT_INTERRUPTED = 130
-EXIT_PIPE = 141
-
-
-# ----------------------------------------------------------------------------- parsing
-class Parser(argparse.ArgumentParser):
-    """argparse with a short error: the usage line, the error, and where the help is."""
-
-    def error(self, message: str) -> NoReturn:
-        self.print_usage(sys.stderr)
-        self.exit(EXIT_ERROR, f"error: {message} (see '{self.prog} --help')\n")
-
-
-def model_path(text: str) -> str:
-    """argparse type of a MODEL argument: an existing file or folder."""
-    if not Path(text).exists():
-        raise argparse.ArgumentTypeError(f"no such file or folder: {text}")
-    return text
-
-
-def int_at_least(low: int) -> Callable[[str], int]:
-    """argparse type: an int >= ``low`` (``--episodes 0`` is refused, not run)."""
-
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if v < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {v}")
-        return v
-
-    parse.__name__ = f"int >= {low}"
-    return parse
-
-
-def probability(text: str) -> float:
-    """argparse type: a probability in (0, 1]."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}") from None
-    if not 0.0 < v <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {v:g}")
-    return v
-
-
-def plural(n: int, word: str) -> str:
-    """``1 step``, ``2 steps``."""
-    return f"{n} {word}{'' if n == 1 else 's'}"
-
-
-# ----------------------------------------------------------------------------- status lines
-def note(text: str) -> None:
-    """A status line for the user (stderr, so ``--json`` output stays clean)."""
-    print(text, file=sys.stderr, flush=True)
-
-
-@contextmanager
-def timed_phase(what: str, after: float = 1.0, stream: IO[str] | None = None) -> Iterator[None]:
-    """Say what a slow phase does: on a terminal a spinner with the elapsed time appears once
-    it has taken ``after`` seconds; when it took longer than that, one line with the time is
-    left behind (the only output when stderr is not a terminal)."""
-    err = stream or sys.stderr
-    t0 = time.perf_counter()
-    prog: Any = None
-    lock = threading.Lock()
-    done = False
-
-    def show() -> None:
-        nonlocal prog
-        from rich.console import Console
-        from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
-
-        with lock:
-            if done:
-                return
-            prog = Progress(
-                SpinnerColumn(),
-                TextColumn(what),
-                TimeElapsedColumn(),
-                console=Console(file=err),
-                transient=True,
-            )
-            prog.add_task(what, total=None)
-            prog.start()
-
-    timer = threading.Timer(after, show) if err.isatty() else None
-    if timer is not None:
-        timer.daemon = True
-        timer.start()
-    try:
-        yield
-    finally:
-        with lock:
-            done = True
-            if timer is not None:
-                timer.cancel()
-            if prog is not None:
-                prog.stop()
-        dt = time.perf_counter() - t0
-        if dt > after:
-            print(f"{what}: {dt:.1f} s", file=err, flush=True)
 
 
 # ----------------------------------------------------------------------------- shared
@@ -153,9 +53,6 @@ def load_with_notes(path: str, invalid_penalty: float | None = None) -> tuple[An
         folder = read_plp_folder_full(path, invalid_penalty)
         return folder.model, folder.notes
     return load_model(path, **options), []
-
-
-MODEL_HELP = "a PLP folder (with an environment*.xml), an RDDL file, or a folder of RDDL files"
 
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
@@ -207,9 +104,7 @@ def _plan_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
     return [add_run, add_eval, add_convert, add_demo, add_ros]
 
 
-def commands() -> list[Callable[[argparse._SubParsersAction], None]]:
-    """Every subcommand's ``add`` function (built on use: ``cli_plan`` imports this module)."""
-    return [_add_check, *_plan_commands()]
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_check, *_plan_commands()]
 
 
 EPILOG = (
@@ -229,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"rospomdp {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    for add in commands():
+    for add in COMMANDS:
         add(sub)
     return parser
 

@@ -14,7 +14,7 @@ import re
 import sys
 from typing import Any
 
-from rospomdp.cli import (
+from rospomdp.cli_common import (
     EXIT_NOT_REACHED,
     EXIT_OK,
     MODEL_HELP,
