@@ -447,9 +447,7 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         "ROS services), the dispatcher, and plan through TCP -> dispatcher -> "
         "rospy services.",
     )
-    p.add_argument(
-        "--model", default=EXAMPLE, metavar="MODEL", help=f"model folder (default {EXAMPLE})"
-    )
+    p.add_argument("--model", default=EXAMPLE, help=f"model folder (default {EXAMPLE})")
     p.add_argument("--ros", action="store_true", help="act through real ROS services")
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
