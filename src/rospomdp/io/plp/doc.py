@@ -16,6 +16,7 @@ from pathlib import Path
 from rospomdp.errors import ModelError, SourceRef, did_you_mean
 from rospomdp.io.plp.schema import CONDITIONS, EFFECTS, PLP_ROOTS, validate
 from rospomdp.io.plp.xmlsafe import XNode, parse_xml_file
+from rospomdp.model.limits import Limits, resolve
 
 UPON_VALUES = ("always", "success", "failure")
 OPERATORS = ("=", "!=", "less", "less_equal", "greater", "greater_equal")
@@ -984,10 +985,10 @@ ROOTS = {
 }
 
 
-def read_document(path: str | Path) -> Document:
+def read_document(path: str | Path, limits: Limits | None = None) -> Document:
     """Read one PLP, glue or Environment file into its typed document (no name resolution)."""
     p = Path(path)
-    root = parse_xml_file(p)
+    root = parse_xml_file(p, resolve(limits).max_depth)
     build = ROOTS.get(root.tag)
     if build is None:
         raise ModelError(

@@ -83,6 +83,7 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
+from rospomdp.model.limits import Limits, check_limits, resolve
 from rospomdp.model.rewrite import subst
 
 #: PLP horizons are planning depths; an episode runs up to this many steps.
@@ -878,7 +879,9 @@ class PLPFolder:
     notes: list[str]
 
 
-def read_documents(path: str | Path) -> tuple[EnvDoc | None, list[Document], list[str]]:
+def read_documents(
+    path: str | Path, limits: Limits | None = None
+) -> tuple[EnvDoc | None, list[Document], list[str]]:
     """Every XML file of a folder as a document, plus notes on what is documentation only."""
     folder = Path(path)
     if not folder.is_dir():
@@ -889,7 +892,7 @@ def read_documents(path: str | Path) -> tuple[EnvDoc | None, list[Document], lis
     for f in sorted(folder.iterdir()):
         if not f.is_file() or f.suffix.lower() != ".xml" or f.name.startswith("."):
             continue
-        d = read_document(f)
+        d = read_document(f, limits)
         docs.append(d)
         if isinstance(d, EnvDoc):
             envs.append(d)
@@ -929,9 +932,13 @@ def read_documents(path: str | Path) -> tuple[EnvDoc | None, list[Document], lis
     return env, docs, notes
 
 
-def read_plp_folder_full(path: str | Path, invalid_penalty: float | None = None) -> PLPFolder:
-    """Read a PLP model folder into documents, the model, and notes."""
-    env, docs, notes = read_documents(path)
+def read_plp_folder_full(
+    path: str | Path, invalid_penalty: float | None = None, limits: Limits | None = None
+) -> PLPFolder:
+    """Read a PLP model folder into documents, the model, and notes; ``limits`` (default:
+    ``Limits.from_env()``) bound nesting and grounded sizes."""
+    limits = resolve(limits)
+    env, docs, notes = read_documents(path, limits)
     if env is None:
         raise ModelError(
             "no environment file in this folder",
@@ -947,18 +954,22 @@ def read_plp_folder_full(path: str | Path, invalid_penalty: float | None = None)
     sources = tuple(d.file for d in docs)  # type: ignore[union-attr]
     lowerer = Lowerer(env, plps)
     model = lowerer.build(invalid_penalty, sources)
+    check_limits(model, limits)
     for n in lowerer.notes:
         log.info("%s", n)
     return PLPFolder(docs, model, notes + lowerer.notes)
 
 
-def read_plp_folder(path: str | Path, invalid_penalty: float | None = None) -> Model:
+def read_plp_folder(
+    path: str | Path, invalid_penalty: float | None = None, limits: Limits | None = None
+) -> Model:
     """Read a folder with one Environment file and PLP files into the model.
 
     ``invalid_penalty`` (a reward, e.g. -3400) overrides the Environment file's
     ``invalid_action_penalty``; without either the original Solver's -400 is used.
+    ``limits`` bound nesting and grounded sizes (``rospomdp.model.limits``).
     """
-    model = read_plp_folder_full(path, invalid_penalty).model
+    model = read_plp_folder_full(path, invalid_penalty, limits).model
     assert model is not None
     return model
 

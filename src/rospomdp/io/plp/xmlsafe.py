@@ -17,6 +17,7 @@ import defusedxml
 from defusedxml.ElementTree import DefusedXMLParser
 
 from rospomdp.errors import ModelError, SourceRef
+from rospomdp.model.limits import Limits, resolve
 
 log = logging.getLogger(__name__)
 
@@ -50,11 +51,15 @@ def _split(name: str) -> tuple[str, str]:
 class _Builder:
     """ElementTree parser target that builds ``XNode``s with line numbers."""
 
-    def __init__(self, file: str) -> None:
+    def __init__(self, file: str, max_depth: int) -> None:
         self.file = file
+        self.max_depth = max_depth
         self.parser: DefusedXMLParser | None = None
         self.stack: list[XNode] = []
         self.root: XNode | None = None
+        self.depth = 0
+        self.deepest = 0
+        self.too_deep: SourceRef | None = None
 
     def start(self, tag: str, attrs: dict[str, str]) -> None:
         assert self.parser is not None
@@ -67,6 +72,13 @@ class _Builder:
             key = f"xsi:{alocal}" if ans == "http://www.w3.org/2001/XMLSchema-instance" else alocal
             clean[key] = v
         node = XNode(local, clean, line, self.file, ns)
+        self.depth += 1
+        if self.depth > self.max_depth:
+            # keep parsing (the file size is bounded) to tell how deep it goes; build nothing
+            self.deepest = max(self.deepest, self.depth)
+            if self.too_deep is None:
+                self.too_deep = SourceRef(self.file, line, f"<{local}>")
+            return
         if self.stack:
             self.stack[-1].children.append(node)
         else:
@@ -74,7 +86,9 @@ class _Builder:
         self.stack.append(node)
 
     def end(self, tag: str) -> None:
-        self.stack.pop()
+        if self.depth <= self.max_depth:
+            self.stack.pop()
+        self.depth -= 1
 
     def data(self, text: str) -> None:
         if self.stack:
@@ -84,14 +98,15 @@ class _Builder:
         return self.root
 
 
-def parse_xml_bytes(data: bytes, file: str) -> XNode:
-    """Parse ``data`` (named ``file`` in errors) safely into an ``XNode`` tree."""
+def parse_xml_bytes(data: bytes, file: str, max_depth: int | None = None) -> XNode:
+    """Parse ``data`` (named ``file`` in errors) safely into an ``XNode`` tree; elements nested
+    deeper than ``max_depth`` (default ``Limits.max_depth``) are refused while parsing."""
     if len(data) > MAX_XML_BYTES:
         raise ModelError(
             f"file is {len(data)} bytes, larger than the {MAX_XML_BYTES}-byte limit for XML",
             SourceRef(file),
         )
-    builder = _Builder(file)
+    builder = _Builder(file, resolve(None).max_depth if max_depth is None else max_depth)
     parser = DefusedXMLParser(
         target=builder, forbid_dtd=True, forbid_entities=True, forbid_external=True
     )
@@ -121,6 +136,10 @@ def parse_xml_bytes(data: bytes, file: str) -> XNode:
             + (f" (column {col + 1})" if col is not None else ""),
             SourceRef(file, line),
         ) from None
+    if builder.too_deep is not None:
+        raise Limits(max_depth=builder.max_depth).exceeded(
+            "the nesting depth of XML elements", builder.deepest, "max_depth", builder.too_deep
+        )
     if root is None:
         raise ModelError("malformed XML: no root element", SourceRef(file))
     return root
@@ -132,7 +151,7 @@ def _expat_message(e: Exception) -> str:
     return msg.split(": line ")[0]
 
 
-def parse_xml_file(path: str | Path) -> XNode:
+def parse_xml_file(path: str | Path, max_depth: int | None = None) -> XNode:
     """Read and parse one XML file, refusing oversized files before reading them."""
     p = Path(path)
     try:
@@ -148,4 +167,4 @@ def parse_xml_file(path: str | Path) -> XNode:
         data = p.read_bytes()
     except OSError as e:
         raise ModelError(f"cannot read file: {e.strerror}", SourceRef(str(p))) from None
-    return parse_xml_bytes(data, str(p))
+    return parse_xml_bytes(data, str(p), max_depth)

@@ -13,6 +13,7 @@ import contextlib
 import io
 import itertools
 import logging
+import math
 import re
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -34,6 +35,7 @@ from rospomdp.io.rddl.source import (
     RddlFile,
     find,
     load_file,
+    matching_brace,
     strip_dollar_objects,
 )
 from rospomdp.model.expr import (
@@ -63,6 +65,7 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
+from rospomdp.model.limits import Limits, check_limits, resolve
 from rospomdp.model.rewrite import rebuild, subst
 from rospomdp.model.simplify import partial_eval
 
@@ -219,7 +222,106 @@ def find_sources(path: str | Path, instance: str | int | None = None) -> Sources
 
 
 # ---- parsing ---------------------------------------------------------------------------------
-def parse_sources(src: Sources) -> Any:
+def _implicit_nonfluents(src: Sources) -> str:
+    """A non-fluents block holding the instance's own ``objects``, for an instance that names
+    no non-fluents block and has no ``non-fluents { ... }`` section (RDDL allows it; pyRDDLGym
+    needs one). Appended after every real block, so line numbers stay those of the files."""
+    inst = src.instance.text
+    if src.nonfluents is not None or re.search(r"\bnon-fluents\s*[{=]", inst):
+        return ""
+    dom = _ref_name(src.instance, "domain")
+    assert dom is not None  # find_sources checked it
+    objects = ""
+    m = re.search(r"\bobjects\s*\{", inst)
+    if m:
+        end = matching_brace(inst, m.end() - 1)
+        if end is not None:
+            objects = inst[m.start() : end] + ";"
+    return f"\nnon-fluents {src.instance.name}_implicit_nf {{ domain = {dom[0]}; {objects} }}\n"
+
+
+def _ast_depth(root: Any) -> int:
+    """Nesting of pyRDDLGym ``Expression`` nodes below ``root``, walked without recursion."""
+    from pyRDDLGym.core.parser.expr import Expression
+
+    best = 0
+    stack: list[tuple[Any, int]] = [(root, 0)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, Expression):
+            d += 1
+            best = max(best, d)
+            node = node._expr
+        if isinstance(node, list | tuple):
+            stack.extend((c, d) for c in node)
+    return best
+
+
+def _check_ast_depth(ast: Any, src: Sources, limits: Limits) -> None:
+    """Refuse an expression nested deeper than ``limits.max_depth`` before anything (pyRDDLGym's
+    compiler or our lowering, both recursive) walks it."""
+    dom = ast.domain
+    items: list[tuple[str, Any, str]] = []
+    cpfs = getattr(dom, "cpfs", None)
+    for c in cpfs[1] if isinstance(cpfs, tuple) and len(cpfs) == 2 else ():
+        name = c.pvar[1][0]
+        items.append((f"the CPF of '{name}'", c.expr, re.escape(name) + r"\s*(\([^)]*\))?\s*="))
+    items.append(("the reward", getattr(dom, "reward", None), r"\breward\s*="))
+    for attr in ("preconds", "constraints", "invariants", "terminals"):
+        for e in getattr(dom, attr, None) or ():
+            items.append(
+                (
+                    f"a constraint ({attr})",
+                    e,
+                    r"\b(action-preconditions|"
+                    r"state-action-constraints|state-invariants|termination)\s*\{",
+                )
+            )
+    for what, e, pattern in items:
+        d = _ast_depth(e)
+        if d > limits.max_depth:
+            where = find(src.files, r"(?<![\w\-])" + pattern, [src.domain]) or src.domain.ref()
+            raise limits.exceeded(f"the nesting depth of {what}", d, "max_depth", where)
+
+
+def _check_ast_sizes(ast: Any, src: Sources, limits: Limits) -> None:
+    """Refuse groundings past the limits from the declarations alone, before pyRDDLGym's
+    compiler enumerates every ground variable (it would take minutes and gigabytes)."""
+    sizes: dict[str, int] = {}
+    for name, parent in ast.domain.types:
+        if isinstance(parent, list | tuple):
+            sizes[name] = len(parent)
+    for block in (ast.non_fluents, ast.instance):
+        for name, objs in getattr(block, "objects", None) or ():
+            sizes[name] = len(objs)
+    counts: dict[str, int] = {}
+    for pv in ast.domain.pvariables:
+        n = math.prod(sizes.get(t, 0) for t in pv.param_types or ())
+        kind = "action" if pv.fluent_type == "action-fluent" else pv.fluent_type
+        if kind == "non-fluent":
+            continue
+        counts[kind] = counts.get(kind, 0) + n
+        limit_name = "max_ground_actions" if kind == "action" else "max_ground_fluents"
+        if counts[kind] > getattr(limits, limit_name):
+            what = (
+                "the number of ground actions"
+                if kind == "action"
+                else f"the number of ground {kind}s"
+            )
+            where = find(
+                src.files,
+                r"(?<![\w\-])" + re.escape(pv.name) + r"\s*(\([^)]*\))?\s*:",
+                [src.domain],
+            )
+            raise limits.exceeded(
+                f"{what} (with {n:,} of '{pv.name}')",
+                counts[kind],
+                limit_name,
+                where or src.domain.ref(),
+            )
+
+
+def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
     """pyRDDLGym's ``RDDLLiftedModel`` of the sources; its errors become ``ModelError``."""
     from pyRDDLGym.core.compiler.model import RDDLLiftedModel
     from pyRDDLGym.core.debug.exception import RDDLParseError
@@ -233,7 +335,7 @@ def parse_sources(src: Sources) -> Any:
                 SourceRef(b.file.path, b.file.line_of(at), b.file.line_text(b.file.line_of(at))),
             )
     text, segs = src.joined()
-    text = strip_dollar_objects(text)
+    text = strip_dollar_objects(text) + _implicit_nonfluents(src)
     parser = _parser()
     out = io.StringIO()
     try:
@@ -246,6 +348,8 @@ def parse_sources(src: Sources) -> Any:
         where = src.where(int(m.group(1)), segs) if m else src.domain.ref()
         reason = msg.strip().splitlines()[-1] if msg.strip() else "syntax error"
         raise ModelError(f"RDDL syntax error: {reason}", where) from None
+    _check_ast_sizes(ast, src, resolve(limits))
+    _check_ast_depth(ast, src, resolve(limits))
     try:
         with contextlib.redirect_stdout(out):
             model = RDDLLiftedModel(ast)
@@ -748,6 +852,7 @@ def read_rddl(
     initial_state: str | Path | bool | None = None,
     concurrency: str = "one",
     invalid_penalty: float | None = None,
+    limits: Limits | None = None,
 ) -> Model:
     """Read an RDDL domain + instance into a ``Model``.
 
@@ -757,12 +862,14 @@ def read_rddl(
     step samples the start state (found automatically in an ``*init*`` sub-folder of the
     model's folder; False: do not look);
     ``concurrency``: 'one' plans one action per step even if max-nondef-actions > 1 (a
-    logged warning), 'refuse' raises; ``invalid_penalty`` overrides the pragma/default.
+    logged warning), 'refuse' raises; ``invalid_penalty`` overrides the pragma/default;
+    ``limits`` bound nesting and grounded sizes (default ``Limits.from_env()``).
     """
+    limits = resolve(limits)
     if concurrency not in CONCURRENCY:
         raise ModelError(f"concurrency must be one of {CONCURRENCY}, got {concurrency!r}")
     src = find_sources(path, instance)
-    rddl = parse_sources(src)
+    rddl = parse_sources(src, limits)
     model = _Reader(src, rddl, concurrency=concurrency, invalid_penalty=invalid_penalty).read()
     if initial_state is False:
         init_path = None
@@ -774,6 +881,7 @@ def read_rddl(
         from rospomdp.io.rddl.initstate import lower_initial_state
 
         model = lower_initial_state(model, init_path)
+    check_limits(model, limits)
     return model
 
 
