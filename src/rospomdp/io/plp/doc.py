@@ -876,6 +876,22 @@ def _decl(n: XNode, intermediate: bool = False) -> StateVarDecl:
     )
 
 
+def _env_rename_hint(name: str, stem: str) -> str:
+    """What to change so that name and file agree and the file is still found: a model folder
+    is recognised by its ``environment*.xml``, so only names starting with 'environment' may
+    become the file name."""
+    fixes = []
+    if name.startswith("environment"):
+        fixes.append(f"rename the file to '{name}.xml'")
+    if stem.startswith("environment"):
+        fixes.append(f'set name="{stem}"')
+    if not fixes:
+        fixes.append(
+            f"rename the file to 'environment_{name}.xml' and set name=\"environment_{name}\""
+        )
+    return " or ".join(fixes) + " (a model folder is found by its environment*.xml)"
+
+
 def _env(root: XNode, path: Path) -> EnvDoc:
     name = _req(root, "name")
     if name != path.stem:
@@ -883,7 +899,7 @@ def _env(root: XNode, path: Path) -> EnvDoc:
             root,
             f"the environment file is named '{name}' but its file is "
             f"'{path.name}': the name must equal the file name without .xml",
-            f"rename the file to '{name}.xml' or set name=\"{path.stem}\"",
+            _env_rename_hint(name, path.stem),
         )
     for a in ("horizon", "discount"):
         _req(root, a)

@@ -68,6 +68,7 @@ from rospomdp.model.expr import (
     not_,
     or_,
 )
+from rospomdp.model.limits import Limits, check_limits, resolve
 from rospomdp.model.pomdp import (
     CPF,
     ActionDef,
@@ -83,7 +84,6 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
-from rospomdp.model.limits import Limits, check_limits, resolve
 from rospomdp.model.rewrite import subst
 
 #: PLP horizons are planning depths; an episode runs up to this many steps.

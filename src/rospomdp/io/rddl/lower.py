@@ -11,7 +11,7 @@ from typing import Any, NoReturn
 
 from pyRDDLGym.core.parser.expr import Expression
 
-from rospomdp.errors import ModelError, SourceRef
+from rospomdp.errors import ModelError, SourceRef, did_you_mean
 from rospomdp.model.expr import (
     Action,
     Agg,
@@ -93,6 +93,7 @@ class Lowerer:
             raise ModelError(
                 f"'{a}' is neither a variable (?x) nor a declared object",
                 self.locate(r"\b" + _re(a) + r"\b") or self.default_src,
+                did_you_mean(a.lstrip("@$"), self.m.object_to_type),
             )
         raise ModelError(f"unexpected argument {a!r}", self.default_src)
 
@@ -175,9 +176,11 @@ class Lowerer:
             if o is not None:
                 return o
             base = name.rstrip("'")
+            known = [n for n in kinds if not n.endswith("'")] + list(self.m.object_to_type)
             raise ModelError(
                 f"undefined variable '{base}'",
                 self.locate(r"\b" + _re(base) + r"\b") or self.default_src,
+                did_you_mean(base, known),
             )
         args = tuple(self.arg(a) for a in params)
         kind = kinds[name]

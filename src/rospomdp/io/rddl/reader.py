@@ -15,6 +15,7 @@ import itertools
 import logging
 import math
 import re
+import warnings
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -54,6 +55,7 @@ from rospomdp.model.expr import (
     or_,
     to_text,
 )
+from rospomdp.model.limits import Limits, check_limits, resolve
 from rospomdp.model.pomdp import (
     CPF,
     ActionDef,
@@ -65,7 +67,6 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
-from rospomdp.model.limits import Limits, check_limits, resolve
 from rospomdp.model.rewrite import rebuild, subst
 from rospomdp.model.simplify import partial_eval
 
@@ -321,6 +322,84 @@ def _check_ast_sizes(ast: Any, src: Sources, limits: Limits) -> None:
             )
 
 
+#: RDDL words a misspelling is most likely meant to be (for "did you mean")
+RDDL_WORDS = (
+    "domain",
+    "instance",
+    "non-fluents",
+    "types",
+    "pvariables",
+    "cpfs",
+    "cdfs",
+    "reward",
+    "objects",
+    "init-state",
+    "horizon",
+    "discount",
+    "max-nondef-actions",
+    "termination",
+    "action-preconditions",
+    "state-invariants",
+    "state-action-constraints",
+    "requirements",
+    "state-fluent",
+    "non-fluent",
+    "action-fluent",
+    "interm-fluent",
+    "observ-fluent",
+    "derived-fluent",
+    "default",
+    "level",
+    "bool",
+    "int",
+    "real",
+    "object",
+    "true",
+    "false",
+    "if",
+    "then",
+    "else",
+    "switch",
+    "case",
+    "otherwise",
+    "exists_",
+    "forall_",
+    "sum_",
+    "prod_",
+    "min_",
+    "max_",
+    "Bernoulli",
+    "Discrete",
+    "UnnormDiscrete",
+    "KronDelta",
+    "DiracDelta",
+    "Normal",
+    "Uniform",
+    "pos-inf",
+    "neg-inf",
+)
+
+
+def _declared_names(src: Sources) -> list[str]:
+    """Names declared in the domain text (pvariables, types), found without parsing."""
+    text = src.domain.text
+    return sorted(set(re.findall(r"([A-Za-z_][\w\-]*)\s*(?:\([^)]*\))?\s*:\s*[{]", text)))
+
+
+def _syntax_hint(reason: str, names: list[str]) -> str:
+    """A hint for pyRDDLGym's one-line reason: did-you-mean for the word it stumbled on."""
+    m = re.search(r"(?:keyword|symbol or keyword): (.+?)\.?$", reason)
+    word = m.group(1) if m else ""
+    if "reserved keyword" in reason:
+        return f"'{word}' is an RDDL keyword and cannot stand here; check the line above too"
+    close = did_you_mean(word, [w for w in (*RDDL_WORDS, *names) if w != word]) if word else None
+    if close:
+        return close
+    if "parenthesis" in reason:
+        return "check that every (, [ and { on and before this line is closed"
+    return "check this line and the one before (a missing ';' or brace is common)"
+
+
 def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
     """pyRDDLGym's ``RDDLLiftedModel`` of the sources; its errors become ``ModelError``."""
     from pyRDDLGym.core.compiler.model import RDDLLiftedModel
@@ -338,8 +417,10 @@ def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
     text = strip_dollar_objects(text) + _implicit_nonfluents(src)
     parser = _parser()
     out = io.StringIO()
+    names = _declared_names(src)
     try:
-        with contextlib.redirect_stdout(out):
+        with contextlib.redirect_stdout(out), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             parser.lexer._lexer.lineno = 1
             ast = parser.parse(text)
     except RDDLParseError as e:
@@ -347,21 +428,52 @@ def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
         m = re.search(r"line (\d+)", msg)
         where = src.where(int(m.group(1)), segs) if m else src.domain.ref()
         reason = msg.strip().splitlines()[-1] if msg.strip() else "syntax error"
-        raise ModelError(f"RDDL syntax error: {reason}", where) from None
+        raise ModelError(
+            f"RDDL syntax error: {reason}", where, _syntax_hint(reason, names)
+        ) from None
+    except Exception as e:  # pyRDDLGym's grammar actions fail in their own ways (EOF, KeyError)
+        raise ModelError(
+            f"RDDL syntax error: pyRDDLGym cannot parse this ({type(e).__name__}: {e})",
+            src.instance.ref(),
+            "each file needs complete domain, instance (and non-fluents) blocks; "
+            "docs/rddl.md has a minimal model to compare with",
+        ) from None
+    for w in caught:
+        m = re.search(r"illegal character (.) at line (\d+)", str(w.message))
+        if m:
+            raise ModelError(
+                f"RDDL syntax error: illegal character '{m.group(1)}'",
+                src.where(int(m.group(2)), segs),
+                "remove it (RDDL names are letters, digits, '_' and '-')",
+            )
     _check_ast_sizes(ast, src, resolve(limits))
     _check_ast_depth(ast, src, resolve(limits))
     try:
         with contextlib.redirect_stdout(out):
             model = RDDLLiftedModel(ast)
-    except (SyntaxError, ValueError, TypeError, KeyError, NotImplementedError) as e:
+    except (RecursionError, MemoryError):
+        raise
+    except Exception as e:  # pyRDDLGym's checks raise SyntaxError, ValueError, KeyError, ...
         msg = " ".join(str(e).split())
-        names = re.findall(r"<([^<>]+)>", msg)
+        quoted = re.findall(r"<([^<>]+)>", msg)
         ref: SourceRef | None = None
-        for n in names:
+        for n in quoted:
             ref = find(src.files, r"\b" + re.escape(n.rstrip("'")) + r"\b", src.blocks())
             if ref:
                 break
-        raise ModelError(f"pyRDDLGym rejects the model: {msg}", ref or src.domain.ref()) from None
+        hint = next(
+            (
+                h
+                for n in quoted
+                if n.rstrip("'") not in names and (h := did_you_mean(n.rstrip("'"), names))
+            ),
+            None,
+        )
+        raise ModelError(
+            f"pyRDDLGym rejects the model: {msg}",
+            ref or src.domain.ref(),
+            hint or "docs/rddl.md lists what each block may hold",
+        ) from None
     if out.getvalue().strip():
         log.info("pyRDDLGym: %s", out.getvalue().strip())
     return model
