@@ -461,11 +461,12 @@ def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
             ref = find(src.files, r"\b" + re.escape(n.rstrip("'")) + r"\b", src.blocks())
             if ref:
                 break
+        words = [*names, *RDDL_WORDS]
         hint = next(
             (
                 h
-                for n in quoted
-                if n.rstrip("'") not in names and (h := did_you_mean(n.rstrip("'"), names))
+                for n in (q.rstrip("'") for q in quoted)
+                if n not in words and (h := did_you_mean(n, words))
             ),
             None,
         )
