@@ -155,6 +155,29 @@ def test_environment_name_differs_from_file(ours: Folder):
     assert "named 'environment_armadillo' but its file is 'environment_x.xml'" in str(e)
 
 
+def test_environment_rename_advice_keeps_the_model_findable(ours: Folder):
+    """environment.xml with name="drawers": renaming to drawers.xml would hide the model from
+    the loader (it looks for environment*.xml); the advice is to set the name, and it works."""
+    from rospomdp.io.loader import load_model
+
+    (ours.path / "environment_armadillo.xml").rename(ours.path / "environment.xml")
+    ours.edit("environment.xml", 'name="environment_armadillo"', 'name="drawers"')
+    with pytest.raises(ModelError) as info:
+        load_model(ours.path)
+    hint = info.value.hint or ""
+    assert "drawers.xml" not in hint
+    assert hint.startswith('set name="environment"'), hint
+    ours.edit("environment.xml", 'name="drawers"', 'name="environment"')
+    assert load_model(ours.path).actions
+
+
+def test_environment_rename_advice_when_the_name_is_findable(ours: Folder):
+    (ours.path / "environment_armadillo.xml").rename(ours.path / "env.xml")
+    with pytest.raises(ModelError) as info:
+        read_plp_folder(ours.path)
+    assert (info.value.hint or "").startswith("rename the file to 'environment_armadillo.xml'")
+
+
 def test_bad_horizon(ours: Folder):
     ours.edit("environment_armadillo.xml", 'horizon="15"', 'horizon="fifteen"')
     e = err(ours, "environment_armadillo.xml", 8)

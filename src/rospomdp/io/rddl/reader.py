@@ -386,6 +386,20 @@ def _declared_names(src: Sources) -> list[str]:
     return sorted(set(re.findall(r"([A-Za-z_][\w\-]*)\s*(?:\([^)]*\))?\s*:\s*[{]", text)))
 
 
+def _refuse_illegal_characters(
+    caught: list[warnings.WarningMessage], src: Sources, segs: list[tuple[int, Block]]
+) -> None:
+    """pyRDDLGym's lexer skips an illegal character with a warning; we refuse it, at its line."""
+    for w in caught:
+        m = re.search(r"illegal character (.) at line (\d+)", str(w.message))
+        if m:
+            raise ModelError(
+                f"RDDL syntax error: illegal character '{m.group(1)}'",
+                src.where(int(m.group(2)), segs),
+                "remove it (RDDL names are letters, digits, '_' and '-')",
+            )
+
+
 def _syntax_hint(reason: str, names: list[str]) -> str:
     """A hint for pyRDDLGym's one-line reason: did-you-mean for the word it stumbled on."""
     m = re.search(r"(?:keyword|symbol or keyword): (.+?)\.?$", reason)
@@ -418,12 +432,14 @@ def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
     parser = _parser()
     out = io.StringIO()
     names = _declared_names(src)
+    caught: list[warnings.WarningMessage] = []
     try:
         with contextlib.redirect_stdout(out), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             parser.lexer._lexer.lineno = 1
             ast = parser.parse(text)
     except RDDLParseError as e:
+        _refuse_illegal_characters(caught, src, segs)
         msg = str(e)
         m = re.search(r"line (\d+)", msg)
         where = src.where(int(m.group(1)), segs) if m else src.domain.ref()
@@ -432,20 +448,14 @@ def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
             f"RDDL syntax error: {reason}", where, _syntax_hint(reason, names)
         ) from None
     except Exception as e:  # pyRDDLGym's grammar actions fail in their own ways (EOF, KeyError)
+        _refuse_illegal_characters(caught, src, segs)
         raise ModelError(
             f"RDDL syntax error: pyRDDLGym cannot parse this ({type(e).__name__}: {e})",
             src.instance.ref(),
             "each file needs complete domain, instance (and non-fluents) blocks; "
             "docs/rddl.md has a minimal model to compare with",
         ) from None
-    for w in caught:
-        m = re.search(r"illegal character (.) at line (\d+)", str(w.message))
-        if m:
-            raise ModelError(
-                f"RDDL syntax error: illegal character '{m.group(1)}'",
-                src.where(int(m.group(2)), segs),
-                "remove it (RDDL names are letters, digits, '_' and '-')",
-            )
+    _refuse_illegal_characters(caught, src, segs)
     _check_ast_sizes(ast, src, resolve(limits))
     _check_ast_depth(ast, src, resolve(limits))
     try:

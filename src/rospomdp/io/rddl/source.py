@@ -111,9 +111,13 @@ def load_file(path: str | Path) -> RddlFile:
             break
         end = matching_brace(f.clean, m.end() - 1)
         if end is None:
+            at = unclosed_bracket(f.clean, m.end() - 1)
+            line = f.line_of(at)
             raise ModelError(
-                f"the {m.group(1)} block '{m.group(2)}' is never closed (unbalanced braces)",
-                SourceRef(f.path, f.line_of(m.start()), m.group(0)),
+                f"the {m.group(1)} block '{m.group(2)}' is never closed: "
+                f"'{f.clean[at]}' on this line has no matching '{_PAIRS[f.clean[at]]}'",
+                SourceRef(f.path, line, f.line_text(line)),
+                "close it (or remove it); brackets (, [ and { must nest",
             )
         # a trailing ';' after a block is tolerated by RDDL readers
         f.blocks.append(Block(m.group(1), m.group(2), m.start(), end, f))
@@ -121,9 +125,29 @@ def load_file(path: str | Path) -> RddlFile:
     return f
 
 
+_PAIRS = {"{": "}", "(": ")", "[": "]"}
+
+
+def unclosed_bracket(text: str, open_at: int) -> int:
+    """Offset of the bracket that breaks the nesting from ``open_at`` on: the innermost one
+    still open when a wrong closer (or the end of the text) comes."""
+    stack: list[int] = []
+    for i in range(open_at, len(text)):
+        c = text[i]
+        if c in _PAIRS:
+            stack.append(i)
+        elif c in ")}]":
+            if not stack or _PAIRS[text[stack[-1]]] != c:
+                return stack[-1] if stack else i
+            stack.pop()
+            if not stack:
+                return open_at
+    return stack[-1] if stack else open_at
+
+
 def matching_brace(text: str, open_at: int) -> int | None:
     """Offset just past the bracket matching the one at ``open_at`` (or None)."""
-    pairs = {"{": "}", "(": ")", "[": "]"}
+    pairs = _PAIRS
     stack: list[str] = []
     for i in range(open_at, len(text)):
         c = text[i]
