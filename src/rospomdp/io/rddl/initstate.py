@@ -12,14 +12,24 @@ from __future__ import annotations
 
 import itertools
 import logging
+from collections.abc import Collection
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from rospomdp.errors import ModelError, SourceRef
-from rospomdp.model.expr import Bernoulli, Const, Discrete, Obj
-from rospomdp.model.pomdp import Assignment, Choice, ChoiceOption, InitialBelief, Model
+from rospomdp.model.expr import Bernoulli, Const, Discrete, Expr, Fluent, Obj
+from rospomdp.model.limits import model_expressions
+from rospomdp.model.pomdp import (
+    Assignment,
+    BernoulliFact,
+    Choice,
+    ChoiceOption,
+    GroundKey,
+    InitialBelief,
+    Model,
+)
 from rospomdp.model.simplify import partial_eval
 
 log = logging.getLogger(__name__)
@@ -49,7 +59,12 @@ def _support(model: Model, name: str) -> list[tuple[object, float]] | None:
     f = model.fluents[name]
     if f.cpf is None or f.params:
         return None
-    e = partial_eval(f.cpf.expr, model, {})
+    return _draw(model, partial_eval(f.cpf.expr, model, {}))
+
+
+def _draw(model: Model, e: Expr) -> list[tuple[object, float]] | None:
+    """The (value, probability) support of ``e`` if it is one Bernoulli or Discrete draw with
+    constant probabilities and values; None otherwise."""
     if isinstance(e, Bernoulli) and isinstance(e.p, Const):
         q = float(e.p.value)
         return [(True, q), (False, 1.0 - q)]
@@ -68,8 +83,32 @@ def _support(model: Model, name: str) -> list[tuple[object, float]] | None:
     return None
 
 
-def outcomes(init: Model) -> list[tuple[float, dict, str]]:
-    """Every start state the initial-state domain can produce: (probability, state, label)."""
+def direct_draws(init: Model) -> dict[GroundKey, list[tuple[object, float]]]:
+    """Ground state fluents whose init CPF is itself one constant-probability draw
+    (``good'(?r) = Bernoulli(0.5)``) and that no other CPF reads: each is independent of every
+    other start fact, so it becomes its own fact of the belief instead of a factor of the
+    enumeration (k such coins would be 2^k joint worlds)."""
+    read = {  # fluents whose drawn (primed) value another expression reads
+        n.name
+        for _, e, _ in model_expressions(init)
+        for n in e.walk()
+        if isinstance(n, Fluent) and n.primed
+    }
+    out: dict[GroundKey, list[tuple[object, float]]] = {}
+    for key in init.grounding.state.keys:
+        f = init.fluents[key[0]]
+        if f.cpf is None or f.name in read:
+            continue
+        e = partial_eval(f.cpf.expr, init, dict(zip(f.cpf.vars, key[1], strict=True)))
+        support = _draw(init, e)
+        if support is not None:
+            out[key] = support
+    return out
+
+
+def outcomes(init: Model, independent: Collection[GroundKey] = ()) -> list[tuple[float, dict, str]]:
+    """Every start state the initial-state domain can produce: (probability, state, label).
+    The ``independent`` keys (see ``direct_draws``) are left out of the states."""
     from rospomdp.model import interpreter as it
 
     drawn = {
@@ -89,6 +128,7 @@ def outcomes(init: Model) -> list[tuple[float, dict, str]]:
     for a in init.initial.facts:
         base[it._key(init, a.fluent, a.args)] = a.value
     out: list[tuple[float, dict, str]] = []
+    skip = set(independent)
     names = list(drawn)
     for combo in itertools.product(*(drawn[n] for n in names)):
         prob = float(np.prod([p for _, p in combo])) if combo else 1.0
@@ -97,7 +137,9 @@ def outcomes(init: Model) -> list[tuple[float, dict, str]]:
         ctx = it._Step(init, base, None, _NoRandom(init.src))
         for n, (v, _) in zip(names, combo, strict=True):
             ctx.memo[(False, (n, ()))] = v  # type: ignore[assignment]
-        state = {k: ctx.fluent(k[0], k[1], True) for k in init.grounding.state.keys}
+        state = {
+            k: ctx.fluent(k[0], k[1], True) for k in init.grounding.state.keys if k not in skip
+        }
         label = ",".join(
             f"{n}={_label(init, n, v)}" for n, (v, _) in zip(names, combo, strict=True)
         )
@@ -143,8 +185,9 @@ def lower_initial_state(model: Model, init_path: Path) -> Model:
     base = it.default_state(probe)
     for a in facts:
         base[it._key(probe, a.fluent, a.args)] = a.value
+    draws = direct_draws(init)
     merged: dict[tuple, tuple[float, list[str], dict]] = {}
-    for p, state, label in outcomes(init):
+    for p, state, label in outcomes(init, draws):
         diff = {k: v for k, v in state.items() if base.get(k) != v}
         key = tuple(sorted(diff.items()))
         q, labels, _ = merged.get(key, (0.0, [], diff))
@@ -169,6 +212,26 @@ def lower_initial_state(model: Model, init_path: Path) -> Model:
         choices: tuple[Choice, ...] = ()
     else:
         choices = (Choice(tuple(options), where),)
+    bernoulli: list[BernoulliFact] = []
+    for key, support in draws.items():
+        f = init.fluents[key[0]]
+        args = tuple(model.types[t].objects[i] for t, i in zip(f.params, key[1], strict=True))
+        src = f.cpf.src if f.cpf is not None else where
+        if f.range == "bool":
+            p_true = sum(q for v, q in support if v)
+            bernoulli.append(BernoulliFact(key[0], args, p_true, src))
+        else:
+            opts = tuple(
+                ChoiceOption(
+                    q,
+                    (Assignment(key[0], args, v, src),),
+                    f"{key[0]}={_label(init, key[0], v)}",
+                    src,
+                )  # type: ignore[arg-type]
+                for v, q in support
+                if q > 0
+            )
+            choices = choices + (Choice(opts, src),)
     if model.initial.facts:
         log.info(
             "%s: the start state comes from the initial-state domain %s; the instance's "
@@ -178,7 +241,7 @@ def lower_initial_state(model: Model, init_path: Path) -> Model:
         )
     return replace(
         model,
-        initial=InitialBelief(facts, choices, model.initial.bernoulli),
+        initial=InitialBelief(facts, choices, tuple(bernoulli) + model.initial.bernoulli),
         sources=model.sources + init.sources,
     )
 
