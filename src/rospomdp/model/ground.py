@@ -7,13 +7,34 @@ object index) in ``StateLayout`` order, an action is an int, an observation an i
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from rospomdp.model.expr import FALSE
-from rospomdp.model.pomdp import INVALID, FluentDef, GroundAction, GroundKey, Model
 from rospomdp.model.simplify import partial_eval
+
+if TYPE_CHECKING:  # the model's classes; pomdp.py imports this module's names
+    from rospomdp.model.pomdp import FluentDef, Model
+
+#: A ground fluent: (fluent name, object indices of its arguments).
+GroundKey = tuple[str, tuple[int, ...]]
+
+#: The observation of an invalid action (precondition false in the true state).
+INVALID = "invalid"
 
 #: Observation id of an invalid action in every compiled model.
 INVALID_OBS = -1
+
+
+@dataclass(frozen=True)
+class GroundAction:
+    index: int
+    schema: str
+    args: tuple[int, ...]  # object indices
+    arg_names: tuple[str, ...]
+
+    @property
+    def name(self) -> str:
+        return f"{self.schema}({','.join(self.arg_names)})" if self.arg_names else self.schema
 
 
 @dataclass(frozen=True)

@@ -22,18 +22,19 @@ import itertools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from rospomdp.errors import SourceRef
 from rospomdp.model.expr import TRUE, Expr
+from rospomdp.model.ground import INVALID, GroundAction, GroundKey
+
+if TYPE_CHECKING:
+    from rospomdp.model.ground import Grounding
+
+__all__ = ["INVALID", "GroundAction", "GroundKey"]  # the ground view's names, re-exported
 
 FluentKind = Literal["state", "nonfluent", "interm", "observ"]
 Value = bool | int | float
-#: A ground fluent: (fluent name, object indices of its arguments).
-GroundKey = tuple[str, tuple[int, ...]]
-
-#: The observation of an invalid action (precondition false in the true state).
-INVALID = "invalid"
 
 BASIC_RANGES = ("bool", "int", "real")
 
@@ -152,18 +153,6 @@ class Goal:
 
 
 @dataclass(frozen=True)
-class GroundAction:
-    index: int
-    schema: str
-    args: tuple[int, ...]  # object indices
-    arg_names: tuple[str, ...]
-
-    @property
-    def name(self) -> str:
-        return f"{self.schema}({','.join(self.arg_names)})" if self.arg_names else self.schema
-
-
-@dataclass(frozen=True)
 class Model:
     """The whole POMDP. Plain data: build it with a reader, check it with ``check_model``."""
 
@@ -224,7 +213,3 @@ class Model:
             )
         )
         return hashlib.sha256(text.encode()).hexdigest()[:20]
-
-
-# imported late to avoid a cycle (ground.py needs the classes above)
-from rospomdp.model.ground import Grounding  # noqa: E402

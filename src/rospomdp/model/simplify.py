@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 from rospomdp.model.expr import (
     FALSE,
@@ -30,7 +31,9 @@ from rospomdp.model.expr import (
     not_,
     or_,
 )
-from rospomdp.model.pomdp import Model
+
+if TYPE_CHECKING:
+    from rospomdp.model.pomdp import Model
 
 
 def apply_op(op: str, vals: list) -> bool | int | float:

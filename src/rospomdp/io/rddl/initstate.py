@@ -5,7 +5,9 @@ fluents draw a categorical choice (``opt = Discrete(enum_level, @opt1 : 0.37, ..
 whose state CPFs set the start state by ``switch (opt)``. We lower it exactly: enumerate every
 joint value of the interm fluents drawn from constant-probability Bernoulli/Discrete, evaluate
 the (otherwise deterministic) state CPFs once per value, and merge equal outcomes into one
-``Choice`` of the main model's initial belief.
+``Choice`` of the main model's initial belief. A state fluent drawn directly by its own CPF
+(``good'(?r) = Bernoulli(0.5)``) that nothing else reads is independent of the rest: it becomes
+its own Bernoulli fact (or choice) instead of a factor of the enumeration.
 """
 
 from __future__ import annotations
@@ -154,16 +156,11 @@ def _label(model: Model, name: str, v: object) -> str:
     return str(v).lower()
 
 
-def lower_initial_state(model: Model, init_path: Path) -> Model:
-    """``model`` with its initial belief replaced by the one the init domain samples."""
-    from rospomdp.io.rddl.reader import read_rddl
+def lower_initial_state(model: Model, init: Model, init_path: Path) -> Model:
+    """``model`` with its initial belief replaced by the one the init domain ``init`` (read
+    from ``init_path`` by the reader) samples."""
     from rospomdp.model import interpreter as it
 
-    init = (
-        read_rddl(init_path, initial_state=False)
-        if init_path.is_file()
-        else _read_folder(init_path)
-    )
     where = SourceRef(str(init_path))
     for name, f in init.fluents.items():
         if f.kind == "state":
@@ -244,9 +241,3 @@ def lower_initial_state(model: Model, init_path: Path) -> Model:
         initial=InitialBelief(facts, choices, tuple(bernoulli) + model.initial.bernoulli),
         sources=model.sources + init.sources,
     )
-
-
-def _read_folder(folder: Path) -> Model:
-    from rospomdp.io.rddl.reader import read_rddl
-
-    return read_rddl(folder, initial_state=False)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from rospomdp.io.rddl.reader import find_sources, parse_sources
 from rospomdp.model.pomdp import GroundAction, GroundKey, Model, Value
 
 
@@ -23,8 +24,6 @@ class PyRDDLSim:
 
     def __init__(self, path: str | Path, instance: str | int | None = None, seed: int = 0):
         from pyRDDLGym.core.simulator import RDDLSimulator
-
-        from rospomdp.io.rddl.reader import find_sources, parse_sources
 
         self.lifted = parse_sources(find_sources(path, instance))
         with contextlib.redirect_stdout(io.StringIO()):

@@ -29,6 +29,7 @@ from rospomdp.io.rddl.actions import (
     mentions_state,
     one_point,
 )
+from rospomdp.io.rddl.initstate import lower_initial_state
 from rospomdp.io.rddl.lower import Lowerer
 from rospomdp.io.rddl.source import (
     RDDL_SUFFIXES,
@@ -1001,9 +1002,8 @@ def read_rddl(
     else:
         init_path = Path(initial_state)
     if init_path is not None:
-        from rospomdp.io.rddl.initstate import lower_initial_state
-
-        model = lower_initial_state(model, init_path)
+        init = read_rddl(init_path, initial_state=False, limits=limits)
+        model = lower_initial_state(model, init, init_path)
     check_limits(model, limits)
     return model
 
