@@ -61,6 +61,14 @@ def subst(e: Expr, m: Mapping[str, Expr]) -> Expr:
     return rebuild(e, lambda c: subst(c, m))
 
 
+def prime(e: Expr, is_state: Callable[[str], bool] = lambda name: True) -> Expr:
+    """``e`` reading the next state: every fluent ``is_state`` accepts becomes primed (RDDL
+    ``f'``). The one priming function of the readers and the writer."""
+    if isinstance(e, Fluent) and not e.primed and is_state(e.name):
+        return Fluent(e.name, tuple(prime(a, is_state) for a in e.args), True, e.src)
+    return rebuild(e, lambda c: prime(c, is_state))
+
+
 def free_vars(e: Expr) -> set[str]:
     """Variables of ``e`` not bound by an aggregate inside it."""
     if isinstance(e, Var):

@@ -84,7 +84,7 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
-from rospomdp.model.rewrite import subst
+from rospomdp.model.rewrite import prime, subst
 
 #: PLP horizons are planning depths; an episode runs up to this many steps.
 PLP_EPISODE_STEPS = 100
@@ -103,19 +103,6 @@ OBSERVE_OBS = ("failure", "observed_false", "observed_true")
 
 def exists(vars_: list[tuple[str, str]] | tuple[tuple[str, str], ...], body: Expr) -> Expr:
     return Agg("exists", tuple(vars_), body) if vars_ and body != FALSE else body
-
-
-def prime(e: Expr) -> Expr:
-    """Make every state-fluent read in ``e`` read the next state."""
-    if isinstance(e, Fluent):
-        return Fluent(e.name, tuple(prime(a) for a in e.args), True, e.src)
-    if isinstance(e, Op):
-        return Op(e.op, tuple(prime(a) for a in e.args), e.src)
-    if isinstance(e, Agg):
-        return Agg(e.op, e.vars, prime(e.body), e.src)
-    if isinstance(e, If):
-        return If(prime(e.cond), prime(e.then), prime(e.else_), e.src)
-    return e
 
 
 @dataclass

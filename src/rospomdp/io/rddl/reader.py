@@ -68,7 +68,7 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
-from rospomdp.model.rewrite import rebuild, subst
+from rospomdp.model.rewrite import prime, rebuild, subst
 from rospomdp.model.simplify import partial_eval
 
 log = logging.getLogger(__name__)
@@ -868,9 +868,7 @@ class _Reader:
 
 def _primed(r: Any, e: Expr) -> Expr:
     """``e`` with its state fluents primed (a condition on s' as RDDL writes it)."""
-    if isinstance(e, Fluent) and not e.primed and r.variable_types.get(e.name) == "state-fluent":
-        return Fluent(e.name, tuple(_primed(r, a) for a in e.args), True)
-    return rebuild(e, lambda c: _primed(r, c))
+    return prime(e, lambda name: r.variable_types.get(name) == "state-fluent")
 
 
 def _canon(e: Expr) -> Expr:
