@@ -210,19 +210,19 @@ def lower_initial_state(model: Model, init: Model, init_path: Path) -> Model:
     else:
         choices = (Choice(tuple(options), where),)
     bernoulli: list[BernoulliFact] = []
-    for key, support in draws.items():
-        f = init.fluents[key[0]]
-        args = tuple(model.types[t].objects[i] for t, i in zip(f.params, key[1], strict=True))
+    for gk, support in draws.items():
+        f = init.fluents[gk[0]]
+        args = tuple(model.types[t].objects[i] for t, i in zip(f.params, gk[1], strict=True))
         src = f.cpf.src if f.cpf is not None else where
         if f.range == "bool":
             p_true = sum(q for v, q in support if v)
-            bernoulli.append(BernoulliFact(key[0], args, p_true, src))
+            bernoulli.append(BernoulliFact(gk[0], args, p_true, src))
         else:
             opts = tuple(
                 ChoiceOption(
                     q,
-                    (Assignment(key[0], args, v, src),),
-                    f"{key[0]}={_label(init, key[0], v)}",
+                    (Assignment(gk[0], args, v, src),),  # type: ignore[arg-type]
+                    f"{gk[0]}={_label(init, gk[0], v)}",
                     src,
                 )  # type: ignore[arg-type]
                 for v, q in support
