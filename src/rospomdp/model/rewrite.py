@@ -1,6 +1,7 @@
-"""Generic rewriting of IR trees: rebuild a node from new children, substitute variables,
-find free variables. Every layer that transforms expressions uses these, so a new IR node needs
-teaching in one place only."""
+"""Generic rewriting of IR trees: rebuild a node from new children, transform top-down,
+prime state fluents, substitute variables, find free variables. Every layer that transforms
+expressions uses these, so a new IR node needs teaching in one place only (``rebuild`` and
+``Expr.children``)."""
 
 from __future__ import annotations
 
@@ -61,12 +62,25 @@ def subst(e: Expr, m: Mapping[str, Expr]) -> Expr:
     return rebuild(e, lambda c: subst(c, m))
 
 
-def prime(e: Expr, is_state: Callable[[str], bool] = lambda name: True) -> Expr:
-    """``e`` reading the next state: every fluent ``is_state`` accepts becomes primed (RDDL
-    ``f'``). The one priming function of the readers and the writer."""
-    if isinstance(e, Fluent) and not e.primed and is_state(e.name):
-        return Fluent(e.name, tuple(prime(a, is_state) for a in e.args), True, e.src)
-    return rebuild(e, lambda c: prime(c, is_state))
+def transform(e: Expr, f: Callable[[Expr], Expr | None]) -> Expr:
+    """Top-down rewrite: where ``f(node)`` returns an expression it replaces the node (and is
+    not descended into); where it returns None the node is rebuilt from transformed children."""
+    out = f(e)
+    if out is not None:
+        return out
+    return rebuild(e, lambda c: transform(c, f))
+
+
+def prime(e: Expr, is_state: Callable[[Fluent], bool] = lambda node: True) -> Expr:
+    """``e`` reading the next state: every unprimed fluent that ``is_state`` accepts becomes
+    primed (RDDL ``f'``), its arguments too. The one priming function of readers and writer."""
+
+    def f(x: Expr) -> Expr | None:
+        if isinstance(x, Fluent) and not x.primed and is_state(x):
+            return Fluent(x.name, tuple(prime(a, is_state) for a in x.args), True, x.src)
+        return None
+
+    return transform(e, f)
 
 
 def free_vars(e: Expr) -> set[str]:

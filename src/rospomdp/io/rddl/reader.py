@@ -68,7 +68,7 @@ from rospomdp.model.pomdp import (
     TypeDef,
     Value,
 )
-from rospomdp.model.rewrite import prime, rebuild, subst
+from rospomdp.model.rewrite import prime, rebuild, subst, transform
 from rospomdp.model.simplify import partial_eval
 
 log = logging.getLogger(__name__)
@@ -868,7 +868,7 @@ class _Reader:
 
 def _primed(r: Any, e: Expr) -> Expr:
     """``e`` with its state fluents primed (a condition on s' as RDDL writes it)."""
-    return prime(e, lambda name: r.variable_types.get(name) == "state-fluent")
+    return prime(e, lambda x: r.variable_types.get(x.name) == "state-fluent")
 
 
 def _canon(e: Expr) -> Expr:
@@ -913,9 +913,12 @@ def _rename_values(model: Model, values: dict[str, tuple[str, ...]], stmts: list
         types[t] = replace(td, objects=names)
 
     def sub(e: Expr) -> Expr:
-        if isinstance(e, Obj) and e.type in maps:
-            return Obj(e.type, maps[e.type].get(e.name, e.name), e.src)
-        return rebuild(e, sub)
+        return transform(e, lambda x: rename(x) if isinstance(x, Obj) else None)
+
+    def rename(x: Obj) -> Expr | None:
+        if x.type in maps:
+            return Obj(x.type, maps[x.type].get(x.name, x.name), x.src)
+        return None
 
     fluents = {
         n: (replace(f, cpf=replace(f.cpf, expr=sub(f.cpf.expr))) if f.cpf else f)
@@ -945,10 +948,13 @@ def _drop_copies(model: Model, copies: dict[str, str]) -> Model:
                 f"pragma copy {c} = {sf}: needs an interm and a state fluent", model.src
             )
 
+    def copy(x: Expr) -> Expr | None:
+        if isinstance(x, Fluent) and x.name in copies:
+            return Fluent(copies[x.name], tuple(sub(a) for a in x.args), False, x.src)
+        return None
+
     def sub(e: Expr) -> Expr:
-        if isinstance(e, Fluent) and e.name in copies:
-            return Fluent(copies[e.name], tuple(sub(a) for a in e.args), False, e.src)
-        return rebuild(e, sub)
+        return transform(e, copy)
 
     fluents = {}
     for n, f in model.fluents.items():

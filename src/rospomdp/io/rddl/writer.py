@@ -40,6 +40,7 @@ from rospomdp.model.expr import (
     to_text,
 )
 from rospomdp.model.pomdp import Assignment, FluentDef, Model, Value
+from rospomdp.model.rewrite import prime, transform
 
 NOOP_META = ("rddl", "noop")
 #: pyRDDLGym's identifier: a letter, then letters, digits, '-', '_', not ending in '-'/'_'
@@ -268,32 +269,20 @@ class _Renderer:
         raise ModelError(f"cannot write {type(e).__name__} as RDDL", getattr(e, "src", None))
 
 
-def _rewrite(e: Expr, f) -> Expr:  # type: ignore[no-untyped-def]
-    from rospomdp.io.rddl.actions import rebuild
-
-    out = f(e)
-    if out is not None:
-        return out
-    return rebuild(e, lambda c: _rewrite(c, f))
-
-
 def _prime(model: Model, e: Expr) -> Expr:
     """A condition on s' written with next-state fluents (state fluents primed)."""
 
-    def f(x: Expr) -> Expr | None:
-        if isinstance(x, Fluent) and not x.primed:
-            d = model.fluents.get(x.name)
-            if d is not None and d.kind == "state":
-                return Fluent(x.name, tuple(_prime(model, a) for a in x.args), True, x.src)
-            if d is not None and d.kind in ("interm", "observ"):
-                raise ModelError(
-                    f"a goal or terminal condition reading {d.kind} fluent "
-                    f"'{x.name}' cannot be written as RDDL",
-                    x.src,
-                )
-        return None
+    def is_state(x: Fluent) -> bool:
+        d = model.fluents.get(x.name)
+        if d is not None and d.kind in ("interm", "observ"):
+            raise ModelError(
+                f"a goal or terminal condition reading {d.kind} fluent "
+                f"'{x.name}' cannot be written as RDDL",
+                x.src,
+            )
+        return d is not None and d.kind == "state"
 
-    return _rewrite(e, f)
+    return prime(e, is_state)
 
 
 def _check_kinds(model: Model, e: Expr, allowed: set[str], what: str) -> None:
@@ -351,13 +340,13 @@ def render(model: Model) -> tuple[str, str]:
                         c += "_"
                     copies[x.name] = c
                     taken.add(c)
-                return Fluent(copies[x.name], tuple(_rewrite(a, now) for a in x.args))
+                return Fluent(copies[x.name], tuple(transform(a, now) for a in x.args))
         return None
 
     obs_cpfs = {}
     for f in m.fluents_of("observ"):
         assert f.cpf is not None
-        obs_cpfs[f.name] = _rewrite(f.cpf.expr, now)
+        obs_cpfs[f.name] = transform(f.cpf.expr, now)
     for f in m.fluents_of("interm"):
         if f.cpf is not None:
             _check_kinds(m, f.cpf.expr, {"state", "interm", "nonfluent"}, f"interm '{f.name}'")
