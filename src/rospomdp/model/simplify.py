@@ -34,7 +34,7 @@ from rospomdp.model.expr import (
     or_,
     to_text,
 )
-from rospomdp.model.rewrite import free_vars, subst
+from rospomdp.model.rewrite import free_vars, subst, transform
 
 if TYPE_CHECKING:
     from rospomdp.model.pomdp import Model
@@ -113,98 +113,28 @@ def partial_eval(
     action: tuple[str, tuple[int, ...]] | None = None,
 ) -> Expr:
     """Substitute ``bindings`` (variable -> object index), non-fluent values and, if given, the
-    executed ground ``action``; fold constants. Quantifiers over finite types are expanded only
-    when their body folds to a constant for every value (so the result stays small)."""
+    executed ground ``action``; fold constants (``simplify`` in its partial mode). Quantifiers
+    over finite types are expanded only when their body folds to a constant for every value (so
+    the result stays small)."""
+    x = subst(e, {v: Const(i) for v, i in bindings.items()}) if bindings else e
+    if action is not None:
+        x = transform(x, lambda n: _executed(n, model, action) if isinstance(n, Action) else None)
+    return simplify(x, model, {}, partial=True)
 
-    def pe(x: Expr, b: Mapping[str, int]) -> Expr:
-        if isinstance(x, Const):
-            return x
-        if isinstance(x, Var):
-            return Const(b[x.name]) if x.name in b else x
-        if isinstance(x, Obj):
-            return Const(model.types[x.type].index(x.name))
-        if isinstance(x, Fluent):
-            args = tuple(pe(a, b) for a in x.args)
-            f = model.fluents.get(x.name)
-            if f is not None and f.kind == "nonfluent" and all(isinstance(a, Const) for a in args):
-                key = (x.name, tuple(int(a.value) for a in args))  # type: ignore[union-attr]
-                return Const(model.nonfluent_values.get(key, f.default))
-            return Fluent(x.name, args, x.primed, x.src)
-        if isinstance(x, Action):
-            args = tuple(pe(a, b) for a in x.args)
-            if action is None:
-                return Action(x.name, args, x.src)
-            if x.name != action[0]:
+
+def _executed(x: Action, model: Model, action: tuple[str, tuple[int, ...]]) -> Expr:
+    """``x`` (an action fluent) when ``action`` is the executed ground action."""
+    if x.name != action[0]:
+        return FALSE
+    conds = []
+    for a, v in zip(x.args, action[1], strict=True):
+        a = simplify(a, model, {}, partial=True)
+        if isinstance(a, Const):
+            if a.value != v:
                 return FALSE
-            conds = []
-            for a, v in zip(args, action[1], strict=True):
-                if isinstance(a, Const):
-                    if a.value != v:
-                        return FALSE
-                else:
-                    conds.append(Op("==", (a, Const(v))))
-            return and_(*conds)
-        if isinstance(x, Op):
-            args = [pe(a, b) for a in x.args]
-            if x.op == "and":
-                return and_(*args)
-            if x.op == "or":
-                return or_(*args)
-            if x.op == "not":
-                return not_(args[0])
-            if all(isinstance(a, Const) for a in args):
-                return Const(apply_op(x.op, [a.value for a in args]))  # type: ignore[union-attr]
-            if x.op == "=>":
-                if args[0] == FALSE or args[1] == TRUE:
-                    return TRUE
-                if args[0] == TRUE:
-                    return args[1]
-            return Op(x.op, tuple(args), x.src)
-        if isinstance(x, If):
-            c = pe(x.cond, b)
-            if c == TRUE:
-                return pe(x.then, b)
-            if c == FALSE:
-                return pe(x.else_, b)
-            return If(c, pe(x.then, b), pe(x.else_, b), x.src)
-        if isinstance(x, Agg):
-            body = pe(x.body, b)
-            if isinstance(body, Const):
-                n = 1
-                for _, t in x.vars:
-                    n *= len(model.types[t].objects)
-                if x.op == "exists":
-                    return Const(bool(body.value) and n > 0)
-                if x.op == "forall":
-                    return Const(bool(body.value) or n == 0)
-                if x.op == "sum":
-                    return Const(body.value * n)
-            if x.op in ("exists", "forall"):
-                # expand when every instance folds to a constant
-                vals = []
-                for combo in model.ground_args(tuple(t for _, t in x.vars)):
-                    nb = dict(b)
-                    nb.update({v: i for (v, _), i in zip(x.vars, combo, strict=True)})
-                    r = pe(x.body, nb)
-                    if not isinstance(r, Const):
-                        return Agg(x.op, x.vars, body, x.src)
-                    vals.append(bool(r.value))
-                return Const(any(vals) if x.op == "exists" else all(vals))
-            return Agg(x.op, x.vars, body, x.src)
-        if isinstance(x, Bernoulli):
-            p = pe(x.p, b)
-            if isinstance(p, Const) and p.value in (0, 1):
-                return Const(bool(p.value))
-            return Bernoulli(p, x.src)
-        if isinstance(x, Discrete):
-            return Discrete(tuple((pe(v, b), pe(p, b)) for v, p in x.outcomes), x.src)
-        if isinstance(x, Normal):
-            return Normal(pe(x.mean, b), pe(x.var, b), x.src)
-        if isinstance(x, Uniform):
-            return Uniform(pe(x.low, b), pe(x.high, b), x.src)
-        raise TypeError(f"unknown expression node {type(x).__name__}")
-
-    return pe(e, dict(bindings))
+        else:
+            conds.append(Op("==", (a, Const(v))))
+    return and_(*conds)
 
 
 # ---- the compiler's folder: flattening, one-point rule, per-type reasoning -------------------
@@ -271,8 +201,12 @@ def _is_neg_binding(c: Expr, var: str) -> Expr | None:
     return None
 
 
-def simplify(e: Expr, model: Model, tenv: TypeEnv) -> Expr:
-    """Fold constants and non-fluents, flatten logic, apply the one-point rule."""
+def simplify(e: Expr, model: Model, tenv: TypeEnv, *, partial: bool = False) -> Expr:
+    """Fold constants and non-fluents, flatten logic, apply the one-point rule.
+
+    ``partial`` (for ``partial_eval``, before the model is checked): undefined fluents and
+    action fluents are kept as they are, and an exists/forall whose every instance folds to a
+    constant is expanded to that constant (grounding prunes on constants alone)."""
 
     def s(x: Expr, te: TypeEnv) -> Expr:
         if isinstance(x, Const | Var):
@@ -286,12 +220,16 @@ def simplify(e: Expr, model: Model, tenv: TypeEnv) -> Expr:
             fargs = tuple(s(a, te) for a in x.args)
             fd = model.fluents.get(x.name)
             if fd is None:
+                if partial:
+                    return Fluent(x.name, fargs, x.primed, x.src)
                 raise ModelError(f"undefined fluent '{x.name}' in {to_text(x)}", x.src)
             if fd.kind == "nonfluent" and all(isinstance(a, Const) for a in fargs):
                 key = (x.name, tuple(int(a.value) for a in fargs))  # type: ignore[attr-defined]
                 return Const(model.nonfluent_values.get(key, fd.default))
             return Fluent(x.name, fargs, x.primed, x.src)
         if isinstance(x, Action):
+            if partial:
+                return Action(x.name, tuple(s(a, te) for a in x.args), x.src)
             raise ModelError(f"action fluent {to_text(x)} left after specialisation", x.src)
         if isinstance(x, Op):
             args = [s(a, te) for a in x.args]
@@ -436,7 +374,25 @@ def simplify(e: Expr, model: Model, tenv: TypeEnv) -> Expr:
                 return Const(bool(body.value) or n == 0)
             if x.op == "sum":
                 return Const(body.value * n)
+        if partial and x.op in ("exists", "forall"):
+            folded = _expand_if_constant(x.op, vars_, body, inner)
+            if folded is not None:
+                return folded
         return Agg(x.op, tuple(vars_), body, x.src)
+
+    def _expand_if_constant(
+        op: str, vars_: list[tuple[str, str]], body: Expr, inner: TypeEnv
+    ) -> Const | None:
+        """exists/forall over ``vars_`` as a constant, if every instance of ``body`` folds to
+        one (stopping at the first that does not)."""
+        vals = []
+        for combo in model.ground_args(tuple(t for _, t in vars_)):
+            inst = subst(body, {v: Const(i) for (v, _), i in zip(vars_, combo, strict=True)})
+            r = s(inst, inner)
+            if not isinstance(r, Const):
+                return None
+            vals.append(bool(r.value))
+        return Const(any(vals) if op == "exists" else all(vals))
 
     return s(e, tenv)
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from rospomdp.errors import ModelError, SourceRef
-from rospomdp.model.expr import Bernoulli, Const, Discrete, Expr, Fluent, Obj
+from rospomdp.model.expr import Bernoulli, Const, Discrete, Expr, Fluent, Obj, is_stochastic
 from rospomdp.model.limits import model_expressions
 from rospomdp.model.pomdp import (
     Assignment,
@@ -61,12 +61,16 @@ def _support(model: Model, name: str) -> list[tuple[object, float]] | None:
     f = model.fluents[name]
     if f.cpf is None or f.params:
         return None
+    if not is_stochastic(f.cpf.expr):
+        return None
     return _draw(model, partial_eval(f.cpf.expr, model, {}))
 
 
 def _draw(model: Model, e: Expr) -> list[tuple[object, float]] | None:
     """The (value, probability) support of ``e`` if it is one Bernoulli or Discrete draw with
     constant probabilities and values; None otherwise."""
+    if isinstance(e, Const):  # a draw that folded to one value (Discrete(@a : 1.0))
+        return [(e.value, 1.0)]
     if isinstance(e, Bernoulli) and isinstance(e.p, Const):
         q = float(e.p.value)
         return [(True, q), (False, 1.0 - q)]
@@ -100,6 +104,8 @@ def direct_draws(init: Model) -> dict[GroundKey, list[tuple[object, float]]]:
     for key in init.grounding.state.keys:
         f = init.fluents[key[0]]
         if f.cpf is None or f.name in read:
+            continue
+        if not is_stochastic(f.cpf.expr):
             continue
         e = partial_eval(f.cpf.expr, init, dict(zip(f.cpf.vars, key[1], strict=True)))
         support = _draw(init, e)
