@@ -40,7 +40,8 @@ class Limits:
     ``max_depth``: nesting of one expression (and of XML elements); every walk of an expression
     is recursive, so this keeps them far from Python's recursion limit. ``max_ground_actions``:
     ground actions before pruning (each is evaluated once while grounding). ``max_ground_fluents``:
-    ground fluents of each kind (the state vector's length, observations, intermediates).
+    ground fluents of each kind (the state vector's length, observations, intermediates,
+    constants).
     ``max_expr_size``: nodes of one expression with every aggregate expanded over its objects.
     """
 
@@ -130,8 +131,6 @@ def check_limits(model: Model, limits: Limits | None = None) -> None:
     lim = resolve(limits)
     kinds: dict[str, int] = {}
     for f in model.fluents.values():
-        if f.kind == "nonfluent":
-            continue
         n = math.prod(len(model.types[t].objects) for t in f.params if t in model.types)
         kinds[f.kind] = kinds.get(f.kind, 0) + n
         if kinds[f.kind] > lim.max_ground_fluents:

@@ -26,12 +26,13 @@ from typing import TYPE_CHECKING, Literal
 
 from rospomdp.errors import SourceRef
 from rospomdp.model.expr import TRUE, Expr
-from rospomdp.model.ground import INVALID, GroundAction, GroundKey
+
+# the ground view's names, defined in ground.py and re-exported here
+from rospomdp.model.ground import INVALID, GroundAction, GroundKey  # noqa: F401
 
 if TYPE_CHECKING:
     from rospomdp.model.ground import Grounding
 
-__all__ = ["INVALID", "GroundAction", "GroundKey"]  # the ground view's names, re-exported
 
 FluentKind = Literal["state", "nonfluent", "interm", "observ"]
 Value = bool | int | float

@@ -62,3 +62,14 @@ def test_rddl_many_ground_actions_refused(tmp_path: Path):
         ModelError, match=r"ground actions \(with 9 of 'hit'\) would reach 9, above the limit of 8"
     ):
         read_rddl(write(tmp_path / "m", domain), limits=Limits(max_ground_actions=8))
+
+
+def test_rddl_huge_nonfluent_refused(tmp_path: Path):
+    """A constant table is a tensor in pyRDDLGym: 80^4 entries would be allocated at once."""
+    domain = DOMAIN.replace(
+        "    P : {", "    W(box, box, box, box) : { non-fluent, real, default = 0.0 };\n    P : {"
+    )
+    objs = ", ".join(f"x{i}" for i in range(80))
+    instance = INSTANCE.replace("box : {b1, b2, b3}", "box : {b1, b2, b3, " + objs + "}")
+    with pytest.raises(ModelError, match="ground non-fluents \\(with 47,458,321 of 'W'\\)"):
+        read_rddl(write(tmp_path / "m", domain, instance))

@@ -288,7 +288,8 @@ def _check_ast_depth(ast: Any, src: Sources, limits: Limits) -> None:
 
 def _check_ast_sizes(ast: Any, src: Sources, limits: Limits) -> None:
     """Refuse groundings past the limits from the declarations alone, before pyRDDLGym's
-    compiler enumerates every ground variable (it would take minutes and gigabytes)."""
+    compiler enumerates every ground variable and allocates a tensor per fluent (it would take
+    minutes and gigabytes)."""
     sizes: dict[str, int] = {}
     for name, parent in ast.domain.types:
         if isinstance(parent, list | tuple):
@@ -300,8 +301,6 @@ def _check_ast_sizes(ast: Any, src: Sources, limits: Limits) -> None:
     for pv in ast.domain.pvariables:
         n = math.prod(sizes.get(t, 0) for t in pv.param_types or ())
         kind = "action" if pv.fluent_type == "action-fluent" else pv.fluent_type
-        if kind == "non-fluent":
-            continue
         counts[kind] = counts.get(kind, 0) + n
         limit_name = "max_ground_actions" if kind == "action" else "max_ground_fluents"
         if counts[kind] > getattr(limits, limit_name):
