@@ -48,10 +48,12 @@ instance tiny_init_inst {
 """
 
 
-def _models(tmp_path: Path, open_cpf: str, boxes: int = 3) -> tuple[Path, Path]:
+def _models(
+    tmp_path: Path, open_cpf: str, boxes: int = 3, domain: str = DOMAIN
+) -> tuple[Path, Path]:
     names = ", ".join(f"b{i + 1}" for i in range(boxes))
     main = write(
-        tmp_path / "main", DOMAIN, INSTANCE.replace("box : {b1, b2, b3}", f"box : {{{names}}}")
+        tmp_path / "main", domain, INSTANCE.replace("box : {b1, b2, b3}", f"box : {{{names}}}")
     )
     init = write(
         tmp_path / "main" / "init",
@@ -111,3 +113,16 @@ def test_draws_correlated_through_an_interm_are_enumerated(tmp_path: Path):
     sizes = sorted(len(c.options) for c in model.initial.choices)
     assert sizes == [2, 2]  # coin (every open equal) and lvl, each its own choice
     _compare(main, init)
+
+
+def test_compiled_initial_state_samples_the_independent_facts(tmp_path: Path):
+    from rospomdp.compile import compile_model
+    from tests.compile.harness import compare_init
+
+    # the compiler reads next-state fluents only in observations: lvl' reads open, not open'
+    domain = DOMAIN.replace("[open'(?b)]) then @high", "[open(?b)]) then @high")
+    assert domain != DOMAIN
+    main, _ = _models(tmp_path, "open'(?b) = Bernoulli(0.3);", domain=domain)
+    cm = compile_model(read_rddl(main), cache_dir=str(tmp_path / "cache"))
+    p = compare_init(cm, 3000, seed=4)
+    assert p is None or p > 1e-3, p
