@@ -45,7 +45,7 @@ class Limits:
     ``max_expr_size``: nodes of one expression with every aggregate expanded over its objects.
     """
 
-    max_depth: int = 100
+    max_depth: int = 150
     max_ground_actions: int = 100_000
     max_ground_fluents: int = 200_000
     max_expr_size: int = 1_000_000

@@ -48,24 +48,26 @@ def test_plp_300_nested_not_conditions_refused_at_their_line(ours: Folder):
     assert e.src is not None and e.src.file.endswith("robot_navigation.xml")
     assert e.src.line == line
     text = str(e)
-    assert "would reach 305, above the limit of 100" in text
+    assert "would reach 305, above the limit of 150" in text
     assert "ROSPOMDP_MAX_DEPTH=305" in text
 
 
 def test_plp_nesting_below_the_limit_reads_checks_and_compiles(ours: Folder, tmp_path: Path):
-    """A condition just inside the limit runs through every recursive walk of the pipeline."""
+    """A condition just inside the limit runs through every recursive walk of the pipeline
+    (state fluents in it, so folding cannot flatten it)."""
     from rospomdp.compile import compile_model
+    from rospomdp.model.limits import depth
 
     s = INNER
-    other = (
-        '<predicate_condition name="is_elevator"><field value="?location1"/></predicate_condition>'
-    )
-    for i in range(94):
+    other = '<predicate_condition name="near"><field value="?robot"/><field value="?location2"/></predicate_condition>'
+    for i in range(140):
         tag = "OR" if i % 2 else "AND"
         s = f"<{tag}>{other if i % 3 else INNER}{s}</{tag}>"
     ours.edit("robot_navigation.xml", ANCHOR, s + "\n    </OR>")
     model = read_plp_folder(ours.path)
+    assert 140 < depth(model.actions["robot_navigation"].precondition) <= 150
     check_model(model)
+    assert model.content_hash
     compile_model(model, cache_dir=str(tmp_path / "cache"))
 
 
