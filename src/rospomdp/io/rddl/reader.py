@@ -721,6 +721,14 @@ class _Reader:
                 msg,
             )
             return self.declared_levels()
+        except (RecursionError, MemoryError):
+            raise
+        except Exception as e:  # anything else from pyRDDLGym is its failure on this model
+            raise ModelError(
+                f"pyRDDLGym's level analysis fails on this model: {type(e).__name__}: {e}",
+                self.src.domain.ref(),
+                "check the cpfs block: every interm and next-state fluent needs one CPF",
+            ) from None
         return {
             n: k + 1
             for k, names in lv.items()
