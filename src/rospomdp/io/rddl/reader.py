@@ -323,60 +323,15 @@ def _check_ast_sizes(ast: Any, src: Sources, limits: Limits) -> None:
 
 
 #: RDDL words a misspelling is most likely meant to be (for "did you mean")
-RDDL_WORDS = (
-    "domain",
-    "instance",
-    "non-fluents",
-    "types",
-    "pvariables",
-    "cpfs",
-    "cdfs",
-    "reward",
-    "objects",
-    "init-state",
-    "horizon",
-    "discount",
-    "max-nondef-actions",
-    "termination",
-    "action-preconditions",
-    "state-invariants",
-    "state-action-constraints",
-    "requirements",
-    "state-fluent",
-    "non-fluent",
-    "action-fluent",
-    "interm-fluent",
-    "observ-fluent",
-    "derived-fluent",
-    "default",
-    "level",
-    "bool",
-    "int",
-    "real",
-    "object",
-    "true",
-    "false",
-    "if",
-    "then",
-    "else",
-    "switch",
-    "case",
-    "otherwise",
-    "exists_",
-    "forall_",
-    "sum_",
-    "prod_",
-    "min_",
-    "max_",
-    "Bernoulli",
-    "Discrete",
-    "UnnormDiscrete",
-    "KronDelta",
-    "DiracDelta",
-    "Normal",
-    "Uniform",
-    "pos-inf",
-    "neg-inf",
+RDDL_WORDS = tuple(
+    """
+    domain instance non-fluents types pvariables cpfs cdfs reward objects init-state horizon
+    discount max-nondef-actions termination action-preconditions state-invariants
+    state-action-constraints requirements state-fluent non-fluent action-fluent interm-fluent
+    observ-fluent derived-fluent default level bool int real object true false if then else
+    switch case otherwise exists_ forall_ sum_ prod_ min_ max_ Bernoulli Discrete
+    UnnormDiscrete KronDelta DiracDelta Normal Uniform pos-inf neg-inf
+    """.split()
 )
 
 
