@@ -73,7 +73,7 @@ class Limits:
             f"{what} would reach {size:,}, above the limit of {limit:,}",
             src,
             f"raise it with {ENV[limit_name]}={max(size, limit + 1)} in the environment "
-            f"or Limits({limit_name}=...)",
+            f"or pass limits=Limits({limit_name}=...) from rospomdp.model.limits",
         )
 
 
