@@ -75,9 +75,9 @@ def test_undefined_object_gets_did_you_mean(tmp_path: Path):
     instance = INSTANCE.replace(
         "init-state { open(b2) = true; };", "init-state { open(bx2) = true; };"
     )
-    with pytest.raises(ModelError) as info:
-        read_rddl(write(tmp_path / "m", DOMAIN, instance))
-    assert info.value.src is not None and info.value.src.line is not None
+    e = _error(tmp_path, DOMAIN, instance)
+    assert e.src is not None and e.src.file.endswith("instance.rddl")
+    assert e.src.line == _line(instance, "bx2") and e.hint == "did you mean 'b2'?"
 
 
 @pytest.mark.parametrize(

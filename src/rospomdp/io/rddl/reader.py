@@ -420,13 +420,29 @@ def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
         raise
     except Exception as e:  # pyRDDLGym's checks raise SyntaxError, ValueError, KeyError, ...
         msg = " ".join(str(e).split())
-        quoted = re.findall(r"<([^<>]+)>", msg)
+        # pyRDDLGym names constructs as <name> and unknown values as ['value', ...]
+        listed = [
+            v
+            for group in re.findall(r"\[([^\[\]]*)\]", msg)
+            for v in re.findall(r"'([^']+)'", group)
+        ]
+        named = re.findall(r"<([^<>]+)>", msg)
+        quoted = [*listed, *named]
         ref: SourceRef | None = None
-        for n in quoted:
-            ref = find(src.files, r"\b" + re.escape(n.rstrip("'")) + r"\b", src.blocks())
+        # a bad value is most likely in the instance; a construct in the domain
+        for n, blocks in [(n, src.blocks()[::-1]) for n in listed] + [
+            (n, src.blocks()) for n in named
+        ]:
+            ref = find(src.files, r"\b" + re.escape(n.rstrip("'")) + r"\b", blocks)
             if ref:
                 break
-        words = [*names, *RDDL_WORDS]
+        objects = [
+            o
+            for block in (ast.non_fluents, ast.instance)
+            for _, objs in getattr(block, "objects", None) or ()
+            for o in objs
+        ]
+        words = [*names, *objects, *RDDL_WORDS]
         hint = next(
             (
                 h
