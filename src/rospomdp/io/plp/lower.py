@@ -2,13 +2,16 @@
 
 Semantics (NOTES.md §3.5, upstream bugs fixed per §6; see ``io/plp/README.md``):
 
-* each Achieve/Observe PLP is an action schema; its precondition is the AND of its
+* each Achieve/Observe/Maintain/Detect PLP is an action schema; its precondition is the AND of its
   preconditions; every execution costs ``action_cost``;
 * ``success_<plp>`` is an intermediate Bernoulli (Observe: 1 - failure_to_observe), false when
   another action runs; effects gated by ``effecting_upon`` read it;
 * ``obsrv_<plp>`` is the action's observation: Achieve ``failure``/``success``; Observe
   ``failure`` (when the observation fails) or ``observed_true``/``observed_false``, correct with
   probability ``probability_given_observed_value`` in both directions (symmetric noise);
+* Maintain: success establishes the maintained and success termination conditions, failure a
+  failure mode's condition, ``obsrv_<plp>`` like Achieve; Detect: ``detected`` with
+  ``success_prob_given_condition`` (true and false positives), else ``not_detected``;
 * every state variable gets one next-state CPF collecting all PLP effects on it as an if/else
   chain ending in its old value (as PLP-Converter does);
 * the goal pays ``goal_reward`` once and ends the episode; an invalid action (precondition false
@@ -96,6 +99,7 @@ DEFAULT_INVALID_PENALTY = -400.0
 
 ACHIEVE_OBS = ("failure", "success")
 OBSERVE_OBS = ("failure", "observed_false", "observed_true")
+DETECT_OBS = ("not_detected", "detected")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -654,6 +658,171 @@ class Lowerer:
                 for r in out[start:]:
                     r.qvars = r.qvars + tuple(new_q)
 
+    # -- Maintain and Detect ------------------------------------------------------------------
+    def literals(
+        self, c: Cond, params: tuple[tuple[str, str], ...], p: PLPDoc, what: str
+    ) -> list[tuple[Fluent, bool, SourceRef]]:
+        """A condition the action *establishes*: a conjunction of state variables and their
+        negations, as (fluent over the parameters, value) pairs."""
+        if isinstance(c, JunctionCond) and c.op == "and":
+            return [x for item in c.items for x in self.literals(item, params, p, what)]
+        value = True
+        body = c
+        if isinstance(c, NotCond):
+            value, body = False, c.body
+        if not isinstance(body, PredCond):
+            raise ModelError(
+                f"{what} of '{p.name}' is established by the action, so it must be a "
+                "state variable, its negation, or an AND of those",
+                getattr(body, "src", p.src),
+                "write it with <predicate_condition>, <not_condition> and <AND>",
+            )
+        f = self._fluent(body.name, body.src)
+        if f.kind == "nonfluent":
+            raise ModelError(
+                f"{what} of '{p.name}' names the constant '{body.name}' "
+                "(is_constant=\"true\"), which no action can change",
+                body.src,
+            )
+        sc = Scope(dict(params), what=f"'{p.name}'")
+        return [(self.pred(body.name, body.args, sc, body.src), value, body.src)]
+
+    def maintain_success(self, p: MaintainDoc, params: tuple[tuple[str, str], ...]) -> Expr:
+        """P(success): ``success_probability``, else 1 - ``general_failure_probability``,
+        else 1 - the failure modes' probabilities."""
+        if p.success_probability is not None:
+            return self.prob(p.success_probability, p, params, "success_probability")
+        if p.general_failure_probability is not None:
+            return self.prob(
+                p.general_failure_probability,
+                p,
+                params,
+                "general_failure_probability",
+                complement=True,
+            )
+        if p.failure_modes:
+            total = sum(self.mode_weights(p))
+            if total > 1.0 + 1e-9:
+                raise ModelError(
+                    f"the failure modes of Maintain PLP '{p.name}' have probabilities summing "
+                    f"to {total:g}, over 1",
+                    p.failure_modes[0].src,
+                )
+            return Const(round(max(0.0, 1.0 - total), 12))
+        raise ModelError(
+            f"Maintain PLP '{p.name}' has no <success_probability> (nor "
+            "<general_failure_probability> or <failure_modes>)",
+            p.src,
+            'add <success_probability><probability value="..."/></success_probability>',
+        )
+
+    @staticmethod
+    def mode_weights(p: MaintainDoc) -> list[float]:
+        out = []
+        for fm in p.failure_modes:
+            if fm.prob.value is None:
+                raise ModelError(
+                    f"failure mode of Maintain PLP '{p.name}': a conditional probability "
+                    "cannot be modelled here (the mode is chosen among failures by its weight)",
+                    fm.src,
+                    'give <probability value="..."/>',
+                )
+            out.append(fm.prob.value)
+        return out
+
+    def maintain(
+        self,
+        p: MaintainDoc,
+        params: tuple[tuple[str, str], ...],
+        runs: Expr,
+        success: Expr,
+        extra_fluents: dict[str, FluentDef],
+        rules: list[Rule],
+    ) -> list[Expr]:
+        """Lower what a Maintain PLP does; returns the extra preconditions.
+
+        Success establishes the maintained condition and the success termination condition.
+        Failure picks one failure mode (weighted by its probability) and establishes its
+        condition; without failure-mode conditions a single failure termination condition is
+        established instead. ``initially_true`` makes the condition a precondition."""
+        if p.maintained_condition is None:
+            raise ModelError(f"Maintain PLP '{p.name}' has no <maintained_condition>", p.src)
+        sc = Scope(dict(params), what=f"'{p.name}'")
+        extra_pre: list[Expr] = []
+        if p.initially_true:
+            extra_pre.append(
+                self.cond(p.maintained_condition, sc, f"the maintained condition of '{p.name}'")
+            )
+        on_success = self.literals(p.maintained_condition, params, p, "the maintained condition")
+        for c in p.success_termination:
+            on_success += self.literals(c, params, p, "the success termination condition")
+        for fl, value, src in on_success:
+            rules.append(Rule(p.name, fl.name, fl.args, value, "success", TRUE, (), src))
+        if any(fm.cond is not None for fm in p.failure_modes):
+            weights = self.mode_weights(p)
+            if sum(weights) <= 0:
+                raise ModelError(
+                    f"the failure modes of Maintain PLP '{p.name}' all have probability 0",
+                    p.failure_modes[0].src,
+                )
+            previous: list[Expr] = []
+            last = max(k for k, fm in enumerate(p.failure_modes) if fm.cond is not None)
+            for k, (fm, w) in enumerate(zip(p.failure_modes, weights, strict=True)):
+                if k > last:  # only <description/> modes follow: nothing left to sample
+                    break
+                rest = sum(weights[k:])
+                share = Const(round(w / rest, 12)) if rest > 0 else Const(0.0)
+                name = f"failmode_{p.name}_{k + 1}"
+                when = and_(runs, not_(success), *(not_(x) for x in previous))
+                extra_fluents[name] = FluentDef(
+                    name,
+                    (),
+                    "interm",
+                    "bool",
+                    False,
+                    cpf=CPF((), If(when, Bernoulli(share), FALSE), fm.src),
+                    src=fm.src,
+                )
+                previous.append(Fluent(name))
+                if fm.cond is None:  # a <description/>: the failure changes nothing modelled
+                    continue
+                for fl, value, src in self.literals(fm.cond, params, p, "a failure mode"):
+                    rules.append(
+                        Rule(p.name, fl.name, fl.args, value, "failure", Fluent(name), (), src)
+                    )
+            if p.failure_termination:
+                self.notes.append(
+                    f"{Path(p.file).name}: Maintain PLP '{p.name}': its failure modes say what "
+                    "a failure establishes; <failure_termination_conditions> is documentation"
+                )
+        elif len(p.failure_termination) == 1:
+            for fl, value, src in self.literals(
+                p.failure_termination[0], params, p, "the failure termination condition"
+            ):
+                rules.append(Rule(p.name, fl.name, fl.args, value, "failure", TRUE, (), src))
+        elif len(p.failure_termination) > 1:
+            raise ModelError(
+                f"Maintain PLP '{p.name}' has {len(p.failure_termination)} failure termination "
+                "conditions and no failure mode that says which one a failure establishes",
+                p.src,
+                "add <failure_modes> with one <failure_mode> (condition + probability) each",
+            )
+        return extra_pre
+
+    def detect_probability(self, p: DetectDoc, params: tuple[tuple[str, str], ...]) -> Expr:
+        """P(detected) in the state where the action runs: ``success_prob_given_condition``
+        given the detection goal (one probability: true positives only, no false positives),
+        or its list of conditional probabilities (e.g. the goal and its negation)."""
+        if p.detection_goal is None:
+            raise ModelError(f"Detect PLP '{p.name}' has no <detection_goal>", p.src)
+        sc = Scope(dict(params), what=f"'{p.name}'")
+        self.cond(p.detection_goal, sc, f"the detection goal of '{p.name}'")
+        spec = p.success_prob_given_condition
+        what = "success_prob_given_condition"
+        if spec is not None and spec.value is not None:
+            spec = ProbSpec(None, ((p.detection_goal, spec.value, spec.src),), spec.src)
+        return self.prob(spec, p, params, what)
+
     # -- the whole model ---------------------------------------------------------------------
     def build(self, invalid_penalty: float | None, sources: tuple[str, ...]) -> Model:
         self.lower_types()
@@ -700,6 +869,10 @@ class Lowerer:
                 )
             elif isinstance(p, AchieveDoc):
                 p_succ = self.prob(p.success_probability, p, params, "success_probability")
+            elif isinstance(p, MaintainDoc):
+                p_succ = self.maintain_success(p, params)
+            elif isinstance(p, DetectDoc):
+                p_succ = self.detect_probability(p, params)
             else:
                 assert isinstance(p, ObserveDoc)
                 p_succ = self.prob(
@@ -722,16 +895,19 @@ class Lowerer:
             observes: tuple[str, ...] = ()
             tname = f"obs_{p.name}"
             S = Fluent(succ)
-            if isinstance(p, AchieveDoc):
-                if p.success_observable is not False:
-                    extra_types[tname] = TypeDef(tname, ACHIEVE_OBS, enum=True, src=p.src)
-                    expr: Expr = If(S, Obj(tname, "success"), Obj(tname, "failure"))
+            if isinstance(p, MaintainDoc):
+                pre = and_(pre, *self.maintain(p, params, runs, S, extra_fluents, rules))
+            if isinstance(p, AchieveDoc | MaintainDoc | DetectDoc):
+                names = DETECT_OBS if isinstance(p, DetectDoc) else ACHIEVE_OBS
+                if isinstance(p, DetectDoc) or p.success_observable is not False:
+                    extra_types[tname] = TypeDef(tname, names, enum=True, src=p.src)
+                    expr: Expr = If(S, Obj(tname, names[1]), Obj(tname, names[0]))
                     extra_fluents[obs_name] = FluentDef(
                         obs_name,
                         (),
                         "observ",
                         tname,
-                        0,  # "failure"
+                        0,  # "failure" / "not_detected"
                         cpf=CPF((), expr, p.src),
                         src=p.src,
                     )
@@ -883,11 +1059,6 @@ def read_documents(
         docs.append(d)
         if isinstance(d, EnvDoc):
             envs.append(d)
-        elif isinstance(d, MaintainDoc | DetectDoc):
-            notes.append(
-                f"{f.name}: {d.kind.capitalize()} PLP '{d.name}' is documentation only "
-                "(Maintain and Detect PLPs are not planned with yet)"
-            )
         elif isinstance(d, GlueDoc):
             notes.append(
                 f"{f.name}: glue file, documentation only (ROS topics are not used by the planner)"
@@ -932,10 +1103,11 @@ def read_plp_folder_full(
             SourceRef(str(path)),
             "a PLP model needs one environment*.xml with <environment_file>",
         )
-    plps = [d for d in docs if isinstance(d, AchieveDoc | ObserveDoc)]
+    plps = [d for d in docs if isinstance(d, AchieveDoc | ObserveDoc | MaintainDoc | DetectDoc)]
     if not plps:
         raise ModelError(
-            "no Achieve or Observe PLP in this folder: the model has no actions",
+            "no PLP (Achieve, Observe, Maintain or Detect) in this folder: the model has no "
+            "actions",
             SourceRef(str(path)),
         )
     sources = tuple(d.file for d in docs)  # type: ignore[union-attr]
