@@ -101,18 +101,19 @@ def test_xml_bomb_via_cli(capsys, tmp_path):
     assert code == 1 and "bomb.xml:2:" in err and "DTD" in err and "Traceback" not in err
 
 
-def test_maintain_plp_reported_documentation_only(capsys, tmp_path):
+def test_maintain_plp_is_an_action(capsys, tmp_path):
     folder = tmp_path / "m"
     shutil.copytree(OURS, folder)
     (folder / "keep_upright.xml").write_text(
-        '<?xml version="1.0"?>\n<plps:maintain_plp name="keep_upright" '
+        '<?xml version="1.0"?>\n<plps:maintain_plp name="keep_upright" action_cost="1" '
         'xmlns:plps="PLP-schemas"><maintained_condition><predicate_condition name="pickable">'
         '<field value="$can"/></predicate_condition><initially_true/></maintained_condition>'
+        '<success_probability><probability value="0.9"/></success_probability>'
         "</plps:maintain_plp>\n"
     )
     code, out, _ = run(capsys, "check", str(folder))
     assert code == 0
-    assert "Maintain PLP 'keep_upright' is documentation only" in out
+    assert "keep_upright" in out and "documentation only" not in out.split("keep_upright")[1]
 
 
 def test_usage_error_exit_code(capsys):

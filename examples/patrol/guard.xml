@@ -1,8 +1,8 @@
 <?xml version="1.0" encoding="utf-8"?>
-<!-- Keep ?room secured until a human guard takes over. The room is not secured when the
-     module starts (initially_false): the module establishes it. Guarding may lose the
-     rover's localization, or the shift may time out with nothing changed. -->
-<plps:maintain_plp name="guard" version="1.0" action_cost="5"
+<!-- Keep ?room secured until a human guard takes over the intruder. The room is not secured
+     when the module starts (initially_false): the module establishes it. A failure loses the
+     rover's localization (2 in 3 failures) or times out with nothing changed. -->
+<plps:maintain_plp name="guard" version="1.0" action_cost="20"
                    is_action_success_observable="true" xmlns:plps="PLP-schemas">
   <parameters>
     <execution_parameters>
@@ -27,7 +27,19 @@
     </not_condition>
     <time_exception value="120"/>
   </failure_termination_conditions>
-  <success_probability><probability value="0.85"/></success_probability>
+  <!-- a human guard takes over only from a room with the intruder in it -->
+  <success_probability>
+    <conditional_probability>
+      <predicate_condition name="intruder_at"><field value="?room"/></predicate_condition>
+      <probability value="0.85"/>
+    </conditional_probability>
+    <conditional_probability>
+      <not_condition>
+        <predicate_condition name="intruder_at"><field value="?room"/></predicate_condition>
+      </not_condition>
+      <probability value="0"/>
+    </conditional_probability>
+  </success_probability>
   <runtime_given_success>
     <distribution><uniform><lower_bound value="60"/><upper_bound value="120"/></uniform></distribution>
   </runtime_given_success>

@@ -376,7 +376,7 @@ def test_read_plp_file_rejects_environment(ours: Folder):
 
 # ----------------------------------------------------------------------------- documentation-only
 MAINTAIN = """<?xml version="1.0" encoding="utf-8"?>
-<plps:maintain_plp name="keep_can_upright" version="1.0" xmlns:plps="PLP-schemas">
+<plps:maintain_plp name="keep_can_upright" version="1.0" action_cost="3" xmlns:plps="PLP-schemas">
   <parameters><execution_parameters/></parameters>
   <maintained_condition>
     <predicate_condition name="holding"><field value="$armadillo"/><field value="$can"/></predicate_condition>
@@ -387,12 +387,12 @@ MAINTAIN = """<?xml version="1.0" encoding="utf-8"?>
 """
 
 
-def test_maintain_plp_is_read_but_documentation_only(ours: Folder):
+def test_maintain_plp_is_an_action(ours: Folder):
     ours.write("keep_can_upright.xml", MAINTAIN)
     folder = read_plp_folder_full(ours.path)
-    assert "keep_can_upright" not in folder.model.actions  # type: ignore[union-attr]
+    assert "keep_can_upright" in folder.model.actions  # type: ignore[union-attr]
     assert any(d.__class__.__name__ == "MaintainDoc" for d in folder.documents)
-    assert any("Maintain PLP 'keep_can_upright' is documentation only" in n for n in folder.notes)
+    assert not any("documentation only" in n and "Maintain" in n for n in folder.notes)
 
 
 def test_maintain_plp_is_still_validated(ours: Folder):

@@ -161,4 +161,4 @@ def test_2016_document_contents():
 def test_2016_folder_reads_as_documents_only():
     env, docs, notes = read_documents(PLP_2016 / "PLPs and Glues")
     assert env is None and len(docs) == 8
-    assert sum("documentation only" in n for n in notes) == 2 + 4  # maintain, detect, 4 glues
+    assert sum("documentation only" in n for n in notes) == 4  # the 4 glue files
