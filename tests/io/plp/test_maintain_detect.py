@@ -83,7 +83,7 @@ def test_maintain_success_establishes_condition_and_termination_failure_modes_sp
     """guard: success 0.85 -> secured, handed_over; failure: mode 1 (0.10) loses localization,
     mode 2 (0.05, a description) changes nothing; the observation reports success/failure."""
     m = read_plp_folder(PATROL)
-    s = state(m, near=[("rover", "hall")], localized=[("rover",)])
+    s = state(m, near=[("rover", "hall")], localized=[("rover",)], intruder_at=[("hall",)])
     watch = [("secured", ("hall",)), ("handed_over", ("hall",)), ("localized", ("rover",))]
     c = outcomes(m, s, "guard(rover,hall)", watch)
     assert_frequencies(
@@ -94,6 +94,10 @@ def test_maintain_success_establishes_condition_and_termination_failure_modes_sp
             ("failure", False, False, True): 0.05,
         },
     )
+    # an empty room: the conditional success probability is 0, failures split 2:1
+    empty = state(m, near=[("rover", "lab")], localized=[("rover",)], intruder_at=[("hall",)])
+    c = outcomes(m, empty, "guard(rover,lab)", [("secured", ("lab",)), ("localized", ("rover",))])
+    assert_frequencies(c, {("failure", False, False): 2 / 3, ("failure", False, True): 1 / 3})
     # the other room is untouched
     a = action(m, "guard(rover,hall)")
     nxt, *_ = interp.step(m, s, a, np.random.default_rng(1))
@@ -126,17 +130,18 @@ def test_maintain_single_failure_termination_is_established(patrol: Folder):
     (patrol.path / "guard.xml").write_text(text)
     assert start > 0
     m = read_plp_folder(patrol.path)
-    s = state(m, near=[("rover", "lab")], localized=[("rover",)])
+    s = state(m, near=[("rover", "lab")], localized=[("rover",)], intruder_at=[("lab",)])
     c = outcomes(m, s, "guard(rover,lab)", [("secured", ("lab",)), ("localized", ("rover",))])
     assert_frequencies(c, {("success", True, True): 0.85, ("failure", False, False): 0.15})
 
 
 def test_maintain_success_from_failure_modes_alone(patrol: Folder):
-    patrol.edit(
-        "guard.xml", '<success_probability><probability value="0.85"/></success_probability>', ""
-    )
+    text = (patrol.path / "guard.xml").read_text()
+    a = text.index("<success_probability>")
+    b = text.index("</success_probability>") + len("</success_probability>")
+    (patrol.path / "guard.xml").write_text(text[:a] + text[b:])
     m = read_plp_folder(patrol.path)
-    s = state(m, near=[("rover", "hall")], localized=[("rover",)])
+    s = state(m, near=[("rover", "hall")], localized=[("rover",)])  # no intruder: no matter
     c = outcomes(m, s, "guard(rover,hall)", [("localized", ("rover",))])
     assert_frequencies(
         c, {("success", True): 0.85, ("failure", False): 0.10, ("failure", True): 0.05}

@@ -681,7 +681,7 @@ class Lowerer:
         if f.kind == "nonfluent":
             raise ModelError(
                 f"{what} of '{p.name}' names the constant '{body.name}' "
-                "(is_constant=\"true\"), which no action can change",
+                '(is_constant="true"), which no action can change',
                 body.src,
             )
         sc = Scope(dict(params), what=f"'{p.name}'")
