@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.reference import REF
+
 ROOT = Path(__file__).resolve().parents[3]
-REF = Path("/work/shared/reference/plp")
 EXAMPLES = REF / "ROS-POMDP-Examples/examples/PLPs with Environment file"
 ICAPS = EXAMPLES / "ICAPS experiment PLPs (for Java Simulator creation)"
 TOY = EXAMPLES / "PLPs with environment file (for RDDL creation)"

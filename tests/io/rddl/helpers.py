@@ -9,7 +9,9 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import chi2_contingency
 
-TOY = Path("/work/shared/reference/plp/ROS-POMDP-Examples/examples")
+from tests.reference import REF
+
+TOY = REF / "ROS-POMDP-Examples/examples"
 TOY_PROB = TOY / "RDDL with probabilistic initial state"
 TOY_CONVERTER = (
     TOY
