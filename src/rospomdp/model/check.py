@@ -22,7 +22,7 @@ from rospomdp.model.expr import (
     Var,
     to_text,
 )
-from rospomdp.model.pomdp import BASIC_RANGES, Assignment, Model
+from rospomdp.model.pomdp import BASIC_RANGES, Assignment, FluentDef, Model
 
 _EPS = 1e-9
 
@@ -66,7 +66,9 @@ class _Checker:
                 for a in e.args:
                     self.type_of(a, scope, where)
                 return None
-            params = d.params if isinstance(e, Fluent) else tuple(t for _, t in d.params)
+            params: tuple[str, ...] = (
+                d.params if isinstance(d, FluentDef) else tuple(pt for _, pt in d.params)
+            )
             if len(e.args) != len(params):
                 self.fault(
                     f"{what} '{e.name}' takes {len(params)} argument(s), "
@@ -102,10 +104,10 @@ class _Checker:
             return None
         if isinstance(e, Agg):
             inner = dict(scope)
-            for v, t in e.vars:
-                if t not in m.types:
-                    self.fault(f"unknown type '{t}' in {e.op}", src, did_you_mean(t, m.types))
-                inner[v] = t
+            for v, vt in e.vars:
+                if vt not in m.types:
+                    self.fault(f"unknown type '{vt}' in {e.op}", src, did_you_mean(vt, m.types))
+                inner[v] = vt
             self.type_of(e.body, inner, where)
             return None
         if isinstance(e, Bernoulli):
@@ -114,10 +116,10 @@ class _Checker:
             self.type_of(e.p, scope, where)
             return None
         if isinstance(e, Discrete):
-            consts = [p.value for _, p in e.outcomes if isinstance(p, Const)]
-            for p in consts:
-                if not 0 <= float(p) <= 1:
-                    self.fault(f"probability {p} outside [0, 1] in {to_text(e)}", src)
+            consts = [c.value for _, c in e.outcomes if isinstance(c, Const)]
+            for value in consts:
+                if not 0 <= float(value) <= 1:
+                    self.fault(f"probability {value} outside [0, 1] in {to_text(e)}", src)
             if len(consts) == len(e.outcomes) and abs(sum(float(p) for p in consts) - 1) > 1e-6:
                 self.fault(f"probabilities sum to {sum(consts):g}, not 1, in {to_text(e)}", src)
             vtypes = {self.type_of(v, scope, where) for v, _ in e.outcomes}
@@ -157,12 +159,12 @@ class _Checker:
             if len(set(t.objects)) != len(t.objects):
                 self.fault(f"type '{t.name}' lists an object twice", t.src)
         for f in m.fluents.values():
-            for t in f.params:
-                if t not in m.types:
+            for pt in f.params:
+                if pt not in m.types:
                     self.fault(
-                        f"fluent '{f.name}': unknown parameter type '{t}'",
+                        f"fluent '{f.name}': unknown parameter type '{pt}'",
                         f.src,
-                        did_you_mean(t, m.types),
+                        did_you_mean(pt, m.types),
                     )
             if f.range not in BASIC_RANGES and f.range not in m.types:
                 self.fault(f"fluent '{f.name}': unknown range '{f.range}'", f.src)
@@ -178,12 +180,12 @@ class _Checker:
                 scope = dict(zip(f.cpf.vars, f.params, strict=False))
                 self.type_of(f.cpf.expr, scope, f.cpf.src or f.src)
         for a in m.actions.values():
-            for _, t in a.params:
-                if t not in m.types:
+            for _, pt in a.params:
+                if pt not in m.types:
                     self.fault(
-                        f"action '{a.name}': unknown parameter type '{t}'",
+                        f"action '{a.name}': unknown parameter type '{pt}'",
                         a.src,
-                        did_you_mean(t, m.types),
+                        did_you_mean(pt, m.types),
                     )
             self.type_of(a.precondition, dict(a.params), a.src)
             for o in a.observes or ():
@@ -198,20 +200,20 @@ class _Checker:
         if m.terminal is not None:
             self.type_of(m.terminal, {}, m.src)
         for key in m.nonfluent_values:
-            f = m.fluents.get(key[0])
-            if f is None or f.kind != "nonfluent":
+            nf = m.fluents.get(key[0])
+            if nf is None or nf.kind != "nonfluent":
                 self.fault(f"a value is given for '{key[0]}', which is not a constant", m.src)
         init = m.initial
-        for a in init.facts:
-            self.assignment(a, "initial state")
+        for fact in init.facts:
+            self.assignment(fact, "initial state")
         for c in init.choices:
             total = 0.0
             for opt in c.options:
                 if not 0 <= opt.weight <= 1:
                     self.fault(f"choice option weight {opt.weight:g} outside [0, 1]", opt.src)
                 total += opt.weight
-                for a in opt.assignments:
-                    self.assignment(a, "initial choice")
+                for assigned in opt.assignments:
+                    self.assignment(assigned, "initial choice")
             if abs(total - 1) > 1e-6:
                 self.fault(f"choice option weights sum to {total:g}, expected 1", c.src)
         for b in init.bernoulli:

@@ -115,7 +115,9 @@ class _Step:
         if isinstance(e, Agg):
             if e.op == "exists":
                 bound = self._one_point(e, env)
-                if bound is not None:  # the body can only hold for the executed action's args
+                if bound is False:  # no binding can satisfy the body
+                    return False
+                if isinstance(bound, dict):  # only the executed action's args can
                     return bool(bound) and bool(self.eval(e.body, bound))
             values = []
             types = [t for _, t in e.vars]

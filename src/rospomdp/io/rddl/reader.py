@@ -62,6 +62,7 @@ from rospomdp.model.pomdp import (
     ActionDef,
     Assignment,
     FluentDef,
+    FluentKind,
     Goal,
     InitialBelief,
     Model,
@@ -75,7 +76,7 @@ log = logging.getLogger(__name__)
 
 #: ``ActionDef.meta`` of the no-op (every action fluent false) read from RDDL.
 NOOP_META = ("rddl", "noop")
-KINDS = {
+KINDS: dict[str, FluentKind] = {
     "state-fluent": "state",
     "non-fluent": "nonfluent",
     "interm-fluent": "interm",
