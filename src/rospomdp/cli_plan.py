@@ -12,6 +12,7 @@ import dataclasses
 import json
 import re
 import sys
+from pathlib import Path
 from typing import Any
 
 EXIT_OK = 0
@@ -387,6 +388,13 @@ def cmd_convert(args: argparse.Namespace) -> int:
 EXAMPLE = "examples/armadillo"
 
 
+def _example_dir() -> str:
+    """The ARMadillo example of this source tree (found from the package, not the current
+    directory), else ``examples/armadillo`` relative to where the command runs."""
+    here = Path(__file__).resolve().parents[2] / EXAMPLE
+    return str(here) if here.is_dir() else EXAMPLE
+
+
 def add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
@@ -396,7 +404,11 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         "ROS services), the dispatcher, and plan through TCP -> dispatcher -> "
         "rospy services.",
     )
-    p.add_argument("--model", default=EXAMPLE, help=f"model folder (default {EXAMPLE})")
+    p.add_argument(
+        "--model",
+        default=None,
+        help=f"model folder (default: the repository's {EXAMPLE}, wherever demo runs from)",
+    )
     p.add_argument("--ros", action="store_true", help="act through real ROS services")
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -420,18 +432,24 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
 def cmd_demo(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import compile_path
 
+    args.model = args.model or _example_dir()
     args.path = args.model
     compiled = compile_path(args.model, args.invalid_penalty, args.cache_dir)
     if not args.ros:
         return _run_and_report(args, compiled, None)
     from rospomdp.execution.dispatcher import DispatcherExecutor
-    from rospomdp.ros.launch import launch_armadillo
+    from rospomdp.ros.launch import launch_armadillo, terminate_on_signals
 
     print(
         f"starting rosmaster, the simulated robot (world {args.world}) and the dispatcher ...",
         file=sys.stderr,
     )
-    with launch_armadillo(args.model, world=args.world, seed=args.seed) as stack:
+    # SIGTERM/SIGHUP end the demo like Ctrl-C: the stack below stops every child and removes
+    # its temporary folders; the children also die with this process (PR_SET_PDEATHSIG)
+    with (
+        terminate_on_signals(),
+        launch_armadillo(args.model, world=args.world, seed=args.seed) as stack,
+    ):
         print(f"dispatcher at {stack.url}", file=sys.stderr)
         executor = DispatcherExecutor.for_model(stack.url, compiled.model)
         return _run_and_report(args, compiled, executor)

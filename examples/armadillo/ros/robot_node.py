@@ -193,7 +193,10 @@ def main(argv: list[str] | None = None) -> int:
         faults[int(n)] = kind
     model = load_model(args.model)
     mapping = load_mapping(args.mapping)
-    generate_srv_modules(mapping.srv_files)
+    import tempfile
+
+    srv_tmp = tempfile.TemporaryDirectory(prefix="rospomdp_srv_")  # removed at exit
+    generate_srv_modules(mapping.srv_files, srv_tmp.name)
     trace = Path(args.trace) if args.trace else None
     robot = SimRobot(model, args.world, args.seed, trace, args.delay, faults)
     deadline = time.monotonic() + 15
@@ -213,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     while not stop.wait(0.2):
         pass
     rospy.signal_shutdown("robot stopped")
+    srv_tmp.cleanup()
     return 0
 
 

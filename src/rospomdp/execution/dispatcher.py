@@ -2,10 +2,15 @@
 
 ``DispatcherExecutor("tcp://127.0.0.1:1771", ...)`` speaks protocol v1 (docs/protocol.md):
 it handshakes, sends ``execute`` with a request id, pings while it waits, and maps the result to
-an ``Outcome``. A dropped connection is reconnected (bounded retries with exponential backoff)
-and the *same* request id is resent, which the dispatcher answers from its journal instead of
-running the action twice. ``legacy://HOST:PORT`` speaks the original ROS-POMDP protocol.
-Every observation is checked against the symbols the planner allows for that action.
+an ``Outcome``. A dispatcher that cannot be reached is waited for, with exponential backoff and
+a warning at each attempt, for as long as it takes (or ``max_outage`` seconds), and the *same*
+request id is resent, which the dispatcher answers from its journal instead of running the
+action twice. Malformed frames from a reachable dispatcher are retried ``retries`` times, then
+end the step with status ``error``. ``legacy://HOST:PORT`` speaks the original ROS-POMDP
+protocol, which cannot ask again: a request whose answer is lost ends the step with ``error``
+and what the operator must check. Every observation is checked against the symbols the
+planner allows for that action. ``on_send(call, request_id)``, if set, is called before a
+request first goes out (the episode loop logs it as *sent*).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 from urllib.parse import urlsplit
 
+from rospomdp.errors import RospomdpError
 from rospomdp.execution.executor import ActionCall, Outcome
 from rospomdp.protocol import legacy, wire
 from rospomdp.protocol.wire import ConnectionClosed, FrameReader, ProtocolError
@@ -33,8 +39,8 @@ Observations = Mapping[str, Sequence[str]] | Callable[[ActionCall], Sequence[str
 _FATAL = {"auth", "model", "version", "handshake"}
 
 
-class DispatcherError(Exception):
-    """The dispatcher cannot be used at all (bad URL, refused handshake)."""
+class DispatcherError(RospomdpError):
+    """The dispatcher cannot be used at all (bad URL)."""
 
 
 @dataclass(frozen=True)
@@ -56,7 +62,9 @@ def parse_url(url: str) -> Endpoint:
     try:
         port = u.port or default
     except ValueError:
-        raise DispatcherError(f"executor URL {url!r}: the port is not a number") from None
+        raise DispatcherError(
+            f"executor URL {url!r}: the port is not a number in 1..65535"
+        ) from None
     return Endpoint(modes[u.scheme], u.hostname, port)
 
 
@@ -85,6 +93,7 @@ class DispatcherExecutor:
         retries: int = 5,
         backoff: float = 0.2,
         max_backoff: float = 5.0,
+        max_outage: float | None = None,
         heartbeat: float = 2.0,
         default_timeout: float = 60.0,
         slack: float = 10.0,
@@ -103,6 +112,8 @@ class DispatcherExecutor:
         self.retries = retries
         self.backoff = backoff
         self.max_backoff = max_backoff
+        self.max_outage = max_outage
+        self.on_send: Callable[[ActionCall, str], None] | None = None
         self.heartbeat = heartbeat
         self.default_timeout = default_timeout
         self.slack = slack
@@ -218,16 +229,13 @@ class DispatcherExecutor:
         """How long the dispatcher may take: the given timeout, else the mapping's limit for
         the action (from the handshake), else ``default_timeout``; plus its service wait."""
         limits = (self.welcome or {}).get("limits", {}).get(call.schema)
-        if isinstance(limits, list) and len(limits) == 2:
+        if limits is not None:  # [timeout, wait], checked by wire.decode
             t, wait = float(limits[0]), float(limits[1])
             return (timeout if timeout is not None else t) + wait
         return timeout if timeout is not None else self.default_timeout
 
     def _execute_v1(self, call: ActionCall, timeout: float | None, rid: str) -> Outcome:
         t0 = time.monotonic()
-        # the dispatcher enforces the timeout itself; the local deadline only guards against
-        # a dispatcher that never answers (and is recomputed once the handshake names limits)
-        deadline = t0 + self._limit(call, timeout) + self.slack
         request: dict[str, Any] = {
             "type": "execute",
             "id": rid,
@@ -236,77 +244,91 @@ class DispatcherExecutor:
         }
         if timeout is not None:
             request["timeout"] = timeout
-        failures = 0
+        faults = 0  # protocol faults of a reachable dispatcher
+        attempts = 0
+        down_since: float | None = None
+        streak = 0
+        announced = False
         last_error = ""
         while True:
-            if time.monotonic() > deadline:
-                self._cancel(rid)
-                return self._outcome(
-                    call,
-                    rid,
-                    "timeout",
-                    None,
-                    t0,
-                    (
-                        f"no result within {self._limit(call, timeout):g} s + {self.slack:g} s slack"
-                        + (f" (last error: {last_error})" if last_error else "")
-                    ),
-                    failures,
-                )
+            attempts += 1
             try:
                 if self._sock is None:
                     self._connect()
-                    deadline = max(deadline, t0 + self._limit(call, timeout) + self.slack)
-                    if failures:
+                    if down_since is not None:
+                        log.warning(
+                            "dispatcher %s is back after %.1f s; resending request %s",
+                            self.url, time.monotonic() - down_since, rid,
+                        )  # fmt: skip
                         self.reconnects += 1
+                        down_since = None
                 assert self._sock is not None and self._reader is not None
+                if not announced and self.on_send is not None:
+                    self.on_send(call, rid)
+                announced = True
                 wire.send(self._sock, request, self.max_frame)
+                # the dispatcher enforces the timeout itself; this deadline only guards
+                # against one that stays connected and never answers
+                deadline = time.monotonic() + self._limit(call, timeout) + self.slack
                 msg = self._await_result(rid, deadline)
                 if msg is None:
-                    continue  # deadline passed: handled at the top of the loop
-                return self._from_result(call, rid, msg, t0, failures)
+                    self._cancel(rid)
+                    return self._outcome(
+                        call, rid, "timeout", None, t0,
+                        f"no result within {self._limit(call, timeout):g} s + "
+                        f"{self.slack:g} s slack",
+                        attempts - 1,
+                    )  # fmt: skip
+                return self._from_result(call, rid, msg, t0, attempts - 1)
             except ProtocolError as e:
                 self._disconnect()
                 if e.code in _FATAL:
                     return self._outcome(
-                        call,
-                        rid,
-                        "stopped",
-                        None,
-                        t0,
-                        f"dispatcher refused the handshake: {e}",
-                        failures,
-                    )
+                        call, rid, "stopped", None, t0,
+                        f"dispatcher refused the handshake: {e}", attempts - 1,
+                    )  # fmt: skip
+                faults += 1
                 last_error = str(e)
+                if faults > self.retries:
+                    return self._outcome(
+                        call, rid, "error", None, t0,
+                        f"dispatcher {self.url} broke the protocol {faults} time(s), last: "
+                        f"{last_error}; request {rid} may have run (resume asks it again)",
+                        attempts - 1, extra={"protocol_fault": True},
+                    )  # fmt: skip
+                pause = min(self.max_backoff, self.backoff * 2 ** (faults - 1))
+                log.warning(
+                    "dispatcher %s: %s; retry %d/%d in %.2f s (request %s)",
+                    self.url, last_error, faults, self.retries, pause, rid,
+                )  # fmt: skip
+                time.sleep(pause)
             except (ConnectionClosed, OSError) as e:
                 self._disconnect()
                 last_error = (
-                    f"{type(e).__name__}: {e}" if not isinstance(e, ConnectionClosed) else str(e)
+                    str(e) if isinstance(e, ConnectionClosed) else f"{type(e).__name__}: {e}"
                 )
-            failures += 1
-            if failures > self.retries:
-                return self._outcome(
-                    call,
-                    rid,
-                    "unavailable",
-                    None,
-                    t0,
-                    (
-                        f"dispatcher {self.url} unreachable after {failures} attempt(s): {last_error}"
-                    ),
-                    failures - 1,
-                )
-            pause = min(self.max_backoff, self.backoff * 2 ** (failures - 1))
-            log.warning(
-                "dispatcher %s: %s; retry %d/%d in %.2f s (request %s)",
-                self.url,
-                last_error,
-                failures,
-                self.retries,
-                pause,
-                rid,
-            )
-            time.sleep(min(pause, max(0.0, deadline - time.monotonic())))
+                now = time.monotonic()
+                if down_since is None:
+                    down_since = now
+                    streak = 0
+                streak += 1
+                out_for = now - down_since
+                if self.max_outage is not None and out_for >= self.max_outage:
+                    return self._outcome(
+                        call, rid, "unavailable", None, t0,
+                        f"dispatcher {self.url} unreachable for {out_for:.1f} s after "
+                        f"{attempts} attempt(s): {last_error}",
+                        attempts - 1,
+                    )  # fmt: skip
+                pause = min(self.max_backoff, self.backoff * 2 ** (streak - 1))
+                if self.max_outage is not None:
+                    pause = min(pause, max(0.0, self.max_outage - out_for))
+                log.warning(
+                    "dispatcher %s unreachable for %.1f s (%s); waiting for it, next try in "
+                    "%.2f s (request %s)",
+                    self.url, out_for, last_error, pause, rid,
+                )  # fmt: skip
+                time.sleep(pause)
 
     def _await_result(self, rid: str, deadline: float) -> dict[str, Any] | None:
         """Read until the result for ``rid``; ping every ``heartbeat`` s; a silent peer for three
@@ -359,50 +381,43 @@ class DispatcherExecutor:
 
     # ---- legacy --------------------------------------------------------------------------
     def _execute_legacy(self, call: ActionCall, timeout: float, rid: str) -> Outcome:
-        """One connection per action. Only a refused connection is retried: after the request
-        is sent the old protocol cannot tell whether the robot acted, so nothing is resent."""
+        """One connection per action. Only an unreachable server is retried (nothing was sent);
+        once the request went out, the old protocol cannot tell a resend from a new action, so a
+        lost or unusable answer ends the step with ``error`` and what the operator must check."""
         t0 = time.monotonic()
         ep = self.endpoint
         failures = 0
+        if self.on_send is not None:
+            self.on_send(call, rid)
         while True:
             try:
                 value = legacy.call(ep.host, ep.port, call.schema, list(call.args), timeout)
                 break
-            except ConnectionRefusedError as e:
+            except legacy.AnswerLost as e:
+                return self._outcome(
+                    call, rid, "error", None, t0,
+                    f"legacy dispatcher {ep.host}:{ep.port}: {call.name} was sent but its answer "
+                    f"was lost ({e}); the original protocol cannot ask again, so it is not "
+                    "resent. Check on the robot whether it ran, then resume",
+                    failures, extra={"unknown_fate": True},
+                )  # fmt: skip
+            except OSError as e:  # refused / unreachable: nothing was sent
                 failures += 1
                 if failures > self.retries:
                     return self._outcome(
-                        call,
-                        rid,
-                        "unavailable",
-                        None,
-                        t0,
-                        f"legacy dispatcher {ep.host}:{ep.port}: {e}",
-                        failures - 1,
-                    )
+                        call, rid, "unavailable", None, t0,
+                        f"legacy dispatcher {ep.host}:{ep.port}: {e}", failures - 1,
+                    )  # fmt: skip
                 time.sleep(min(self.max_backoff, self.backoff * 2 ** (failures - 1)))
-            except TimeoutError as e:
-                return self._outcome(call, rid, "timeout", None, t0, str(e), failures)
-            except ProtocolError as e:
-                return self._outcome(
-                    call, rid, "error", None, t0, f"legacy response: {e}", failures
-                )
-            except OSError as e:
-                return self._outcome(
-                    call, rid, "error", None, t0, f"legacy dispatcher: {e}", failures
-                )
+            except ProtocolError as e:  # the request cannot be encoded: nothing was sent
+                return self._outcome(call, rid, "error", None, t0, f"legacy: {e}", failures)
         symbols = self._symbols(call)
         obs = legacy.decode_value(value, symbols)
         if obs is None:
             return self._outcome(
-                call,
-                rid,
-                "error",
-                None,
-                t0,
-                f"legacy answer {value!r} carries no observation",
-                failures,
-            )
+                call, rid, "error", None, t0,
+                f"legacy answer {value!r} carries no observation", failures,
+            )  # fmt: skip
         return self._outcome(call, rid, "ok", obs, t0, "", failures, extra={"raw": value})
 
     # ---- shared --------------------------------------------------------------------------

@@ -134,6 +134,9 @@ class Episode:
         self.result_records: list[StepRecord] = []
         self.planning_times: list[float] = []
         self.max_steps = config.max_steps or self.model.episode_steps or self.model.horizon
+        #: an action of the interrupted run that was sent but whose step is not in the log:
+        #: (action index, request id); ``run`` asks for its outcome before planning anew
+        self.pending: tuple[int, str] | None = None
         self.episode_id = (
             getattr(executor, "episode", None)
             or f"{compiled.model_hash[:8]}-s{config.seed}-{int(time.time() * 1000):x}"
@@ -192,11 +195,22 @@ class Episode:
             )
             self.belief = ParticleBelief.from_initial(self.c, self.config.particles, rng)
 
-    def _execute(self, call: ActionCall) -> Outcome:
+    def _sent(self, call: ActionCall, rid: str) -> None:
+        """Logged (fsynced) before the request goes out: a resumed run knows it may have run."""
+        self.log.write(
+            {"type": "event", "t": self.t, "event": "sent", "action": call.name, "request_id": rid}
+        )
+
+    def _execute(self, call: ActionCall, request_id: str | None = None) -> Outcome:
         set_step = getattr(self.executor, "set_step", None)
         if set_step is not None:  # request ids tied to the step: a resumed run is not re-executed
             set_step(self.t)
-        outcome = self.executor.execute(call)
+        if hasattr(self.executor, "on_send"):
+            self.executor.on_send = self._sent  # type: ignore[attr-defined]
+        if request_id is not None:  # the interrupted run's request: ask for its outcome
+            outcome = self.executor.execute(call, request_id=request_id)  # type: ignore[call-arg]
+        else:
+            outcome = self.executor.execute(call)
         tries = 0
         while outcome.status in RETRY_STATUSES and tries < self.config.retries:
             tries += 1
@@ -270,10 +284,17 @@ class Episode:
             if hasattr(self.planner, "rng"):
                 self.planner.rng = seed_stream(self.config.seed, 2 * self.t)
             depth = (self.max_steps - self.t) if self.config.depth_to_go else None
-            t0 = time.perf_counter()
-            a, info = self.planner.plan(self.belief, self.budget, depth=depth)
-            self.planning_times.append(time.perf_counter() - t0)
-            outcome = self._execute(ActionCall(*_split(self.c, a)))
+            rid = None
+            if self.pending is not None:  # sent before the interruption: never planned anew
+                (a, rid), info = self.pending, None
+                self.pending = None
+                log.info("step %d: asking for the outcome of %s (request %s)", self.t,
+                         self.names[a], rid)  # fmt: skip
+            else:
+                t0 = time.perf_counter()
+                a, info = self.planner.plan(self.belief, self.budget, depth=depth)
+                self.planning_times.append(time.perf_counter() - t0)
+            outcome = self._execute(ActionCall(*_split(self.c, a)), rid)
             if outcome.status != "ok":
                 self._record(a, outcome, info, "")
                 reason = f"executor: {outcome.status}: {outcome.detail}"
@@ -314,9 +335,16 @@ class Episode:
                 f"the log was written for model {header.get('model')!r} "
                 f"(hash {header.get('model_hash')}), not this one ({self.c.model_hash})"
             )
+        sent: dict[int, tuple[str, str]] = {}  # t -> (action, request id), last one sent
         for r in records[1:]:
             if r.get("type") == "end":
-                raise EpisodeLogError("that episode already ended; nothing to resume")
+                if str(r.get("reason", "")).startswith("executor:"):
+                    continue  # stopped by an executor fault: resumable once it is fixed
+                raise EpisodeLogError(
+                    f"that episode already ended ({r.get('reason')}); nothing to resume"
+                )
+            if r.get("type") == "event" and r.get("event") == "sent":
+                sent[int(r["t"])] = (str(r["action"]), str(r["request_id"]))
             if r.get("type") != "step" or r.get("status") != "ok":
                 continue
             a = self.index.get(r["action"])
@@ -328,8 +356,22 @@ class Episode:
             self._apply(a, outcome)
             self.planner.reset()
             self.t += 1
+        if self.t in sent:
+            name, rid = sent[self.t]
+            a = self.index.get(name)
+            if a is None:
+                raise EpisodeLogError(f"step {self.t}: unknown sent action {name!r}")
+            self.pending = (a, rid)
         self.log.records.extend(records)
-        self.log.write({"type": "event", "t": self.t, "event": "resumed"})
+        self.log.write(
+            {
+                "type": "event",
+                "t": self.t,
+                "event": "resumed",
+                **({"pending": self.names[self.pending[0]], "request_id": self.pending[1]}
+                   if self.pending else {}),
+            }
+        )  # fmt: skip
 
 
 def _split(compiled: Any, a: int) -> tuple[str, tuple[str, ...]]:

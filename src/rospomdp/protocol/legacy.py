@@ -62,28 +62,41 @@ def parse_response(data: bytes, name: str) -> str:
     return pairs[name]
 
 
+class AnswerLost(Exception):
+    """The request was sent (the server may have acted on it) but no usable answer came back:
+    the original protocol has no request id, so it cannot be asked again safely."""
+
+
 def call(host: str, port: int, name: str, args: Sequence[str], timeout: float) -> str:
     """Send one action, read the answer until the server closes; bounded by ``timeout``.
 
-    Raises ConnectionRefusedError/OSError if the server is not there, TimeoutError when the
-    deadline passes, ProtocolError for an oversized or malformed response.
+    Raises ConnectionRefusedError/OSError if the server could not be reached (nothing was
+    sent), and AnswerLost (with the cause: a timeout, a dropped connection, an oversized or
+    malformed response) once the request may have gone out.
     """
     request = encode_request(name, args)
     deadline = time.monotonic() + timeout
     with socket.create_connection((host, port), timeout=max(0.01, timeout)) as s:
-        s.sendall(request)
-        buf = bytearray()
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise TimeoutError(f"no legacy response within {timeout:g} s")
-            s.settimeout(left)
-            chunk = s.recv(4096)
-            if not chunk:
-                break
-            buf += chunk
-            if len(buf) > MAX_RESPONSE:
-                raise ProtocolError("too_large", f"legacy response exceeds {MAX_RESPONSE} bytes")
+        try:
+            return _exchange(s, request, name, timeout, deadline)
+        except (OSError, ProtocolError) as e:
+            raise AnswerLost(str(e) or type(e).__name__) from e
+
+
+def _exchange(s: socket.socket, request: bytes, name: str, timeout: float, deadline: float) -> str:
+    s.sendall(request)
+    buf = bytearray()
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError(f"no legacy response within {timeout:g} s")
+        s.settimeout(left)
+        chunk = s.recv(4096)
+        if not chunk:
+            break
+        buf += chunk
+        if len(buf) > MAX_RESPONSE:
+            raise ProtocolError("too_large", f"legacy response exceeds {MAX_RESPONSE} bytes")
     return parse_response(bytes(buf), name)
 
 

@@ -26,6 +26,12 @@ DEFAULT_PORT = 1771
 LEGACY_PORT = 1770
 #: Socket timeout for sends; reads wait with select() and their own deadline.
 SEND_TIMEOUT = 10.0
+#: Deepest JSON nesting a frame may have (real frames nest 3 levels).
+MAX_DEPTH = 16
+#: Longest integer literal (digits) a frame may carry; larger ones are refused, not converted.
+MAX_INT_DIGITS = 18
+#: Largest timeout or duration (seconds) a frame may carry: a day.
+MAX_SECONDS = 86400.0
 
 STATUSES = ("ok", "timeout", "error", "unavailable", "cancelled", "stopped")
 #: What an action argument or an action name may look like: it can end up in a ROS name.
@@ -36,9 +42,9 @@ ID_RE = re.compile(r"^[A-Za-z0-9_.:\-]{1,128}$")
 #: message type -> required fields and their Python types
 _SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
     "hello": {"model": (str,), "model_hash": (str,)},
-    "welcome": {"server": (str,), "actions": (dict,)},
+    "welcome": {"server": (str,), "actions": (dict,), "limits": (dict,)},
     "execute": {"id": (str,), "action": (str,), "args": (list,)},
-    "result": {"id": (str,), "status": (str,)},
+    "result": {"id": (str,), "status": (str,), "duration": (int, float)},
     "cancel": {"id": (str,)},
     "ping": {},
     "pong": {},
@@ -79,11 +85,17 @@ def encode(msg: dict[str, Any], limit: int = MAX_FRAME) -> bytes:
 
 def decode(line: bytes) -> dict[str, Any]:
     """Parse and validate one frame (without its newline) into a message dict."""
+    _check_depth(line)
     try:
-        msg = json.loads(line.decode("utf-8"), parse_constant=_no_constant)
+        msg = json.loads(
+            line.decode("utf-8"),
+            parse_constant=_no_constant,
+            parse_int=_bounded_int,
+            parse_float=_finite_float,
+        )
     except UnicodeDecodeError as e:
         raise ProtocolError("malformed", f"frame is not UTF-8: {e}") from None
-    except ValueError as e:
+    except (ValueError, RecursionError) as e:
         raise ProtocolError("malformed", f"frame is not JSON: {e}") from None
     if not isinstance(msg, dict):
         raise ProtocolError("malformed", f"frame is a JSON {type(msg).__name__}, not an object")
@@ -102,29 +114,103 @@ def decode(line: bytes) -> dict[str, Any]:
         if not isinstance(msg.get(name), types):
             want = "/".join(t.__name__ for t in types)
             raise ProtocolError("malformed", f"'{kind}' needs field '{name}' of type {want}")
-    if kind == "execute":
-        _check_execute(msg)
-    if kind == "result":
-        _check_result(msg)
+    for name in ("id",):
+        if name in msg and not (isinstance(msg[name], str) and ID_RE.match(msg[name])):
+            raise ProtocolError(
+                "malformed", f"request id {str(msg[name])[:40]!r} is not [A-Za-z0-9_.:-]{{1,128}}"
+            )
+    check = _CHECKS.get(kind)
+    if check is not None:
+        check(msg)
     return msg
+
+
+_OPEN = re.compile(rb'[\[{]|"(?:[^"\\]|\\.)*"|[\]}]')
+
+
+def _check_depth(line: bytes) -> None:
+    """Refuse a frame nested deeper than ``MAX_DEPTH`` before the JSON parser sees it (a
+    60,000-deep ``[[[`` would otherwise exhaust the parser's recursion)."""
+    if line.count(b"[") + line.count(b"{") <= MAX_DEPTH:
+        return
+    depth = 0
+    for m in _OPEN.finditer(line):
+        c = m.group()[:1]
+        if c in (b"[", b"{"):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise ProtocolError("malformed", f"frame is nested deeper than {MAX_DEPTH} levels")
+        elif c in (b"]", b"}"):
+            depth -= 1
 
 
 def _no_constant(name: str) -> None:
     raise ValueError(f"{name} is not JSON")
 
 
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise ValueError(f"integer of {len(text)} digits exceeds {MAX_INT_DIGITS}")
+    return int(text)
+
+
+def _finite_float(text: str) -> float:
+    x = float(text)
+    if not math.isfinite(x):
+        raise ValueError(f"number {text[:40]} is not a finite double")
+    return x
+
+
+def _seconds(x: Any) -> bool:
+    """A finite number of seconds in [0, MAX_SECONDS] (not a bool)."""
+    return (
+        not isinstance(x, bool)
+        and isinstance(x, int | float)
+        and math.isfinite(x)
+        and 0 <= x <= MAX_SECONDS
+    )
+
+
+def _check_hello(msg: dict[str, Any]) -> None:
+    for name in ("token", "client"):
+        if name in msg and not isinstance(msg[name], str):
+            raise ProtocolError("malformed", f"hello '{name}' must be a string")
+    objs = msg.get("objects")
+    if objs is not None and not (
+        isinstance(objs, dict)
+        and all(isinstance(v, list) and all(isinstance(o, str) for o in v) for v in objs.values())
+    ):
+        raise ProtocolError("malformed", "hello 'objects' must map type names to lists of names")
+
+
+def _check_welcome(msg: dict[str, Any]) -> None:
+    for name, params in msg["actions"].items():
+        if not isinstance(params, list) or not all(
+            isinstance(p, list) and len(p) == 2 and all(isinstance(x, str) for x in p)
+            for p in params
+        ):
+            raise ProtocolError(
+                "malformed", f"welcome 'actions' of {name!r} must be a list of [param, type]"
+            )
+    for name, lim in msg["limits"].items():
+        if not (isinstance(lim, list) and len(lim) == 2 and all(_seconds(x) for x in lim)):
+            raise ProtocolError(
+                "malformed",
+                f"welcome 'limits' of {str(name)[:40]!r} must be [timeout, wait] in seconds "
+                f"(0..{MAX_SECONDS:g}), got {str(lim)[:60]}",
+            )
+
+
 def _check_execute(msg: dict[str, Any]) -> None:
-    if not ID_RE.match(msg["id"]):
-        raise ProtocolError(
-            "malformed", f"request id {msg['id'][:40]!r} is not [A-Za-z0-9_.:-]{{1,128}}"
-        )
     if not all(isinstance(a, str) for a in msg["args"]):
         raise ProtocolError("malformed", "execute 'args' must be a list of strings")
     t = msg.get("timeout")
-    if t is not None and (
-        isinstance(t, bool) or not isinstance(t, int | float) or not math.isfinite(t) or t <= 0
-    ):
-        raise ProtocolError("malformed", f"execute 'timeout' must be a positive number, got {t!r}")
+    if t is not None and (not _seconds(t) or t <= 0):
+        raise ProtocolError(
+            "malformed",
+            f"execute 'timeout' must be a number of seconds in (0, {MAX_SECONDS:g}], "
+            f"got {str(t)[:40]}",
+        )
 
 
 def _check_result(msg: dict[str, Any]) -> None:
@@ -135,11 +221,26 @@ def _check_result(msg: dict[str, Any]) -> None:
     obs = msg.get("observation")
     if obs is not None and not isinstance(obs, str):
         raise ProtocolError("malformed", "result 'observation' must be a string or null")
-    d = msg.get("duration", 0.0)
-    if isinstance(d, bool) or not isinstance(d, int | float) or not math.isfinite(d) or d < 0:
-        raise ProtocolError("malformed", f"result 'duration' must be a number >= 0, got {d!r}")
+    d = msg["duration"]
+    if not _seconds(d):
+        raise ProtocolError(
+            "malformed", f"result 'duration' must be seconds in 0..{MAX_SECONDS:g}, got {d!r}"
+        )
     if not isinstance(msg.get("detail", ""), str):
         raise ProtocolError("malformed", "result 'detail' must be a string")
+    for flag in ("replayed", "refused", "interrupted"):
+        if flag in msg and not isinstance(msg[flag], bool):
+            raise ProtocolError("malformed", f"result '{flag}' must be true or false")
+    if "raw" in msg and not isinstance(msg["raw"], str):
+        raise ProtocolError("malformed", "result 'raw' must be a string")
+
+
+_CHECKS = {
+    "hello": _check_hello,
+    "welcome": _check_welcome,
+    "execute": _check_execute,
+    "result": _check_result,
+}
 
 
 def result_msg(

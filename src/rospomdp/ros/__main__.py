@@ -12,6 +12,7 @@ import logging
 import os
 import signal
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 
@@ -42,8 +43,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--journal",
         default=None,
-        help="append-only file of request ids and results; lets a restarted dispatcher "
-        "replay results and detect actions cut off mid-way",
+        help="append-only file of request ids and results (fsynced before each service call "
+        "and before each answer); a restarted dispatcher on the same journal replays results "
+        "and never re-runs an action cut off mid-way (default: "
+        "$ROS_HOME/rospomdp/journal-PORT.jsonl, ROS_HOME defaulting to ~/.ros)",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        metavar="N",
+        help="at most N execute requests per second per connection (default 5, bursts of 10)",
     )
     p.add_argument(
         "--legacy-port",
@@ -68,6 +78,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def default_journal(port: int) -> str:
+    """Where the journal goes without --journal: beside ROS's own logs, one per port."""
+    home = os.environ.get("ROS_HOME") or os.path.join(os.path.expanduser("~"), ".ros")
+    return os.path.join(home, "rospomdp", f"journal-{port}.jsonl")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(
@@ -75,10 +91,27 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
+    if args.port == 0 and args.journal is None:
+        print(
+            "rospomdp-dispatcher: --port 0 needs --journal FILE (the default journal is named "
+            "after the port, so a restart could not find it)",
+            file=sys.stderr,
+        )
+        return 2
     from rospomdp.ros.mapping import MappingError, load_mapping
-    from rospomdp.ros.server import DispatcherServer, ListenRefused, is_loopback
+    from rospomdp.ros.server import is_loopback
 
     token = args.token or os.environ.get("ROSPOMDP_TOKEN") or None
+    if token and args.legacy_port is not None:
+        print(
+            "rospomdp-dispatcher: --legacy-port cannot be used with a token: the original "
+            "protocol has no field for it, so any process on this machine could drive the robot "
+            "without the token. Drop --token/ROSPOMDP_TOKEN (loopback only) to serve the "
+            "original planner, or use protocol v1 (tcp://) with the token",
+            file=sys.stderr,
+        )
+        return 2
+    crash_at = os.environ.get("ROSPOMDP_CRASH_AT") or None
     if not is_loopback(args.host) and not token:
         print(
             f"rospomdp-dispatcher: refusing to listen on {args.host} without --token "
@@ -112,22 +145,65 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
             return 3
         time.sleep(0.05)
+    root = logging.getLogger()
+    level, handlers = root.level, list(root.handlers)
     rospy.init_node(args.node_name, disable_signals=True)
+    # init_node points the root logger at $ROS_HOME/log; the request log stays on stderr
+    # (docs/skill-mapping.md)
+    root.setLevel(level)
+    root.handlers[:] = handlers
     rospy.core.add_preshutdown_hook(_SHUTDOWN_REASONS.append)
 
+    srv_tmp = None
+    srv_dir = args.srv_dir
+    if srv_dir is None and mapping.srv_files:
+        srv_tmp = tempfile.TemporaryDirectory(prefix="rospomdp_srv_")
+        srv_dir = srv_tmp.name
+    try:
+        return _serve(args, mapping, token, crash_at, srv_dir, uri)
+    finally:
+        if srv_tmp is not None:
+            srv_tmp.cleanup()
+
+
+def _serve(
+    args: argparse.Namespace,
+    mapping: object,
+    token: str | None,
+    crash_at: str | None,
+    srv_dir: str | None,
+    uri: str,
+) -> int:
+    import rospy
+
     from rospomdp.ros.caller import RosCaller
+    from rospomdp.ros.server import RATE, DispatcherServer, ListenRefused
     from rospomdp.ros.srvgen import ServiceTypeError
 
     try:
-        caller = RosCaller(mapping, args.srv_dir)
+        caller = RosCaller(mapping, srv_dir)  # type: ignore[arg-type]
     except ServiceTypeError as e:
         print(f"rospomdp-dispatcher: {args.mapping}: {e}", file=sys.stderr)
         rospy.signal_shutdown("bad mapping")
         return 2
+    journal = args.journal or default_journal(args.port)
     try:
+        os.makedirs(os.path.dirname(os.path.abspath(journal)), exist_ok=True)
         server = DispatcherServer(
-            mapping, caller.call, args.host, args.port, token, args.journal, health=_ros_health
+            mapping,  # type: ignore[arg-type]
+            caller.call,
+            args.host,
+            args.port,
+            token,
+            journal,
+            health=_ros_health,
+            rate=args.rate if args.rate is not None else RATE,
+            crash_at=crash_at,
         )
+    except ValueError as e:
+        print(f"rospomdp-dispatcher: ROSPOMDP_CRASH_AT: {e}", file=sys.stderr)
+        rospy.signal_shutdown("bad arguments")
+        return 2
     except (ListenRefused, OSError) as e:
         print(
             f"rospomdp-dispatcher: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr
@@ -160,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     host, port = server.address
     print(
         f"rospomdp-dispatcher: listening on tcp://{host}:{port} "
-        f"({len(mapping.actions)} actions, ROS master {uri})",
+        f"({len(mapping.actions)} actions, ROS master {uri}, journal {journal})",  # type: ignore[attr-defined]
         flush=True,
     )
     try:

@@ -9,6 +9,9 @@ deadline and a liveness check for every child.
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import ctypes.util
 import logging
 import os
 import selectors
@@ -20,10 +23,51 @@ import sys
 import tempfile
 import time
 import uuid
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 log = logging.getLogger(__name__)
+
+_PR_SET_PDEATHSIG = 1
+try:  # loaded before any fork: the child only calls into it
+    _LIBC: ctypes.CDLL | None = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+except OSError:  # not Linux: children are still stopped by stop() and terminate_on_signals
+    _LIBC = None
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM it when the launching thread dies, even by SIGKILL
+    (Linux prctl PR_SET_PDEATHSIG); exit at once if that already happened."""
+    parent = os.getppid()
+    if _LIBC is not None:
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+@contextlib.contextmanager
+def terminate_on_signals() -> Iterator[None]:
+    """Turn SIGTERM and SIGHUP into ``SystemExit(128 + signum)`` in the main thread, so the
+    ``with`` blocks inside stop their children and remove their folders; later signals are
+    ignored while that cleanup runs. The previous handlers are restored on exit."""
+    sigs = (signal.SIGTERM, signal.SIGHUP)
+    old = {s: signal.getsignal(s) for s in sigs}
+
+    def handler(signum: int, _frame: object) -> None:
+        for s in (*sigs, signal.SIGINT):
+            signal.signal(s, signal.SIG_IGN)
+        log.warning("signal %d: stopping the ROS processes", signum)
+        raise SystemExit(128 + signum)
+
+    for s in sigs:
+        signal.signal(s, handler)
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
 
 SRC = Path(__file__).resolve().parents[2]  # .../src
 SYSTEM_PYTHON = "/usr/bin/python3"
@@ -104,6 +148,7 @@ def _spawn(name: str, cmd: list[str], env: dict[str, str], logdir: Path) -> Chil
             stderr=out,
             env=env,
             start_new_session=True,
+            preexec_fn=_die_with_parent,
         )
     finally:
         out.close()
@@ -149,6 +194,8 @@ class RosMaster:
     port: int
     home: str
     child: Child
+    #: the home is a temporary folder made by ``start``: ``stop`` removes it
+    owns_home: bool = False
 
     @classmethod
     def start(cls, timeout: float = 15.0, home: str | None = None) -> RosMaster:
@@ -161,6 +208,7 @@ class RosMaster:
 
         port = free_port()
         uri = f"http://127.0.0.1:{port}"
+        owns = home is None
         home = home or tempfile.mkdtemp(prefix="rospomdp_roshome_")
         env = ros_env(uri, home)
         proc = subprocess.Popen(
@@ -169,22 +217,28 @@ class RosMaster:
             stderr=subprocess.STDOUT,
             env=env,
             start_new_session=True,
+            preexec_fn=_die_with_parent,
         )
         child = Child("rosmaster", proc, Path(home) / "log" / "master.log")
         deadline = time.monotonic() + timeout
         while not rosgraph.is_master_online(master_uri=uri):
             if proc.poll() is not None or time.monotonic() > deadline:
                 child.stop(2)
-                raise LaunchError(f"rosmaster on port {port} did not come up: {child.output()}")
+                out = child.output()
+                if owns:
+                    shutil.rmtree(home, ignore_errors=True)
+                raise LaunchError(f"rosmaster on port {port} did not come up: {out}")
             time.sleep(0.02)
         log.info("rosmaster up at %s", uri)
-        return cls(uri, port, home, child)
+        return cls(uri, port, home, child, owns)
 
     def env(self, extra_pythonpath: list[str] | None = None) -> dict[str, str]:
         return ros_env(self.uri, self.home, extra_pythonpath)
 
     def stop(self) -> None:
         self.child.stop()
+        if self.owns_home:
+            shutil.rmtree(self.home, ignore_errors=True)
 
 
 def start_dispatcher(
@@ -203,6 +257,8 @@ def start_dispatcher(
 ) -> Child:
     """``python -m rospomdp.ros --mapping ...`` with only ``src`` on PYTHONPATH (the robot's
     system Python by default). ``child.info['url']`` is the ``tcp://`` URL once it listens.
+    Without ``journal`` the dispatcher journals to its default place under the master's
+    ``ROS_HOME`` (one journal per port, so a restart on the same port finds it).
 
     The node is named ``rospomdp_dispatcher_<port>`` unless told otherwise: ROS shuts down a
     node when another registers under the same name."""
@@ -271,9 +327,11 @@ class RosStack:
         return self.dispatcher.info["url"]
 
     def stop(self) -> None:
-        for c in (self.dispatcher, self.robot):
-            c.stop()
-        self.master.stop()
+        try:
+            for c in (self.dispatcher, self.robot):
+                c.stop()
+        finally:
+            self.master.stop()
 
     def __enter__(self) -> RosStack:
         return self

@@ -1,12 +1,14 @@
 """The dispatcher's optional legacy listener: serves the original ROS-POMDP protocol, so the
 original Java Solver (or any client of it) can drive a mapping unchanged (standard library only).
 
-One connection per action: read ``name,a1,a2\\0`` (at most 1024 bytes, as the original did),
-check it against the mapping exactly like a v1 request, call the service, answer
-``name:<raw response value>`` and close. The raw value is what the robot's service returned
-(the original dispatcher's ``response.result``). A refused or failed request answers
-``name:-1``, which the original Solver treats as "no observation". The old protocol has no
-token, so this listener is loopback-only.
+One connection per action: read ``name,a1,a2\\0`` (at most 1024 bytes within
+``READ_TIMEOUT`` seconds in all, as the original did with one recv), check it against the
+mapping exactly like a v1 request, call the service, answer ``name:<word>`` and close. The word
+is the one the original Solver parses for the observation symbol the mapping made of the
+robot's answer (``VOCABULARY``), whatever raw value the service returned. A refused or failed
+request answers ``name:-1``, which the original Solver treats as "no observation". The old
+protocol has no token, so this listener is loopback-only and the dispatcher refuses to serve it
+when a token is set.
 """
 
 from __future__ import annotations
@@ -24,8 +26,26 @@ from rospomdp.ros.server import Caller, ListenRefused, is_loopback
 
 log = logging.getLogger(__name__)
 
+#: the whole request must arrive within this many seconds (not per read)
 READ_TIMEOUT = 10.0
+#: at most this many original-protocol connections at a time; more are closed at once
+MAX_LEGACY = 8
 NO_OBSERVATION = "-1"
+#: observation symbol -> the word the original ROS-POMDP Solver parses into ``obsrv_<name>``
+#: (NOTES.md §5.3: ``true`` 1, ``false`` 0, ``success_false`` 1, ``success_true`` 2). Any other
+#: symbol (an RDDL observation value) is sent as it is.
+VOCABULARY = {
+    "success": "true",
+    "failure": "false",
+    "observed_true": "success_true",
+    "observed_false": "success_false",
+    "invalid": "invalid",
+}
+
+
+def original_word(symbol: str) -> str:
+    """What the original Solver must read for ``symbol`` (see ``VOCABULARY``)."""
+    return VOCABULARY.get(symbol, symbol)
 
 
 class LegacyServer:
@@ -37,6 +57,7 @@ class LegacyServer:
         self.mapping = mapping
         self.caller = caller
         self._stop = threading.Event()
+        self._slots = threading.BoundedSemaphore(MAX_LEGACY)
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._sock.bind((host, port))
@@ -52,7 +73,19 @@ class LegacyServer:
                 continue
             except OSError:
                 break
-            threading.Thread(target=self._serve, args=(conn, peer), daemon=True).start()
+            if not self._slots.acquire(blocking=False):
+                log.warning("legacy %s: %d connections open already; closing", peer, MAX_LEGACY)
+                conn.close()
+                continue
+            threading.Thread(target=self._serve_slot, args=(conn, peer), daemon=True).start()
+
+    def _serve_slot(self, conn: socket.socket, peer: object) -> None:
+        try:
+            self._serve(conn, peer)
+        except Exception:  # noqa: BLE001 - never a dead thread holding a slot
+            log.exception("legacy %s: internal error", peer)
+        finally:
+            self._slots.release()
 
     def start(self) -> threading.Thread:
         t = threading.Thread(target=self.serve_forever, name="legacy-listener", daemon=True)
@@ -95,17 +128,20 @@ class LegacyServer:
             log.exception("legacy %s failed", name)
             r = CallResult("error", None, time.monotonic() - t0, str(e))
         log.info("legacy %s%s -> %s %s %s", name, tuple(args), r.status, r.raw, r.detail)
-        if r.status != "ok":
+        if r.status != "ok" or not r.observation:
             return NO_OBSERVATION
-        if r.raw is not None:
-            return r.raw
-        return r.observation or NO_OBSERVATION
+        return original_word(r.observation)
 
 
 def _read_request(conn: socket.socket) -> bytes:
-    """Up to the NUL (or EOF), at most ``legacy.MAX_REQUEST`` bytes."""
+    """Up to the NUL (or EOF), at most ``legacy.MAX_REQUEST`` bytes, all within READ_TIMEOUT."""
     buf = bytearray()
+    deadline = time.monotonic() + READ_TIMEOUT
     while b"\0" not in buf:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise ProtocolError("timeout", f"no complete request within {READ_TIMEOUT:g} s")
+        conn.settimeout(left)
         chunk = conn.recv(legacy.MAX_REQUEST + 1 - len(buf))
         if not chunk:
             break

@@ -37,12 +37,24 @@ from rospomdp.ros.mapping import ActionSpec, Mapping
 
 log = logging.getLogger(__name__)
 
-HELLO_TIMEOUT = 10.0
+#: a connection must complete its handshake (hello, token) within this many seconds
+HELLO_TIMEOUT = 2.0
 #: a connection with no frame (the planner pings while it waits) for this long is closed
 IDLE_TIMEOUT = 120.0
-MAX_CONNECTIONS = 8
+#: connections still in their handshake; when full, the oldest is dropped for the newest
+MAX_PENDING = 32
+#: connections past the handshake; when full, an idle one is dropped (see ``_make_room``)
+MAX_SESSIONS = 16
+#: default per-connection rate limit: ``execute`` frames per second, and the burst allowed
+RATE = 5.0
+BURST = 10
 #: how many finished request ids are remembered for replay
 MAX_REMEMBERED = 10000
+#: fault injection for tests: the dispatcher process exits at once (as if SIGKILLed) at this
+#: point of an action's life: ``before_call`` (journaled, robot not yet called),
+#: ``after_answer`` (the robot answered, nothing journaled yet), ``before_reply`` (outcome
+#: journaled, not yet sent)
+CRASH_POINTS = ("before_call", "after_answer", "before_reply")
 
 Caller = Callable[[ActionSpec, dict[str, str], float], CallResult]
 
@@ -69,6 +81,8 @@ class _Entry:
     done: threading.Event = field(default_factory=threading.Event)
     response: dict[str, Any] | None = None
     interrupted: bool = False  # started by an earlier dispatcher process, never finished
+    called: bool = False  # the robot's service was (about to be) called
+    owner: int = 0  # the connection that sent (or re-attached to) it: only it may cancel
 
 
 class Journal:
@@ -100,6 +114,8 @@ class Journal:
                     e = _Entry(rid, rec.get("action", ""), list(rec.get("args", [])))
                     e.interrupted = True
                     self.entries[rid] = e
+                elif rec.get("event") == "call" and rid in self.entries:
+                    self.entries[rid].called = True
                 elif rec.get("event") == "done" and rid in self.entries:
                     e = self.entries[rid]
                     e.response = rec.get("response")
@@ -134,6 +150,13 @@ class Journal:
                         del self.entries[old]
             return e, True
 
+    def calling(self, e: _Entry) -> None:
+        """Recorded (on disk) right before the robot's service is called: an entry started but
+        never ``call``-ed did not reach the robot and may run after a restart."""
+        with self._lock:
+            e.called = True
+            self._write({"event": "call", "id": e.rid, "t": time.time()})
+
     def finish(self, e: _Entry, response: dict[str, Any]) -> bool:
         """Record the response unless one is recorded already (e.g. cancelled); True if stored."""
         with self._lock:
@@ -152,8 +175,32 @@ class Journal:
             self._file = None
 
 
+@dataclass
+class _Conn:
+    """One accepted connection: whether it finished its handshake and what it did since."""
+
+    sock: socket.socket
+    serial: int
+    opened: float
+    last: float
+    session: bool = False  # past the handshake
+    executed: bool = False  # sent an accepted execute: a working planner
+    running: int = 0  # its requests still in progress
+    tokens: float = float(BURST)  # rate-limit bucket
+    refill: float = 0.0
+
+
 class DispatcherServer:
-    """Serves the wire protocol on ``host:port`` and runs mapped actions through ``caller``."""
+    """Serves the wire protocol on ``host:port`` and runs mapped actions through ``caller``.
+
+    Robustness against other local processes: a connection that has not finished its handshake
+    within ``hello_timeout`` is dropped, and such connections never hold a session slot (when
+    ``MAX_PENDING`` of them wait, the oldest is dropped for the newest); when all ``MAX_SESSIONS``
+    session slots are taken, a new session takes the slot of the least recently active one
+    that never sent an accepted ``execute`` (else of an idle one with nothing running), so a
+    working planner is never locked out by idle sockets. ``rate``/``burst`` bound each
+    connection's ``execute`` frames per second.
+    """
 
     def __init__(
         self,
@@ -166,29 +213,40 @@ class DispatcherServer:
         max_frame: int = wire.MAX_FRAME,
         idle_timeout: float = IDLE_TIMEOUT,
         health: Callable[[], str | None] | None = None,
+        hello_timeout: float = HELLO_TIMEOUT,
+        rate: float = RATE,
+        burst: int = BURST,
+        crash_at: str | None = None,
     ):
         if not is_loopback(host) and not token:
             raise ListenRefused(
                 f"refusing to listen on {host}: a non-loopback address needs a shared token "
                 "(--token or ROSPOMDP_TOKEN) that the planner presents in its handshake"
             )
+        if crash_at is not None and crash_at not in CRASH_POINTS:
+            raise ValueError(f"crash point {crash_at!r} is not one of {CRASH_POINTS}")
         self.mapping = mapping
         self.caller = caller
         self.token = token
         self.max_frame = max_frame
         self.idle_timeout = idle_timeout
+        self.hello_timeout = hello_timeout
+        self.rate = rate
+        self.burst = burst
+        self.crash_at = crash_at
         self.journal = Journal(journal)
         self.health = health
         #: why serve_forever returned on its own (None: stopped by stop())
         self.failure: str | None = None
         self._stop = threading.Event()
-        self._conns: set[socket.socket] = set()
+        self._conns: dict[int, _Conn] = {}
+        self._serial = 0
         self._conn_lock = threading.Lock()
         fam = socket.AF_INET6 if ":" in host else socket.AF_INET
         self._sock = socket.socket(fam, socket.SOCK_STREAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._sock.bind((host, port))
-        self._sock.listen(16)
+        self._sock.listen(128)
         self._sock.settimeout(0.2)
         self.address: tuple[str, int] = self._sock.getsockname()[:2]
 
@@ -209,12 +267,18 @@ class DispatcherServer:
                 if self._stop.is_set():
                     break
                 raise
+            now = time.monotonic()
             with self._conn_lock:
-                if len(self._conns) >= MAX_CONNECTIONS:
-                    self._reject(conn, "busy", f"at most {MAX_CONNECTIONS} connections")
-                    continue
-                self._conns.add(conn)
-            threading.Thread(target=self._serve_conn, args=(conn, peer), daemon=True).start()
+                self._serial += 1
+                c = _Conn(conn, self._serial, now, now, tokens=float(self.burst), refill=now)
+                pending = [x for x in self._conns.values() if not x.session]
+                if len(pending) >= MAX_PENDING:
+                    oldest = min(pending, key=lambda x: x.opened)
+                    log.warning("%d connections in their handshake: dropping the oldest",
+                                len(pending))  # fmt: skip
+                    _drop(oldest.sock)
+                self._conns[c.serial] = c
+            threading.Thread(target=self._serve_conn, args=(c, peer), daemon=True).start()
 
     def stop(self) -> None:
         self._stop.set()
@@ -223,23 +287,31 @@ class DispatcherServer:
         except OSError:
             pass
         with self._conn_lock:
-            for c in list(self._conns):
-                try:
-                    c.shutdown(socket.SHUT_RDWR)
-                except OSError:
-                    pass
+            for c in list(self._conns.values()):
+                _drop(c.sock)
         self.journal.close()
 
-    def _reject(self, conn: socket.socket, code: str, detail: str) -> None:
-        try:
-            conn.settimeout(2.0)
-            conn.sendall(wire.encode(error_msg(code, detail)))
-        except OSError:
-            pass
-        conn.close()
+    def _make_room(self, me: _Conn) -> bool:
+        """Promote ``me`` to a session, dropping another session if all slots are taken."""
+        with self._conn_lock:
+            sessions = [x for x in self._conns.values() if x.session]
+            if len(sessions) >= MAX_SESSIONS:
+                idle = [x for x in sessions if not x.executed] or [
+                    x for x in sessions if x.running == 0
+                ]
+                if not idle:
+                    return False
+                victim = min(idle, key=lambda x: x.last)
+                log.warning("all %d session slots taken: dropping the least active one",
+                            MAX_SESSIONS)  # fmt: skip
+                victim.session = False
+                _drop(victim.sock)
+            me.session = True
+            return True
 
     # ---- one connection --------------------------------------------------------------------
-    def _serve_conn(self, conn: socket.socket, peer: Any) -> None:
+    def _serve_conn(self, c: _Conn, peer: Any) -> None:
+        conn = c.sock
         conn.settimeout(wire.SEND_TIMEOUT)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         reader = FrameReader(conn, self.max_frame)
@@ -262,22 +334,29 @@ class DispatcherServer:
             extra_objects = self._handshake(reader, send, peer)
             if extra_objects is None:
                 return
+            if not self._make_room(c):
+                send(error_msg("busy", f"all {MAX_SESSIONS} sessions have requests running"))
+                return
             while alive.is_set() and not self._stop.is_set():
                 msg = reader.read(self.idle_timeout)
                 if msg is None:
                     log.info("%s: idle for %g s, closing", peer, self.idle_timeout)
                     send(error_msg("idle", f"no frame for {self.idle_timeout:g} s"))
                     return
-                self._handle(msg, send, extra_objects)
+                c.last = time.monotonic()
+                self._handle(msg, send, extra_objects, c)
         except ProtocolError as e:
             log.warning("%s: %s; closing the connection", peer, e)
             send(error_msg(e.code, e.detail))
         except ConnectionClosed as e:
             log.info("%s: %s", peer, e)
+        except Exception as e:  # noqa: BLE001 - a bug here must answer and close, not die mute
+            log.exception("%s: internal error; closing the connection", peer)
+            send(error_msg("internal", f"dispatcher error: {type(e).__name__}: {e}"))
         finally:
             alive.clear()
             with self._conn_lock:
-                self._conns.discard(conn)
+                self._conns.pop(c.serial, None)
             try:
                 conn.close()
             except OSError:
@@ -286,9 +365,14 @@ class DispatcherServer:
     def _handshake(
         self, reader: FrameReader, send: Callable[[dict[str, Any]], None], peer: Any
     ) -> dict[str, list[str]] | None:
-        msg = reader.read(HELLO_TIMEOUT)
+        msg = reader.read(self.hello_timeout)
         if msg is None or msg["type"] != "hello":
-            send(error_msg("handshake", "the first frame must be 'hello'"))
+            log.info("%s: no hello within %g s; closing", peer, self.hello_timeout)
+            send(
+                error_msg(
+                    "handshake", f"the first frame must be 'hello', within {self.hello_timeout:g} s"
+                )
+            )
             return None
         if self.token is not None:
             got = msg.get("token")
@@ -315,12 +399,7 @@ class DispatcherServer:
                 )
             )
             return None
-        objs = msg.get("objects") or {}
-        extra = {
-            str(t): [str(o) for o in v]
-            for t, v in (objs.items() if isinstance(objs, dict) else [])
-            if isinstance(v, list)
-        }
+        extra = {t: list(v) for t, v in (msg.get("objects") or {}).items()}
         send(
             {
                 "type": "welcome",
@@ -339,22 +418,45 @@ class DispatcherServer:
         msg: dict[str, Any],
         send: Callable[[dict[str, Any]], None],
         extra: dict[str, list[str]],
+        c: _Conn,
     ) -> None:
         kind = msg["type"]
         if kind == "ping":
             send({"type": "pong", "t": msg.get("t")})
         elif kind == "execute":
-            self._execute(msg, send, extra)
+            if self._rate_limited(c):
+                send(
+                    result_msg(
+                        msg["id"],
+                        "error",
+                        detail=f"refused: more than {self.rate:g} requests per second "
+                        f"(burst {self.burst}) on this connection",
+                        refused=True,
+                    )
+                )
+                return
+            self._execute(msg, send, extra, c)
         elif kind == "cancel":
-            self._cancel(msg["id"], send)
+            self._cancel(msg["id"], send, c)
         else:
             raise ProtocolError("unexpected", f"a planner does not send '{kind}'")
+
+    def _rate_limited(self, c: _Conn) -> bool:
+        """Token bucket: ``rate`` executes per second, bursts up to ``burst``."""
+        now = time.monotonic()
+        c.tokens = min(float(self.burst), c.tokens + (now - c.refill) * self.rate)
+        c.refill = now
+        if c.tokens < 1.0:
+            return True
+        c.tokens -= 1.0
+        return False
 
     def _execute(
         self,
         msg: dict[str, Any],
         send: Callable[[dict[str, Any]], None],
         extra: dict[str, list[str]],
+        c: _Conn,
     ) -> None:
         rid, action, args = msg["id"], msg["action"], msg["args"]
         try:
@@ -376,7 +478,12 @@ class DispatcherServer:
                 )
             )
             return
-        if known is not None and known.interrupted and spec.on_interrupt == "report":
+        if (
+            known is not None
+            and known.interrupted
+            and known.called
+            and spec.on_interrupt == "report"
+        ):
             cut, _ = self.journal.start(rid, action, args)
             self.journal.finish(
                 cut,
@@ -384,17 +491,21 @@ class DispatcherServer:
                     rid,
                     "error",
                     detail=(
-                        "interrupted: the dispatcher stopped while this action ran; whether the robot "
-                        "did it is unknown (on_interrupt: report)"
+                        f"interrupted: the dispatcher stopped while {action}{tuple(args)} ran; "
+                        "whether the robot did it is unknown (on_interrupt: report). Check the "
+                        "robot before going on"
                     ),
                     interrupted=True,
                 ),
             )
         entry, run = self.journal.start(rid, action, args)
+        entry.owner = c.serial
+        c.executed = True
         if run:
             timeout = float(msg.get("timeout") or spec.timeout)
+            c.running += 1
             threading.Thread(
-                target=self._run, args=(entry, spec, binding, timeout), daemon=True
+                target=self._run, args=(entry, spec, binding, timeout, c), daemon=True
             ).start()
         else:
             log.info(
@@ -407,31 +518,58 @@ class DispatcherServer:
             out = dict(entry.response)
             if not run:
                 out["replayed"] = True
+            if self.crash_at == "before_reply":
+                _crash("before_reply", rid)
             send(out)
 
         threading.Thread(target=reply, daemon=True).start()
 
     def _run(
-        self, entry: _Entry, spec: ActionSpec, binding: dict[str, str], timeout: float
+        self,
+        entry: _Entry,
+        spec: ActionSpec,
+        binding: dict[str, str],
+        timeout: float,
+        c: _Conn,
     ) -> None:
         log.info(
             "executing %s %s%s (timeout %g s)", entry.rid, spec.name, tuple(entry.args), timeout
         )
         try:
-            r = self.caller(spec, binding, timeout)
-        except Exception as e:  # noqa: BLE001 - a caller bug must still answer the planner
-            log.exception("caller failed on %s", entry.rid)
-            r = CallResult("error", None, 0.0, f"dispatcher error: {type(e).__name__}: {e}")
-        log.info("%s -> %s %s %s", entry.rid, r.status, r.observation, r.detail)
-        extra = {"raw": r.raw} if r.raw is not None else {}
-        self.journal.finish(
-            entry, result_msg(entry.rid, r.status, r.observation, r.duration, r.detail, **extra)
-        )
+            self.journal.calling(entry)
+            if self.crash_at == "before_call":
+                _crash("before_call", entry.rid)
+            try:
+                r = self.caller(spec, binding, timeout)
+            except Exception as e:  # noqa: BLE001 - a caller bug must still answer the planner
+                log.exception("caller failed on %s", entry.rid)
+                r = CallResult("error", None, 0.0, f"dispatcher error: {type(e).__name__}: {e}")
+            if self.crash_at == "after_answer":
+                _crash("after_answer", entry.rid)
+            log.info("%s -> %s %s %s", entry.rid, r.status, r.observation, r.detail)
+            extra = {"raw": r.raw} if r.raw is not None else {}
+            self.journal.finish(
+                entry,
+                result_msg(entry.rid, r.status, r.observation, r.duration, r.detail, **extra),
+            )
+        finally:
+            c.running -= 1
 
-    def _cancel(self, rid: str, send: Callable[[dict[str, Any]], None]) -> None:
+    def _cancel(self, rid: str, send: Callable[[dict[str, Any]], None], c: _Conn) -> None:
         e = self.journal.get(rid)
         if e is None:
             send(result_msg(rid, "error", detail=f"cancel: no request {rid}"))
+            return
+        if e.owner != c.serial:
+            log.warning("cancel of %s from a connection that did not send it: refused", rid)
+            send(
+                result_msg(
+                    rid,
+                    "error",
+                    detail=f"refused: cancel of {rid}, which another connection sent",
+                    refused=True,
+                )
+            )
             return
         stored = self.journal.finish(
             e,
@@ -446,3 +584,17 @@ class DispatcherServer:
         )
         if not stored:  # already finished: the execute's own reply carries the result
             log.info("cancel of %s after it finished", rid)
+
+
+def _drop(sock: socket.socket) -> None:
+    """Wake the connection's thread (its read sees EOF) so it closes and frees its slot."""
+    try:
+        sock.shutdown(socket.SHUT_RDWR)
+    except OSError:
+        pass
+
+
+def _crash(point: str, rid: str) -> None:
+    log.error("fault injection: exiting at %s of %s", point, rid)
+    logging.shutdown()
+    os._exit(86)
