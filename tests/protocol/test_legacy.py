@@ -101,16 +101,63 @@ def test_legacy_server_gone_is_unavailable():
     assert o.status == "unavailable" and o.extra["attempts"] == 2
 
 
-def test_legacy_silent_server_times_out():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    s.listen(1)
+class SilentServer:
+    """Accepts, reads the request and never answers (``close_after``: closes without a word)."""
+
+    def __init__(self, close_after: bool = False):
+        self.requests: list[bytes] = []
+        self.close_after = close_after
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.port = self.sock.getsockname()[1]
+        self.conns: list[socket.socket] = []
+        threading.Thread(target=self.serve, daemon=True).start()
+
+    def serve(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            self.requests.append(conn.recv(1024))
+            if self.close_after:
+                conn.close()
+            else:
+                self.conns.append(conn)
+
+    def close(self):
+        self.sock.close()
+        for c in self.conns:
+            c.close()
+
+
+@pytest.mark.parametrize("close_after", [False, True])
+def test_legacy_lost_answer_is_never_resent_by_the_loop(close_after, tmp_path):
+    """A legacy server that never answers (or closes without answering): the episode loop sends
+    the action once, stops, and says what the operator must check; nothing is resent."""
+    from rospomdp.execution.log import read_log
+    from rospomdp.execution.loop import EpisodeConfig
+    from rospomdp.execution.session import compile_path, run_one
+    from rospomdp.solvers.base import SolverConfig
+
+    compiled = compile_path("examples/armadillo")
+    srv = SilentServer(close_after)
     try:
-        ex = DispatcherExecutor(f"legacy://127.0.0.1:{s.getsockname()[1]}")
-        o = ex.execute(ActionCall("pick_unknown", ("a", "b", "c")), 0.3)
-        assert o.status == "timeout"
+        ex = DispatcherExecutor.for_model(
+            f"legacy://127.0.0.1:{srv.port}", compiled.model, default_timeout=0.5
+        )
+        log = tmp_path / "e.jsonl"
+        r = run_one(compiled, "pomcp", SolverConfig(sims_per_move=50, time_per_move=None),
+                    EpisodeConfig(seed=1, max_steps=3, retries=2), executor=ex,
+                    log_path=log)  # fmt: skip
     finally:
-        s.close()
+        srv.close()
+    assert len(srv.requests) == 1, srv.requests
+    assert r.steps == 0 and "not resent" in r.reason and "Check on the robot" in r.reason
+    recs = read_log(log)
+    assert [x["event"] for x in recs if x["type"] == "event"] == ["sent"]
+    assert recs[-1]["type"] == "end" and not [x for x in recs if x.get("event") == "retry"]
 
 
 def test_legacy_codec():

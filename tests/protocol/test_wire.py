@@ -36,11 +36,36 @@ def test_encode_decode_round_trip():
         (b'{"v":1,"type":"execute","id":"x y","action":"a","args":[]}', "malformed", "request id"),
         (b'{"v":1,"type":"execute","id":"x","action":"a","args":[1]}', "malformed", "strings"),
         (b'{"v":1,"type":"execute","id":"x","action":"a","args":[],"timeout":-1}', "malformed",
-         "positive"),
+         "seconds in (0, 86400]"),
+        # the issue's probes: each was a dead thread, an internal error or a robot call
+        (b"[" * 60000, "malformed", "nested deeper than 16"),
+        (b'{"v":1,"type":"ping","t":' + b"[" * 17 + b"]" * 17 + b"}", "malformed", "nested"),
+        (b'{"v":1,"type":"execute","id":"x","action":"a","args":[],"timeout":1e300}',
+         "malformed", "seconds in (0, 86400]"),
+        (b'{"v":1,"type":"execute","id":"x","action":"a","args":[],"timeout":1' + b"0" * 400
+         + b"}", "malformed", "digits"),
+        (b'{"v":1,"type":"execute","id":"x","action":"a","args":[],"timeout":1e400}',
+         "malformed", "not a finite"),
+        (b'{"v":1,"type":"result","id":"x","status":"ok"}', "malformed", "'duration'"),
+        (b'{"v":1,"type":"result","id":"x","status":"ok","duration":"1"}', "malformed",
+         "'duration'"),
+        (b'{"v":1,"type":"result","id":"x","status":"ok","duration":1,"replayed":"yes"}',
+         "malformed", "replayed"),
+        (b'{"v":1,"type":"welcome","server":"s","actions":{},"limits":{"a":"x"}}', "malformed",
+         "limits"),
+        (b'{"v":1,"type":"welcome","server":"s","actions":{},"limits":{"a":[1,"2"]}}',
+         "malformed", "limits"),
+        (b'{"v":1,"type":"welcome","server":"s","actions":{},"limits":[]}', "malformed",
+         "'limits'"),
+        (b'{"v":1,"type":"welcome","server":"s","actions":{"a":[1]},"limits":{}}', "malformed",
+         "actions"),
+        (b'{"v":1,"type":"hello","model":"m","model_hash":"h","objects":{"t":[1]}}', "malformed",
+         "objects"),
+        (b'{"v":1,"type":"cancel","id":"../x"}', "malformed", "request id"),
         (b'{"v":1,"type":"execute","id":"x","action":"a","args":[],"timeout":NaN}', "malformed",
          "not JSON"),
-        (b'{"v":1,"type":"result","id":"x","status":"great"}', "malformed", "status"),
-        (b'{"v":1,"type":"result","id":"x","status":"ok","observation":3}', "malformed",
+        (b'{"v":1,"type":"result","id":"x","status":"great","duration":0}', "malformed", "status"),
+        (b'{"v":1,"type":"result","id":"x","status":"ok","observation":3,"duration":0}', "malformed",
          "observation"),
         (b'{"v":1,"type":"result","id":"x","status":"ok","duration":-2}', "malformed", "duration"),
     ],
@@ -90,8 +115,11 @@ def test_parse_url():
 class RogueDispatcher:
     """A TCP server that handshakes properly, then answers every execute with ``reply(msg)``."""
 
-    def __init__(self, reply):
+    def __init__(self, reply, welcome=None):
         self.reply = reply
+        self.welcome = welcome or encode(
+            {"type": "welcome", "server": "rogue", "actions": {}, "limits": {}}
+        )
         self.sock = socket.socket()
         self.sock.bind(("127.0.0.1", 0))
         self.sock.listen(8)
@@ -113,7 +141,7 @@ class RogueDispatcher:
             f = c.makefile("rb")
             try:
                 f.readline()
-                c.sendall(encode({"type": "welcome", "server": "rogue", "actions": {}}))
+                c.sendall(self.welcome)
                 while line := f.readline():
                     msg = json.loads(line)
                     if msg["type"] == "execute":
@@ -129,8 +157,11 @@ class RogueDispatcher:
     "reply, words",
     [
         (lambda m: b"garbage\n", "not JSON"),
-        (lambda m: b'{"v":1,"type":"result","id":"' + m["id"].encode() + b'","status":"yes"}\n',
+        (lambda m: b'{"v":1,"type":"result","id":"' + m["id"].encode() + b'","status":"yes","duration":0}\n',
          "status"),
+        (lambda m: b'{"v":1,"type":"result","id":"' + m["id"].encode() + b'","status":"ok"}\n',
+         "'duration'"),
+        (lambda m: b"[" * 60000 + b"\n", "nested"),
         (lambda m: b'{"v":1,"type":"result","id":"' + m["id"].encode() + b'","status":"ok",'
          b'"observation":"' + b"s" * 70000 + b'"}\n', "exceeds"),
     ],
@@ -140,7 +171,7 @@ def test_malformed_or_oversized_response_is_retried_then_reported(reply, words):
     try:
         ex = DispatcherExecutor(f"tcp://127.0.0.1:{rogue.port}", retries=2, backoff=0.01)
         o = ex.execute(ActionCall("pick", ("can",)), timeout=2)
-        assert o.status == "unavailable" and words in o.detail, o
+        assert o.status == "error" and words in o.detail and "broke the protocol" in o.detail, o
         assert rogue.connections == 3  # each bad frame resets the connection, then a retry
         ex.close()
     finally:
@@ -172,8 +203,54 @@ def test_silent_dispatcher_times_out_via_heartbeats():
             f"tcp://127.0.0.1:{rogue.port}", heartbeat=0.1, retries=1, backoff=0.01, slack=1.0
         )
         o = ex.execute(ActionCall("pick", ("can",)), timeout=1)
-        assert o.status in ("unavailable", "timeout") and o.observation is None
+        assert o.status in ("error", "timeout") and o.observation is None
         assert "heartbeats" in o.detail
         ex.close()
     finally:
         rogue.close()
+
+
+def _result(m, **fields):
+    return encode({"type": "result", "id": m["id"], "status": "ok", **fields})
+
+
+@pytest.mark.parametrize(
+    "reply, welcome, words",
+    [
+        (lambda m: b'{"v":1,"type":"result","id":"' + m["id"].encode()
+         + b'","status":"ok","observation":"success"}\n', None, "'duration'"),
+        (lambda m: _result(m, observation="success", duration=0.1),
+         encode({"type": "welcome", "server": "r", "actions": {}, "limits": {"x": ["a", 1]}}),
+         "limits"),
+        (lambda m: _result(m, observation="success", duration=0.1),
+         encode({"type": "welcome", "server": "r", "actions": {}, "limits": ["a"]}), "'limits'"),
+        (lambda m: b"{" * 60000 + b"\n", None, "nested"),
+        (lambda m: b'{"v":1,"type":"result","id":"' + m["id"].encode()
+         + b'","status":"ok","duration":1' + b"0" * 400 + b"}\n", None, "digits"),
+    ],
+)  # fmt: skip
+def test_buggy_dispatcher_ends_the_step_cleanly_with_the_log_complete(reply, welcome, words,
+                                                                     tmp_path):  # fmt: skip
+    """A v1 dispatcher that answers nonsense: the planner's loop ends the step with status
+    ``error`` and the reason, the log has the step and an end record, no internal error."""
+    from rospomdp.execution.log import read_log
+    from rospomdp.execution.loop import EpisodeConfig
+    from rospomdp.execution.session import compile_path, run_one
+    from rospomdp.solvers.base import SolverConfig
+
+    compiled = compile_path("examples/armadillo")
+    rogue = RogueDispatcher(reply, welcome)
+    log = tmp_path / "e.jsonl"
+    try:
+        ex = DispatcherExecutor.for_model(f"tcp://127.0.0.1:{rogue.port}", compiled.model,
+                                          retries=1, backoff=0.01)  # fmt: skip
+        r = run_one(compiled, "pomcp", SolverConfig(sims_per_move=50, time_per_move=None),
+                    EpisodeConfig(seed=1, max_steps=3), executor=ex, log_path=log)  # fmt: skip
+        ex.close()
+    finally:
+        rogue.close()
+    assert r.steps == 0 and r.reason.startswith("executor: error") and words in r.reason, r
+    recs = read_log(log)
+    steps = [x for x in recs if x["type"] == "step"]
+    assert len(steps) == 1 and steps[0]["status"] == "error" and steps[0]["observation"] is None
+    assert recs[-1]["type"] == "end" and recs[-1]["reason"] == r.reason

@@ -342,7 +342,10 @@ class DispatcherExecutor:
             msg = self._reader.read(min(self.heartbeat, deadline - now))
             if msg is None:
                 if time.monotonic() - last_rx > 3 * self.heartbeat:
-                    raise ConnectionClosed(f"no answer to heartbeats for {3 * self.heartbeat:g} s")
+                    # connected yet silent: a fault of the dispatcher, not an outage
+                    raise ProtocolError(
+                        "silent", f"no answer to heartbeats for {3 * self.heartbeat:g} s"
+                    )
                 wire.send(self._sock, {"type": "ping", "t": time.time()}, self.max_frame)
                 continue
             last_rx = time.monotonic()
