@@ -249,10 +249,12 @@ def test_dispatcher_down_then_back(ros_master, dispatcher, services, tmp_path):
 
 
 def test_dispatcher_unreachable_is_a_clean_outcome():
-    ex = executor(f"tcp://127.0.0.1:{free_port()}", retries=2, backoff=0.01)
+    """Without ``max_outage`` the executor waits for as long as it takes; with it, the
+    outcome is ``unavailable`` after that long."""
+    ex = executor(f"tcp://127.0.0.1:{free_port()}", backoff=0.05, max_outage=1.0)
     o = ex.execute(ActionCall("ok", ("apple",)), timeout=2)
-    assert o.status == "unavailable" and "after 3 attempt(s)" in o.detail
-    assert o.extra["attempts"] == 3
+    assert o.status == "unavailable" and "unreachable for 1.0 s after" in o.detail
+    assert o.extra["attempts"] >= 3
 
 
 @pytest.mark.parametrize("policy", ["report", "retry"])
@@ -279,12 +281,11 @@ def test_dispatcher_killed_mid_action_and_restarted(dispatcher, services, tmp_pa
     d2 = dispatcher(port=port, journal=journal)
     with executor(d2.info["url"]) as ex:
         o = ex.execute(ActionCall(action, ("apple",)), timeout=5, request_id=f"ep-kill-{policy}")
-    if policy == "report":
-        assert o.status == "error" and o.extra.get("interrupted") and "interrupted" in o.detail
-        assert services.calls["slow"] == n + 1  # not executed again
-    else:
-        assert (o.status, o.observation) == ("ok", "success")
-        assert services.calls["slow"] == n + 2  # the mapping asked for a retry
+    # the call keeper outlived the dispatcher, got the robot's answer and recorded it: the
+    # restarted dispatcher answers with it, whatever the on_interrupt policy
+    assert (o.status, o.observation) == ("ok", "success"), o
+    assert o.extra.get("recovered") is True and o.extra.get("replayed") is True
+    assert services.calls["slow"] == n + 1  # never executed again
     lines = [json.loads(x) for x in journal.read_text().splitlines()]
     assert [x["event"] for x in lines if x["id"] == f"ep-kill-{policy}"][:1] == ["start"]
 
@@ -335,7 +336,7 @@ def test_request_ids_follow_the_episode_step(dispatcher, services):
 
 
 def test_unreachable_request_keeps_its_id_for_the_retry():
-    ex = executor(f"tcp://127.0.0.1:{free_port()}", retries=0)
+    ex = executor(f"tcp://127.0.0.1:{free_port()}", max_outage=0.2)
     a = ex.execute(ActionCall("ok", ("apple",)), timeout=1)
     b = ex.execute(ActionCall("ok", ("apple",)), timeout=1)
     c = ex.execute(ActionCall("ok", ("pear",)), timeout=1)

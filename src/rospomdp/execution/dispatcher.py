@@ -376,7 +376,9 @@ class DispatcherExecutor:
         obs = msg.get("observation")
         detail = msg.get("detail", "")
         extra: dict[str, Any] = {
-            k: msg[k] for k in ("replayed", "raw", "refused", "interrupted") if k in msg
+            k: msg[k]
+            for k in ("replayed", "raw", "refused", "interrupted", "recovered")
+            if k in msg
         }
         if status == "ok":
             return self._outcome(call, rid, "ok", obs, t0, detail, failures, msg["duration"], extra)

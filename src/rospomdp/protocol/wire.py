@@ -228,7 +228,7 @@ def _check_result(msg: dict[str, Any]) -> None:
         )
     if not isinstance(msg.get("detail", ""), str):
         raise ProtocolError("malformed", "result 'detail' must be a string")
-    for flag in ("replayed", "refused", "interrupted"):
+    for flag in ("replayed", "refused", "interrupted", "recovered"):
         if flag in msg and not isinstance(msg[flag], bool):
             raise ProtocolError("malformed", f"result '{flag}' must be true or false")
     if "raw" in msg and not isinstance(msg["raw"], str):

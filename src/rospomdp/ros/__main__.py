@@ -12,7 +12,6 @@ import logging
 import os
 import signal
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 
@@ -72,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--srv-dir",
         default=None,
-        help="where to generate custom .srv modules (default: a temporary folder)",
+        help="where to generate custom .srv modules (default: a temporary folder, removed at exit)",
     )
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     return p
@@ -154,16 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     root.handlers[:] = handlers
     rospy.core.add_preshutdown_hook(_SHUTDOWN_REASONS.append)
 
-    srv_tmp = None
-    srv_dir = args.srv_dir
-    if srv_dir is None and mapping.srv_files:
-        srv_tmp = tempfile.TemporaryDirectory(prefix="rospomdp_srv_")
-        srv_dir = srv_tmp.name
-    try:
-        return _serve(args, mapping, token, crash_at, srv_dir, uri)
-    finally:
-        if srv_tmp is not None:
-            srv_tmp.cleanup()
+    return _serve(args, mapping, token, crash_at, uri)
 
 
 def _serve(
@@ -171,34 +161,56 @@ def _serve(
     mapping: object,
     token: str | None,
     crash_at: str | None,
-    srv_dir: str | None,
     uri: str,
 ) -> int:
     import rospy
 
-    from rospomdp.ros.caller import RosCaller
-    from rospomdp.ros.server import RATE, DispatcherServer, ListenRefused
-    from rospomdp.ros.srvgen import ServiceTypeError
+    from rospomdp.ros.keeper import KeeperClient, KeeperError
 
-    try:
-        caller = RosCaller(mapping, srv_dir)  # type: ignore[arg-type]
-    except ServiceTypeError as e:
+    journal = args.journal or default_journal(args.port)
+    os.makedirs(os.path.dirname(os.path.abspath(journal)), exist_ok=True)
+    try:  # the process that calls the services and keeps their outcomes (see keeper.py)
+        keeper = KeeperClient(
+            os.path.abspath(args.mapping),
+            journal + ".outcomes",
+            f"{args.node_name}_keeper_{os.getpid()}",
+            args.srv_dir,
+        )
+    except KeeperError as e:
         print(f"rospomdp-dispatcher: {args.mapping}: {e}", file=sys.stderr)
         rospy.signal_shutdown("bad mapping")
         return 2
-    journal = args.journal or default_journal(args.port)
     try:
-        os.makedirs(os.path.dirname(os.path.abspath(journal)), exist_ok=True)
+        return _serve_with(args, mapping, token, crash_at, uri, journal, keeper)
+    finally:
+        keeper.close()
+
+
+def _serve_with(
+    args: argparse.Namespace,
+    mapping: object,
+    token: str | None,
+    crash_at: str | None,
+    uri: str,
+    journal: str,
+    keeper: object,
+) -> int:
+    import rospy
+
+    from rospomdp.ros.server import RATE, DispatcherServer, ListenRefused
+
+    try:
         server = DispatcherServer(
             mapping,  # type: ignore[arg-type]
-            caller.call,
+            _no_local_calls,
             args.host,
             args.port,
             token,
             journal,
-            health=_ros_health,
+            health=lambda: _ros_health() or _keeper_health(keeper),
             rate=args.rate if args.rate is not None else RATE,
             crash_at=crash_at,
+            keeper=keeper,
         )
     except ValueError as e:
         print(f"rospomdp-dispatcher: ROSPOMDP_CRASH_AT: {e}", file=sys.stderr)
@@ -216,7 +228,11 @@ def _serve(
         from rospomdp.ros.legacy_server import LegacyServer
 
         try:
-            legacy_server = LegacyServer(mapping, caller.call, port=args.legacy_port)
+            legacy_server = LegacyServer(
+                mapping,  # type: ignore[arg-type]
+                _keeper_caller(keeper),
+                port=args.legacy_port,
+            )
         except (ListenRefused, OSError) as e:
             print(f"rospomdp-dispatcher: cannot listen on legacy port {args.legacy_port}: {e}",
                   file=sys.stderr)  # fmt: skip
@@ -253,6 +269,27 @@ def _serve(
 
 
 _SHUTDOWN_REASONS: list[str] = []
+
+
+def _keeper_health(keeper: object) -> str | None:
+    if keeper.alive():  # type: ignore[attr-defined]
+        return None
+    return f"the call keeper exited (code {keeper.proc.returncode}); see its log above"  # type: ignore[attr-defined]
+
+
+def _no_local_calls(*_args: object) -> object:
+    raise RuntimeError("every call goes through the call keeper")
+
+
+def _keeper_caller(keeper: object) -> object:
+    """A ``Caller`` for the legacy listener: the original protocol has no request ids, so each
+    call gets a fresh one for the keeper's record."""
+    import uuid
+
+    def call(spec: object, binding: dict[str, str], timeout: float) -> object:
+        return keeper.call(f"legacy-{uuid.uuid4().hex}", spec, binding, timeout)  # type: ignore[attr-defined]
+
+    return call
 
 
 def _ros_health() -> str | None:

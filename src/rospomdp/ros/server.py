@@ -113,6 +113,8 @@ class Journal:
                 if rec.get("event") == "start":
                     e = _Entry(rid, rec.get("action", ""), list(rec.get("args", [])))
                     e.interrupted = True
+                    prev = self.entries.get(rid)
+                    e.called = prev is not None and prev.called  # once called, always called
                     self.entries[rid] = e
                 elif rec.get("event") == "call" and rid in self.entries:
                     self.entries[rid].called = True
@@ -139,7 +141,9 @@ class Journal:
             e = self.entries.get(rid)
             if e is not None and not e.interrupted:
                 return e, False
+            called = e is not None and e.called
             e = _Entry(rid, action, list(args))
+            e.called = called
             self.entries[rid] = e
             self._write(
                 {"event": "start", "id": rid, "action": action, "args": args, "t": time.time()}
@@ -217,6 +221,7 @@ class DispatcherServer:
         rate: float = RATE,
         burst: int = BURST,
         crash_at: str | None = None,
+        keeper: Any = None,
     ):
         if not is_loopback(host) and not token:
             raise ListenRefused(
@@ -234,6 +239,9 @@ class DispatcherServer:
         self.rate = rate
         self.burst = burst
         self.crash_at = crash_at
+        #: a ``keeper.KeeperClient``: calls go through it and interrupted requests are
+        #: reconciled from its outcomes file (None: ``caller`` runs in this process)
+        self.keeper = keeper
         self.journal = Journal(journal)
         self.health = health
         #: why serve_forever returned on its own (None: stopped by stop())
@@ -478,26 +486,17 @@ class DispatcherServer:
                 )
             )
             return
-        if (
-            known is not None
-            and known.interrupted
-            and known.called
-            and spec.on_interrupt == "report"
-        ):
-            cut, _ = self.journal.start(rid, action, args)
-            self.journal.finish(
-                cut,
-                result_msg(
-                    rid,
-                    "error",
-                    detail=(
-                        f"interrupted: the dispatcher stopped while {action}{tuple(args)} ran; "
-                        "whether the robot did it is unknown (on_interrupt: report). Check the "
-                        "robot before going on"
-                    ),
-                    interrupted=True,
-                ),
-            )
+        if known is not None and known.interrupted and known.called:
+            # cut off mid-call by an earlier dispatcher: the robot may have acted. Reconcile
+            # from the keeper's outcomes (the real answer, or wait for the keeper still on it)
+            entry, _ = self.journal.start(rid, action, args)
+            entry.owner = c.serial
+            c.executed = True
+            threading.Thread(
+                target=self._reconcile, args=(entry, spec, binding, msg, c), daemon=True
+            ).start()
+            self._reply_when_done(entry, send, replayed=True)
+            return
         entry, run = self.journal.start(rid, action, args)
         entry.owner = c.serial
         c.executed = True
@@ -512,17 +511,73 @@ class DispatcherServer:
                 "request %s is known: %s", rid, "replaying" if entry.done.is_set() else "waiting"
             )
 
+        self._reply_when_done(entry, send, replayed=not run)
+
+    def _reply_when_done(
+        self, entry: _Entry, send: Callable[[dict[str, Any]], None], replayed: bool
+    ) -> None:
         def reply() -> None:
             entry.done.wait()
             assert entry.response is not None
             out = dict(entry.response)
-            if not run:
+            if replayed:
                 out["replayed"] = True
             if self.crash_at == "before_reply":
-                _crash("before_reply", rid)
+                _crash("before_reply", entry.rid)
             send(out)
 
         threading.Thread(target=reply, daemon=True).start()
+
+    def _reconcile(
+        self,
+        entry: _Entry,
+        spec: ActionSpec,
+        binding: dict[str, str],
+        msg: dict[str, Any],
+        c: _Conn,
+    ) -> None:
+        """An interrupted, called request: its outcome from the keeper's record (waiting while
+        the keeper that has it still runs); only if no keeper has it, ``on_interrupt``."""
+        state, result = "lost", None
+        if self.keeper is not None:
+            state, result = self.keeper.outcomes.state(entry.rid)
+            while state == "running":
+                time.sleep(0.1)
+                state, result = self.keeper.outcomes.state(entry.rid)
+        if state == "done" and result is not None:
+            log.info("%s: outcome recovered from the call keeper's record", entry.rid)
+            extra = {"raw": result["raw"]} if result.get("raw") is not None else {}
+            self.journal.finish(
+                entry,
+                result_msg(
+                    entry.rid,
+                    str(result["status"]),
+                    result.get("observation"),
+                    float(result.get("duration", 0.0)),
+                    str(result.get("detail", "")),
+                    recovered=True,
+                    **extra,
+                ),
+            )
+            return
+        if spec.on_interrupt == "retry":
+            log.warning("%s: outcome lost; running it again (on_interrupt: retry)", entry.rid)
+            c.running += 1
+            self._run(entry, spec, binding, float(msg.get("timeout") or spec.timeout), c)
+            return
+        self.journal.finish(
+            entry,
+            result_msg(
+                entry.rid,
+                "error",
+                detail=(
+                    f"interrupted: the dispatcher and its call keeper stopped while "
+                    f"{entry.action}{tuple(entry.args)} ran; whether the robot did it is "
+                    "unknown (on_interrupt: report). Check the robot before going on"
+                ),
+                interrupted=True,
+            ),
+        )
 
     def _run(
         self,
@@ -540,7 +595,10 @@ class DispatcherServer:
             if self.crash_at == "before_call":
                 _crash("before_call", entry.rid)
             try:
-                r = self.caller(spec, binding, timeout)
+                if self.keeper is not None:
+                    r = self.keeper.call(entry.rid, spec, binding, timeout)
+                else:
+                    r = self.caller(spec, binding, timeout)
             except Exception as e:  # noqa: BLE001 - a caller bug must still answer the planner
                 log.exception("caller failed on %s", entry.rid)
                 r = CallResult("error", None, 0.0, f"dispatcher error: {type(e).__name__}: {e}")
