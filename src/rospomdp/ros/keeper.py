@@ -75,12 +75,15 @@ def _pid_alive(pid: int) -> bool:
         return False
     except PermissionError:
         return True
-    # a zombie (dead, not yet reaped by its parent) is not alive
+    # a zombie (dead, not yet reaped) is not alive, nor is another program that got the pid
     try:
         with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+            if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                return False
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            return b"rospomdp.ros.keeper" in f.read()
     except OSError:
-        return True
+        return not os.path.isdir("/proc")  # no /proc: trust kill(pid, 0)
 
 
 class Outcomes:
@@ -89,17 +92,22 @@ class Outcomes:
     def __init__(self, path: str | Path):
         self.path = Path(path)
 
-    def read(self) -> tuple[dict[str, int], dict[str, dict[str, Any]]]:
-        """(request id -> pid of the keeper that accepted it, request id -> outcome)."""
+    def read(self) -> tuple[set[int], dict[str, int], dict[str, dict[str, Any]]]:
+        """(pids of every keeper, request id -> pid of the keeper that accepted it,
+        request id -> outcome)."""
+        keepers: set[int] = set()
         accepted: dict[str, int] = {}
         done: dict[str, dict[str, Any]] = {}
         try:
             lines = self.path.read_text(encoding="utf-8").splitlines()
         except FileNotFoundError:
-            return accepted, done
+            return keepers, accepted, done
         for line in lines:
             try:
                 rec = json.loads(line)
+                if rec["event"] == "keeper":
+                    keepers.add(int(rec["pid"]))
+                    continue
                 rid = str(rec["id"])
                 if rec["event"] == "accepted":
                     accepted[rid] = int(rec["pid"])
@@ -107,18 +115,28 @@ class Outcomes:
                     done[rid] = dict(rec["result"])
             except (ValueError, KeyError, TypeError):
                 continue  # a torn last line
-        return accepted, done
+        return keepers, accepted, done
 
-    def state(self, rid: str) -> tuple[str, dict[str, Any] | None]:
-        """``("done", result)``, ``("running", None)`` while the keeper that took it lives, or
-        ``("lost", None)``: no keeper has it (never handed over, or its keeper died too)."""
-        accepted, done = self.read()
+    def state(self, rid: str, current: int | None = None) -> tuple[str, dict[str, Any] | None]:
+        """What became of request ``rid`` handed to an earlier keeper (not ``current``):
+
+        * ``("done", result)``: the robot's answer, recorded;
+        * ``("running", None)``: a keeper that took it, or that may still read it from its
+          input pipe, is alive: ask again later;
+        * ``("never", None)``: no keeper took it and none is left that could: the robot's
+          service was not called, so it may run now;
+        * ``("lost", None)``: a keeper took it and died without an answer (killed as well):
+          whether the robot acted is unknown.
+        """
+        keepers, accepted, done = self.read()
         if rid in done:
             return "done", done[rid]
         pid = accepted.get(rid)
-        if pid is not None and _pid_alive(pid):
+        if pid is not None:
+            return ("running" if _pid_alive(pid) else "lost"), None
+        if any(_pid_alive(k) for k in keepers if k != current):
             return "running", None
-        return "lost", None
+        return "never", None
 
 
 class KeeperClient:
@@ -244,6 +262,8 @@ def _serve(caller: Any, mapping: Any, outcomes: Path) -> None:
             fh.write(json.dumps(rec, separators=(",", ":")) + "\n")
             fh.flush()
             os.fsync(fh.fileno())
+
+    record({"event": "keeper", "pid": os.getpid(), "t": time.time()})
 
     def answer(rec: dict[str, Any]) -> None:
         with wlock:

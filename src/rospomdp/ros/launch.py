@@ -21,11 +21,13 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 log = logging.getLogger(__name__)
 
@@ -37,13 +39,20 @@ except OSError:  # not Linux: children are still stopped by stop() and terminate
 
 
 def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM it when the launching thread dies, even by SIGKILL
+    """In the child before exec: SIGTERM it when the launching process dies, even by SIGKILL
     (Linux prctl PR_SET_PDEATHSIG); exit at once if that already happened."""
     parent = os.getppid()
     if _LIBC is not None:
         _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
     if os.getppid() != parent:
         os._exit(1)
+
+
+def _preexec() -> Any:
+    """``_die_with_parent`` for children launched from the main thread. The kernel sends the
+    signal when the launching *thread* ends, so a child started from another thread (a
+    test's restart timer) would be stopped at once; those rely on ``stop()`` alone."""
+    return _die_with_parent if threading.current_thread() is threading.main_thread() else None
 
 
 @contextlib.contextmanager
@@ -148,7 +157,7 @@ def _spawn(name: str, cmd: list[str], env: dict[str, str], logdir: Path) -> Chil
             stderr=out,
             env=env,
             start_new_session=True,
-            preexec_fn=_die_with_parent,
+            preexec_fn=_preexec(),
         )
     finally:
         out.close()
@@ -217,7 +226,7 @@ class RosMaster:
             stderr=subprocess.STDOUT,
             env=env,
             start_new_session=True,
-            preexec_fn=_die_with_parent,
+            preexec_fn=_preexec(),
         )
         child = Child("rosmaster", proc, Path(home) / "log" / "master.log")
         deadline = time.monotonic() + timeout

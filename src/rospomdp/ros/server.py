@@ -540,10 +540,16 @@ class DispatcherServer:
         the keeper that has it still runs); only if no keeper has it, ``on_interrupt``."""
         state, result = "lost", None
         if self.keeper is not None:
-            state, result = self.keeper.outcomes.state(entry.rid)
+            me = self.keeper.proc.pid
+            state, result = self.keeper.outcomes.state(entry.rid, me)
             while state == "running":
                 time.sleep(0.1)
-                state, result = self.keeper.outcomes.state(entry.rid)
+                state, result = self.keeper.outcomes.state(entry.rid, me)
+        if state == "never":
+            log.info("%s: journaled but never handed to the robot: running it now", entry.rid)
+            c.running += 1
+            self._run(entry, spec, binding, float(msg.get("timeout") or spec.timeout), c)
+            return
         if state == "done" and result is not None:
             log.info("%s: outcome recovered from the call keeper's record", entry.rid)
             extra = {"raw": result["raw"]} if result.get("raw") is not None else {}
