@@ -173,7 +173,8 @@ def test_dispatcher_whose_node_is_replaced_exits_with_the_reason(dispatcher):
 
 def test_legacy_listener_serves_the_original_protocol(dispatcher, services):
     """Our dispatcher with --legacy-port answers an original-protocol client: the bytes of the
-    original request format in, ``name:<raw service result>`` out, one connection each."""
+    original request format in, ``name:<the original Solver's word>`` out (``true`` for
+    success, ``false`` for failure, whatever the service's raw value), one connection each."""
     import socket
 
     from rospomdp.protocol import legacy
@@ -187,8 +188,8 @@ def test_legacy_listener_serves_the_original_protocol(dispatcher, services):
         answer = b""
         while chunk := s.recv(100):
             answer += chunk
-    assert answer == b"ok:success"
-    assert legacy.call("127.0.0.1", lport, "ok", ["pear"], 10) == "failure"
+    assert answer == b"ok:true"
+    assert legacy.call("127.0.0.1", lport, "ok", ["pear"], 10) == "false"
     assert legacy.call("127.0.0.1", lport, "raises", ["pear"], 10) == "-1"  # no observation
     assert legacy.call("127.0.0.1", lport, "rm_rf", ["pear"], 10) == "-1"  # not mapped
     syms = {"ok": ("failure", "success")}

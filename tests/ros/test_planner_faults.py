@@ -120,9 +120,10 @@ def test_services_gone_is_retried_then_a_clean_stop(ros_master, tmp_path, compil
 
 def test_dispatcher_killed_mid_action(ros_master, tmp_path, compiled):
     """SIGKILL while step 2's skill runs (each skill takes 0.8 s), restart 0.3 s later with the
-    same journal and port. Sensing is `on_interrupt: retry` in the example mapping (no effects,
-    safe to run twice); every other skill is `report`: the episode stops cleanly, the log names
-    the interrupted action, and the robot's trace shows what it really did."""
+    same journal and port. The call keeper outlives the dispatcher and records the robot's
+    answer; the restarted dispatcher answers the planner's resent request with it. Whatever
+    the cut action and its on_interrupt policy: the robot ran it once, the log has its real
+    outcome, and the episode goes on."""
     port = free_port()
     journal = tmp_path / "journal.jsonl"
 
@@ -141,23 +142,15 @@ def test_dispatcher_killed_mid_action(ros_master, tmp_path, compiled):
             threading.Timer(0.4, kill_and_restart).start()
 
     slow = fast_mapping(tmp_path, timeout=5.0)
-    doc = yaml.safe_load(slow.read_text())
-    doc["actions"]["sense_object"]["on_interrupt"] = "retry"
-    slow.write_text(yaml.safe_dump(doc, sort_keys=False))
     r, records, robot_steps = _episode(ros_master, tmp_path, compiled, delay=0.8, steps=4,
                                        on_step=on_step, mapping=slow, journal=journal, port=port,
                                        retries=10)  # fmt: skip
-    steps = [x for x in records if x["type"] == "step"]
-    cut = steps[2]["action"]
-    # the robot ran the first two steps as logged, then the cut-off one
-    assert [t["action"] for t in robot_steps[:3]] == [s["action"] for s in steps[:2]] + [cut]
-    _ok_steps_match(records[: records.index(steps[2])], robot_steps[:2])
-    if cut.startswith("sense_object"):
-        assert r.steps == 4, r.reason  # retried: the robot sensed twice, the log has it once
-        assert robot_steps[3]["action"] == cut
-        assert steps[2]["observation"] == robot_steps[3]["observation"]
-    else:
-        assert r.steps == 2 and steps[2]["status"] == "error"
-        assert "interrupted" in r.reason and "unknown" in r.reason
-        assert len(robot_steps) == 3  # nothing ran after the clean stop
+    assert r.steps == 4, r.reason
+    steps = _ok_steps_match(records, robot_steps)  # each robot step once, none missing
+    assert len(steps) == 4 and len(robot_steps) == 4
+    outcomes = [
+        json.loads(x) for x in (tmp_path / "journal.jsonl.outcomes").read_text().splitlines()
+    ]
+    cut = [x for x in outcomes if x["event"] == "outcome"][2]
+    assert cut["result"]["observation"] == steps[2]["observation"]
     assert records[-1]["type"] == "end" and records[-1]["reason"] == r.reason

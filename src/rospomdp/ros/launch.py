@@ -263,6 +263,7 @@ def start_dispatcher(
     timeout: float = 30.0,
     extra_args: list[str] | None = None,
     node_name: str | None = None,
+    extra_env: dict[str, str] | None = None,
 ) -> Child:
     """``python -m rospomdp.ros --mapping ...`` with only ``src`` on PYTHONPATH (the robot's
     system Python by default). ``child.info['url']`` is the ``tcp://`` URL once it listens.
@@ -292,6 +293,7 @@ def start_dispatcher(
         env.pop("VIRTUAL_ENV", None)
     if token is not None:
         env["ROSPOMDP_TOKEN"] = token
+    env.update(extra_env or {})
     child = _spawn("dispatcher", cmd, env, Path(logdir or master.home))
     line = wait_line(child, "listening on tcp://", timeout)
     child.info["url"] = line.split("listening on ", 1)[1].split()[0]
