@@ -173,6 +173,15 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         help="continue an interrupted episode from its log (same belief)",
     )
     p.add_argument(
+        "--outcome",
+        default=None,
+        metavar="SYMBOL|none",
+        help="with --resume, when the interrupted run sent an action whose outcome nobody "
+        "knows (legacy mode, or the dispatcher and its call keeper both died): after checking "
+        "the robot, what it observed (an observation symbol, e.g. success) or 'none' if it did "
+        "not run; recorded in the log",
+    )
+    p.add_argument(
         "--executor",
         default="sim",
         metavar="sim|tcp://HOST:PORT|legacy://HOST:PORT",
@@ -202,8 +211,45 @@ def _executor(args: argparse.Namespace, compiled: Any) -> Any:
 def cmd_run(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import compile_path
 
+    if args.outcome is not None and not args.resume:
+        print("error: --outcome needs --resume LOG", file=sys.stderr)
+        return 2
     compiled = compile_path(args.path, args.invalid_penalty, args.cache_dir)
+    if args.outcome is not None:
+        _record_operator_outcome(args.resume, args.outcome, compiled)
     return _run_and_report(args, compiled, _executor(args, compiled))
+
+
+def _record_operator_outcome(path: str, outcome: str, compiled: Any) -> None:
+    """Append the operator's word on the action the interrupted run sent last (``--outcome``)
+    to its log, where ``Episode.replay`` applies it."""
+    from rospomdp.errors import RospomdpError
+    from rospomdp.execution.log import EpisodeLog, read_log
+
+    records = read_log(path)
+    done = {r["t"] for r in records if r.get("type") == "step" and r.get("status") == "ok"}
+    sent = [r for r in records if r.get("event") == "sent" and r["t"] not in done]
+    if not sent:
+        raise RospomdpError(f"{path}: no action waits for an outcome; resume without --outcome")
+    name = sent[-1]["action"]
+    if outcome != "none" and name in compiled.action_names:
+        a = list(compiled.action_names).index(name)
+        symbols = [*compiled.observation_symbols(a), "invalid"]
+        if outcome not in symbols:
+            raise RospomdpError(
+                f"--outcome {outcome!r} for {name}: expected one of {', '.join(symbols)} "
+                "or none"
+            )
+    with EpisodeLog(path, append=True) as elog:
+        elog.write(
+            {
+                "type": "event",
+                "t": sent[-1]["t"],
+                "event": "operator_outcome",
+                "action": sent[-1]["action"],
+                "observation": None if outcome == "none" else outcome,
+            }
+        )
 
 
 def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> int:

@@ -173,3 +173,75 @@ def test_legacy_codec():
     assert legacy.decode_value("-1", ACHIEVE) is None
     assert legacy.decode_value("1", ACHIEVE) == "success"
     assert legacy.decode_value("0", OBSERVE) == "failure"
+
+
+def test_resume_after_a_lost_legacy_answer_needs_the_operator(tmp_path, capsys):
+    """A lost legacy answer stops the run; ``run --resume`` then refuses to send the action
+    again and says how to go on; ``--outcome`` (after checking the robot) settles it in the
+    log and the episode continues, the lost action never sent twice."""
+    from rospomdp.cli import main
+    from rospomdp.execution.log import read_log
+
+    silent = SilentServer(close_after=True)
+    log = tmp_path / "e.jsonl"
+    common = ["examples/armadillo", "--sims", "50", "--seed", "1", "--max-steps", "3"]
+    try:
+        code = main(["run", *common, "--executor", f"legacy://127.0.0.1:{silent.port}",
+                     "--log", str(log)])  # fmt: skip
+        assert code == 3 and len(silent.requests) == 1
+        err = capsys.readouterr()
+        assert "internal error" not in err.err
+        code = main(["run", *common, "--executor", f"legacy://127.0.0.1:{silent.port}",
+                     "--resume", str(log)])  # fmt: skip
+        err = capsys.readouterr().err
+        assert code == 2 and "cannot ask for it again" in err and "--outcome" in err
+        assert len(silent.requests) == 1  # not resent
+    finally:
+        silent.close()
+    sent = next(r for r in read_log(log) if r.get("event") == "sent")
+    original = OriginalDispatcher()
+    try:
+        code = main(["run", *common, "--executor", f"legacy://127.0.0.1:{original.port}",
+                     "--resume", str(log), "--outcome", "none"])  # fmt: skip
+        assert code in (0, 3), capsys.readouterr().err
+    finally:
+        original.close()
+    recs = read_log(log)
+    op = [r for r in recs if r.get("event") == "operator_outcome"]
+    assert op == [{"type": "event", "t": 0, "event": "operator_outcome",
+                   "action": sent["action"], "observation": None}]  # fmt: skip
+    ok = [r for r in recs if r["type"] == "step" and r["status"] == "ok"]
+    assert len(ok) == 3 and len(original.received) == 3
+    assert recs[-1]["type"] == "end"
+
+
+def test_operator_outcome_becomes_the_step(tmp_path, capsys):
+    from rospomdp.cli import main
+    from rospomdp.execution.dispatcher import model_observations
+    from rospomdp.execution.log import read_log
+    from rospomdp.io.loader import load_model
+
+    silent = SilentServer(close_after=True)
+    log = tmp_path / "e.jsonl"
+    common = ["examples/armadillo", "--sims", "50", "--seed", "1", "--max-steps", "2"]
+    try:
+        main(["run", *common, "--executor", f"legacy://127.0.0.1:{silent.port}",
+              "--log", str(log)])  # fmt: skip
+    finally:
+        silent.close()
+    sent = next(r for r in read_log(log) if r.get("event") == "sent")
+    symbol = model_observations(load_model("examples/armadillo"))[sent["action"].split("(")[0]][-1]
+    code = main(["run", *common, "--executor", "legacy://127.0.0.1:1", "--resume", str(log),
+                 "--outcome", "teleported"])  # fmt: skip
+    assert code == 2 and "--outcome 'teleported'" in capsys.readouterr().err
+    assert not [r for r in read_log(log) if r.get("event") == "operator_outcome"]
+    original = OriginalDispatcher()
+    try:
+        code = main(["run", *common, "--executor", f"legacy://127.0.0.1:{original.port}",
+                     "--resume", str(log), "--outcome", symbol])  # fmt: skip
+    finally:
+        original.close()
+    ok = [r for r in read_log(log) if r["type"] == "step" and r["status"] == "ok"]
+    assert ok[0]["action"] == sent["action"] and ok[0]["observation"] == symbol
+    assert "reported by the operator" in ok[0]["detail"]
+    assert len(ok) == 2 and len(original.received) == 1

@@ -152,12 +152,17 @@ class DispatcherExecutor:
         self._unsettled = (call, rid) if out.status == "unavailable" else None
         return out
 
-    def set_step(self, t: int) -> None:
+    def set_step(self, t: int, tries: int = 0) -> None:
         """Tie request ids to the episode step (``<episode>-t<t>-<k>``, k = tries of that
-        step), so a planner resumed from its log asks for step ``t`` under the same id and gets
-        the dispatcher's recorded result instead of a second execution."""
+        step, from ``tries``), so a planner resumed from its log asks for step ``t`` under the
+        same id and gets the dispatcher's recorded result instead of a second execution."""
         self._step = t
-        self._tries = 0
+        self._tries = tries
+
+    @property
+    def can_ask_again(self) -> bool:
+        """Whether a request can be asked again without running it twice (not legacy)."""
+        return self.endpoint.mode == "v1"
 
     def _next_id(self, call: ActionCall) -> str:
         if self._unsettled is not None and self._unsettled[0] == call:

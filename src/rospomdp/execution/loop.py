@@ -137,6 +137,8 @@ class Episode:
         #: an action of the interrupted run that was sent but whose step is not in the log:
         #: (action index, request id); ``run`` asks for its outcome before planning anew
         self.pending: tuple[int, str] | None = None
+        #: step -> request ids already used for it (a resumed run must not reuse them)
+        self.used_tries: dict[int, int] = {}
         self.episode_id = (
             getattr(executor, "episode", None)
             or f"{compiled.model_hash[:8]}-s{config.seed}-{int(time.time() * 1000):x}"
@@ -204,10 +206,11 @@ class Episode:
     def _execute(self, call: ActionCall, request_id: str | None = None) -> Outcome:
         set_step = getattr(self.executor, "set_step", None)
         if set_step is not None:  # request ids tied to the step: a resumed run is not re-executed
-            set_step(self.t)
+            set_step(self.t, self.used_tries.get(self.t, 0))
         if hasattr(self.executor, "on_send"):
             self.executor.on_send = self._sent  # type: ignore[attr-defined]
-        if request_id is not None:  # the interrupted run's request: ask for its outcome
+        if request_id is not None and hasattr(self.executor, "on_send"):
+            # the interrupted run's request: ask the dispatcher for its outcome
             outcome = self.executor.execute(call, request_id=request_id)  # type: ignore[call-arg]
         else:
             outcome = self.executor.execute(call)
@@ -328,7 +331,15 @@ class Episode:
         return result
 
     def replay(self, records: list[dict[str, Any]]) -> None:
-        """Re-apply the logged steps of an interrupted episode (``run --resume``)."""
+        """Re-apply the logged steps of an interrupted episode (``run --resume``).
+
+        An action the interrupted run *sent* whose step is not logged as ok becomes
+        ``pending``: ``run`` asks the dispatcher for its outcome under the same request id
+        instead of planning anew (whatever the planner settings now). Where that cannot be
+        asked (legacy mode), or the dispatcher does not know, an ``operator_outcome`` event
+        (``run --resume LOG --outcome SYMBOL|none``, written after checking the robot)
+        settles it: the observation the robot made, or ``none``: it did not run.
+        """
         header = records[0]
         if header.get("model_hash") != self.c.model_hash:
             raise EpisodeLogError(
@@ -336,6 +347,7 @@ class Episode:
                 f"(hash {header.get('model_hash')}), not this one ({self.c.model_hash})"
             )
         sent: dict[int, tuple[str, str]] = {}  # t -> (action, request id), last one sent
+        operator: dict[int, str | None] = {}  # t -> what the operator says the robot observed
         for r in records[1:]:
             if r.get("type") == "end":
                 if str(r.get("reason", "")).startswith("executor:"):
@@ -345,6 +357,9 @@ class Episode:
                 )
             if r.get("type") == "event" and r.get("event") == "sent":
                 sent[int(r["t"])] = (str(r["action"]), str(r["request_id"]))
+                self.used_tries[int(r["t"])] = self.used_tries.get(int(r["t"]), 0) + 1
+            if r.get("type") == "event" and r.get("event") == "operator_outcome":
+                operator[int(r["t"])] = r.get("observation")
             if r.get("type") != "step" or r.get("status") != "ok":
                 continue
             a = self.index.get(r["action"])
@@ -356,13 +371,23 @@ class Episode:
             self._apply(a, outcome)
             self.planner.reset()
             self.t += 1
+        self.log.records.extend(records)
         if self.t in sent:
             name, rid = sent[self.t]
             a = self.index.get(name)
             if a is None:
                 raise EpisodeLogError(f"step {self.t}: unknown sent action {name!r}")
             self.pending = (a, rid)
-        self.log.records.extend(records)
+            if self.t in operator:
+                self._settle_by_operator(a, operator[self.t])
+            elif not getattr(self.executor, "can_ask_again", True):
+                raise EpisodeLogError(
+                    f"step {self.t}: {name} was sent but its outcome is not in the log, and "
+                    "the legacy protocol cannot ask for it again without running it twice. "
+                    "Check on the robot whether it ran, then resume with --outcome SYMBOL "
+                    f"(what it observed: {', '.join(self._symbols(a))}) or --outcome none "
+                    "(it did not run)"
+                )
         self.log.write(
             {
                 "type": "event",
@@ -372,6 +397,29 @@ class Episode:
                    if self.pending else {}),
             }
         )  # fmt: skip
+
+
+    def _symbols(self, a: int) -> list[str]:
+        try:
+            return [*self.c.observation_symbols(a), "invalid"]
+        except RospomdpError:
+            return ["the model's observation symbols"]
+
+    def _settle_by_operator(self, a: int, observation: str | None) -> None:
+        """Apply what the operator found on the robot for the pending action."""
+        assert self.pending is not None
+        rid = self.pending[1]
+        self.pending = None
+        if observation is None or observation == "none":
+            log.info("step %d: the operator says %s did not run", self.t, self.names[a])
+            return
+        outcome = Outcome(observation, 0.0, "ok", detail=f"reported by the operator ({rid})")
+        obs_id, detail = self._obs_id(a, outcome)
+        if obs_id is None:
+            raise EpisodeLogError(f"--outcome {observation!r} for {self.names[a]}: {detail}")
+        self._apply(a, outcome)
+        self._record(a, outcome, None, "")
+        self.t += 1
 
 
 def _split(compiled: Any, a: int) -> tuple[str, tuple[str, ...]]:
