@@ -254,3 +254,12 @@ def test_buggy_dispatcher_ends_the_step_cleanly_with_the_log_complete(reply, wel
     steps = [x for x in recs if x["type"] == "step"]
     assert len(steps) == 1 and steps[0]["status"] == "error" and steps[0]["observation"] is None
     assert recs[-1]["type"] == "end" and recs[-1]["reason"] == r.reason
+
+
+@pytest.mark.parametrize("url", ["ftp://x", "tcp://h:notaport", "tcp://h:99999", "legacy://"])
+def test_bad_executor_url_is_a_clean_error(url, capsys):
+    from rospomdp.cli import main
+
+    code = main(["run", "examples/armadillo", "--sims", "10", "--executor", url])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: executor URL") and "internal error" not in err

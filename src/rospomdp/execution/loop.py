@@ -398,7 +398,6 @@ class Episode:
             }
         )  # fmt: skip
 
-
     def _symbols(self, a: int) -> list[str]:
         try:
             return [*self.c.observation_symbols(a), "invalid"]

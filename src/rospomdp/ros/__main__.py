@@ -13,9 +13,15 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 from rospomdp.protocol.wire import DEFAULT_PORT
+
+if TYPE_CHECKING:
+    from rospomdp.ros.caller import CallResult
+    from rospomdp.ros.keeper import KeeperClient
+    from rospomdp.ros.mapping import ActionSpec
 
 log = logging.getLogger("rospomdp.ros")
 
@@ -193,7 +199,7 @@ def _serve_with(
     crash_at: str | None,
     uri: str,
     journal: str,
-    keeper: object,
+    keeper: KeeperClient,
 ) -> int:
     import rospy
 
@@ -271,23 +277,25 @@ def _serve_with(
 _SHUTDOWN_REASONS: list[str] = []
 
 
-def _keeper_health(keeper: object) -> str | None:
-    if keeper.alive():  # type: ignore[attr-defined]
+def _keeper_health(keeper: KeeperClient) -> str | None:
+    if keeper.alive():
         return None
-    return f"the call keeper exited (code {keeper.proc.returncode}); see its log above"  # type: ignore[attr-defined]
+    return f"the call keeper exited (code {keeper.proc.returncode}); see its log above"
 
 
-def _no_local_calls(*_args: object) -> object:
+def _no_local_calls(spec: ActionSpec, binding: dict[str, str], timeout: float) -> CallResult:
     raise RuntimeError("every call goes through the call keeper")
 
 
-def _keeper_caller(keeper: object) -> object:
+def _keeper_caller(
+    keeper: KeeperClient,
+) -> Callable[[ActionSpec, dict[str, str], float], CallResult]:
     """A ``Caller`` for the legacy listener: the original protocol has no request ids, so each
     call gets a fresh one for the keeper's record."""
     import uuid
 
-    def call(spec: object, binding: dict[str, str], timeout: float) -> object:
-        return keeper.call(f"legacy-{uuid.uuid4().hex}", spec, binding, timeout)  # type: ignore[attr-defined]
+    def call(spec: ActionSpec, binding: dict[str, str], timeout: float) -> CallResult:
+        return keeper.call(f"legacy-{uuid.uuid4().hex}", spec, binding, timeout)
 
     return call
 
