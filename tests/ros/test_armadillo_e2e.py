@@ -26,7 +26,7 @@ def model():
     return read_plp_folder(ARMADILLO)
 
 
-def _stack(ros_master, tmp_path, world, seed, mapping=None):
+def _stack(ros_master, tmp_path, world, seed, mapping=None, extra_args=None):
     trace = tmp_path / f"trace_w{world}.jsonl"
     extra = ["--trace", str(trace)]
     if mapping is not None:
@@ -34,7 +34,7 @@ def _stack(ros_master, tmp_path, world, seed, mapping=None):
     robot = start_robot(ros_master, ARMADILLO, world=world, seed=seed, logdir=tmp_path,
                         extra_args=extra)  # fmt: skip
     disp = start_dispatcher(ros_master, mapping or ARMADILLO / "ros" / "mapping.yaml",
-                            logdir=tmp_path)  # fmt: skip
+                            logdir=tmp_path, extra_args=extra_args)  # fmt: skip
     return robot, disp, trace
 
 
@@ -140,7 +140,8 @@ def test_robot_sense_outcomes_follow_the_model(ros_master, tmp_path, model):
     reports failure / observed_false / observed_true with p = 0.01, 0.99*0.2, 0.99*0.8."""
     from scipy.stats import chisquare
 
-    robot, disp, _ = _stack(ros_master, tmp_path, world=1, seed=123)
+    # 150 calls back to back: lift the per-connection rate limit (10/s) for this statistic
+    robot, disp, _ = _stack(ros_master, tmp_path, world=1, seed=123, extra_args=["--rate", "1e4"])
     try:
         with DispatcherExecutor(disp.info["url"], model_name=model.name,
                                 observations=model_observations(model)) as ex:  # fmt: skip

@@ -106,7 +106,13 @@ def test_rate_limit_per_connection(dispatcher, services):
     assert refused and all("per second" in m["detail"] for m in refused)
     ran = services.calls.get("ok", 0) - before
     assert ran == 60 - len(refused)
-    assert ran <= 10 + 5 * elapsed + 1  # the burst, then 5 per second
+    assert ran <= 20 + 5 * elapsed + 1  # the burst, then 5 per second
+    # the planner's executor is slowed to the limit, not stopped: it resends what was refused
+    n = services.calls.get("ok", 0)
+    with executor(d.info["url"]) as ex:
+        outs = [ex.execute(ActionCall("ok", ("apple",)), timeout=5) for _ in range(30)]
+    assert all((o.status, o.observation) == ("ok", "success") for o in outs)
+    assert services.calls["ok"] == n + 30
 
 
 def test_only_the_sending_connection_may_cancel(dispatcher, services):

@@ -284,6 +284,11 @@ class DispatcherExecutor:
                         f"{self.slack:g} s slack",
                         attempts - 1,
                     )  # fmt: skip
+                if msg.get("refused") and "retry_after" in msg:  # rate-limited: not run
+                    pause = min(float(msg["retry_after"]), self.max_backoff)
+                    log.info("dispatcher rate limit: resending %s in %.2f s", rid, pause)
+                    time.sleep(pause)
+                    continue
                 return self._from_result(call, rid, msg, t0, attempts - 1)
             except ProtocolError as e:
                 self._disconnect()

@@ -231,6 +231,8 @@ def _check_result(msg: dict[str, Any]) -> None:
     for flag in ("replayed", "refused", "interrupted", "recovered"):
         if flag in msg and not isinstance(msg[flag], bool):
             raise ProtocolError("malformed", f"result '{flag}' must be true or false")
+    if "retry_after" in msg and not _seconds(msg["retry_after"]):
+        raise ProtocolError("malformed", "result 'retry_after' must be seconds")
     if "raw" in msg and not isinstance(msg["raw"], str):
         raise ProtocolError("malformed", "result 'raw' must be a string")
 

@@ -58,7 +58,8 @@ def _parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         metavar="N",
-        help="at most N execute requests per second per connection (default 5, bursts of 10)",
+        help="at most N execute requests per second per connection (default 10, bursts of 20); "
+        "the planner waits and resends what the limit refused",
     )
     p.add_argument(
         "--legacy-port",

@@ -46,8 +46,8 @@ MAX_PENDING = 32
 #: connections past the handshake; when full, an idle one is dropped (see ``_make_room``)
 MAX_SESSIONS = 16
 #: default per-connection rate limit: ``execute`` frames per second, and the burst allowed
-RATE = 5.0
-BURST = 10
+RATE = 10.0
+BURST = 20
 #: how many finished request ids are remembered for replay
 MAX_REMEMBERED = 10000
 #: fault injection for tests: the dispatcher process exits at once (as if SIGKILLed) at this
@@ -432,7 +432,8 @@ class DispatcherServer:
         if kind == "ping":
             send({"type": "pong", "t": msg.get("t")})
         elif kind == "execute":
-            if self._rate_limited(c):
+            wait = self._rate_limited(c)
+            if wait > 0:
                 send(
                     result_msg(
                         msg["id"],
@@ -440,6 +441,7 @@ class DispatcherServer:
                         detail=f"refused: more than {self.rate:g} requests per second "
                         f"(burst {self.burst}) on this connection",
                         refused=True,
+                        retry_after=round(wait, 3),
                     )
                 )
                 return
@@ -449,15 +451,17 @@ class DispatcherServer:
         else:
             raise ProtocolError("unexpected", f"a planner does not send '{kind}'")
 
-    def _rate_limited(self, c: _Conn) -> bool:
-        """Token bucket: ``rate`` executes per second, bursts up to ``burst``."""
+    def _rate_limited(self, c: _Conn) -> float:
+        """Token bucket: ``rate`` executes per second, bursts up to ``burst``; 0 if this one may
+        go, else the seconds until one may (sent as ``retry_after``; nothing was journaled, so
+        the same id may be sent again then)."""
         now = time.monotonic()
         c.tokens = min(float(self.burst), c.tokens + (now - c.refill) * self.rate)
         c.refill = now
         if c.tokens < 1.0:
-            return True
+            return (1.0 - c.tokens) / self.rate
         c.tokens -= 1.0
-        return False
+        return 0.0
 
     def _execute(
         self,
