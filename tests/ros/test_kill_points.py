@@ -91,7 +91,10 @@ def _killed_episode(ros_master, tmp_path, compiled, point: str, steps: int = 2):
     return r, _records(log), _trace(trace), _journal(journal)
 
 
-@pytest.mark.parametrize("point", ["before_call", "during", "after_answer", "before_reply"])
+@pytest.mark.parametrize(
+    "point",
+    ["before_call", "during", pytest.param("after_answer", marks=pytest.mark.slow), "before_reply"],
+)
 def test_dispatcher_killed_at_every_point_of_an_action(ros_master, tmp_path, compiled, point):
     r, records, robot_steps, journal = _killed_episode(ros_master, tmp_path, compiled, point)
     assert r.steps == 2, r.reason

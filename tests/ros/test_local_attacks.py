@@ -171,6 +171,7 @@ def test_legacy_port_with_a_token_refuses_to_start(ros_master):
     assert "--legacy-port cannot be used with a token" in r.stderr
 
 
+@pytest.mark.slow  # waits out the 10 s deadline
 def test_legacy_read_has_an_overall_deadline(dispatcher, services):
     """One byte every 2 s used to keep a legacy connection open indefinitely; the whole request
     now has READ_TIMEOUT (10 s), and nothing is called."""

@@ -54,6 +54,7 @@ def _events(log: Path) -> list[dict]:
     return out
 
 
+@pytest.mark.slow  # two CLI runs and a slow robot: 15 s
 def test_planner_killed_after_sending_resumes_with_other_settings(ros_master, tmp_path):
     """SIGKILL ``rospomdp run`` while the robot performs step 1 (the log says *sent*, not yet
     the step); ``run --resume`` with other ``--sims`` asks for that request instead of planning
@@ -91,6 +92,7 @@ def test_planner_killed_after_sending_resumes_with_other_settings(ros_master, tm
     assert records[-1]["type"] == "end"
 
 
+@pytest.mark.slow  # a 5 s outage and three dispatcher starts: 16 s
 def test_dispatcher_away_longer_than_any_retry_budget(ros_master, tmp_path, compiled, caplog):
     """The dispatcher is stopped after step 0 and back 5 s later (longer than this executor's
     retries would last): the planner waits, says so, and the episode goes on."""
@@ -148,6 +150,7 @@ def _processes_with_env(marker: str) -> list[int]:
     return out
 
 
+@pytest.mark.slow  # a whole demo stack per signal: 10-15 s each
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_demo_stopped_by_a_signal_leaves_nothing_behind(tmp_path, sig):
     """``rospomdp demo --ros`` run from another directory (its default model is found from the

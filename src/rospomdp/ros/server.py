@@ -190,6 +190,7 @@ class _Conn:
     session: bool = False  # past the handshake
     executed: bool = False  # sent an accepted execute: a working planner
     running: int = 0  # its requests still in progress
+    dropped: bool = False  # told to go (its thread frees the slot)
     tokens: float = float(BURST)  # rate-limit bucket
     refill: float = 0.0
 
@@ -279,11 +280,12 @@ class DispatcherServer:
             with self._conn_lock:
                 self._serial += 1
                 c = _Conn(conn, self._serial, now, now, tokens=float(self.burst), refill=now)
-                pending = [x for x in self._conns.values() if not x.session]
+                pending = [x for x in self._conns.values() if not x.session and not x.dropped]
                 if len(pending) >= MAX_PENDING:
                     oldest = min(pending, key=lambda x: x.opened)
                     log.warning("%d connections in their handshake: dropping the oldest",
                                 len(pending))  # fmt: skip
+                    oldest.dropped = True
                     _drop(oldest.sock)
                 self._conns[c.serial] = c
             threading.Thread(target=self._serve_conn, args=(c, peer), daemon=True).start()
@@ -302,7 +304,7 @@ class DispatcherServer:
     def _make_room(self, me: _Conn) -> bool:
         """Promote ``me`` to a session, dropping another session if all slots are taken."""
         with self._conn_lock:
-            sessions = [x for x in self._conns.values() if x.session]
+            sessions = [x for x in self._conns.values() if x.session and not x.dropped]
             if len(sessions) >= MAX_SESSIONS:
                 idle = [x for x in sessions if not x.executed] or [
                     x for x in sessions if x.running == 0
@@ -312,7 +314,7 @@ class DispatcherServer:
                 victim = min(idle, key=lambda x: x.last)
                 log.warning("all %d session slots taken: dropping the least active one",
                             MAX_SESSIONS)  # fmt: skip
-                victim.session = False
+                victim.dropped = True
                 _drop(victim.sock)
             me.session = True
             return True
