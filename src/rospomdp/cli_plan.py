@@ -237,8 +237,7 @@ def _record_operator_outcome(path: str, outcome: str, compiled: Any) -> None:
         symbols = [*compiled.observation_symbols(a), "invalid"]
         if outcome not in symbols:
             raise RospomdpError(
-                f"--outcome {outcome!r} for {name}: expected one of {', '.join(symbols)} "
-                "or none"
+                f"--outcome {outcome!r} for {name}: expected one of {', '.join(symbols)} or none"
             )
     with EpisodeLog(path, append=True) as elog:
         elog.write(
