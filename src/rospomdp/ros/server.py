@@ -45,6 +45,8 @@ IDLE_TIMEOUT = 120.0
 MAX_PENDING = 32
 #: connections past the handshake; when full, an idle one is dropped (see ``_make_room``)
 MAX_SESSIONS = 16
+#: sessions from one client address; a client over it loses its own least active one first
+MAX_PER_CLIENT = 8
 #: default per-connection rate limit: ``execute`` frames per second, and the burst allowed
 RATE = 10.0
 BURST = 20
@@ -191,6 +193,7 @@ class _Conn:
     executed: bool = False  # sent an accepted execute: a working planner
     running: int = 0  # its requests still in progress
     dropped: bool = False  # told to go (its thread frees the slot)
+    client: str = ""  # the peer's address
     tokens: float = float(BURST)  # rate-limit bucket
     refill: float = 0.0
 
@@ -279,7 +282,8 @@ class DispatcherServer:
             now = time.monotonic()
             with self._conn_lock:
                 self._serial += 1
-                c = _Conn(conn, self._serial, now, now, tokens=float(self.burst), refill=now)
+                c = _Conn(conn, self._serial, now, now, tokens=float(self.burst), refill=now,
+                          client=str(peer[0]))  # fmt: skip
                 pending = [x for x in self._conns.values() if not x.session and not x.dropped]
                 if len(pending) >= MAX_PENDING:
                     oldest = min(pending, key=lambda x: x.opened)
@@ -302,18 +306,22 @@ class DispatcherServer:
         self.journal.close()
 
     def _make_room(self, me: _Conn) -> bool:
-        """Promote ``me`` to a session, dropping another session if all slots are taken."""
+        """Promote ``me`` to a session. If its client address has ``MAX_PER_CLIENT`` sessions,
+        or all ``MAX_SESSIONS`` are taken, another session of that client (else of anyone)
+        goes: the least recently active one that never sent an accepted execute, else one with
+        nothing running; if there is none, ``me`` is refused."""
         with self._conn_lock:
             sessions = [x for x in self._conns.values() if x.session and not x.dropped]
-            if len(sessions) >= MAX_SESSIONS:
-                idle = [x for x in sessions if not x.executed] or [
-                    x for x in sessions if x.running == 0
-                ]
+            mine = [x for x in sessions if x.client == me.client]
+            pool = mine if len(mine) >= MAX_PER_CLIENT else sessions
+            if len(mine) >= MAX_PER_CLIENT or len(sessions) >= MAX_SESSIONS:
+                idle = [x for x in pool if not x.executed] or [x for x in pool if x.running == 0]
                 if not idle:
                     return False
                 victim = min(idle, key=lambda x: x.last)
-                log.warning("all %d session slots taken: dropping the least active one",
-                            MAX_SESSIONS)  # fmt: skip
+                log.warning("session slots taken (%d of %d, %d of %d for %s): dropping the "
+                            "least active one", len(sessions), MAX_SESSIONS, len(mine),
+                            MAX_PER_CLIENT, me.client)  # fmt: skip
                 victim.dropped = True
                 _drop(victim.sock)
             me.session = True
