@@ -115,8 +115,10 @@ def test_parse_url():
 class RogueDispatcher:
     """A TCP server that handshakes properly, then answers every execute with ``reply(msg)``."""
 
-    def __init__(self, reply, welcome=None):
+    def __init__(self, reply, welcome=None, pong=False):
         self.reply = reply
+        self.pong = pong
+        self.executes = 0
         self.welcome = welcome or encode(
             {"type": "welcome", "server": "rogue", "actions": {}, "limits": {}}
         )
@@ -145,7 +147,10 @@ class RogueDispatcher:
                 while line := f.readline():
                     msg = json.loads(line)
                     if msg["type"] == "execute":
+                        self.executes += 1
                         c.sendall(self.reply(msg))
+                    elif msg["type"] == "ping" and self.pong:
+                        c.sendall(encode({"type": "pong"}))
             except OSError:
                 pass
 
@@ -263,3 +268,28 @@ def test_bad_executor_url_is_a_clean_error(url, capsys):
     code = main(["run", "examples/armadillo", "--sims", "10", "--executor", url])
     err = capsys.readouterr().err
     assert code == 2 and err.startswith("error: executor URL") and "internal error" not in err
+
+
+def test_connected_dispatcher_that_never_answers_is_not_retried(tmp_path):
+    """Pongs but no result past the deadline: the robot may still be acting, so the step ends
+    with ``error`` (unknown fate) and the loop does not send the action again."""
+    from rospomdp.execution.log import read_log
+    from rospomdp.execution.loop import EpisodeConfig
+    from rospomdp.execution.session import compile_path, run_one
+    from rospomdp.solvers.base import SolverConfig
+
+    compiled = compile_path("examples/armadillo")
+    rogue = RogueDispatcher(lambda m: b"", pong=True)
+    log = tmp_path / "e.jsonl"
+    try:
+        ex = DispatcherExecutor.for_model(f"tcp://127.0.0.1:{rogue.port}", compiled.model,
+                                          heartbeat=0.1, slack=0.5, default_timeout=0.5)  # fmt: skip
+        r = run_one(compiled, "pomcp", SolverConfig(sims_per_move=50, time_per_move=None),
+                    EpisodeConfig(seed=1, max_steps=3, retries=2), executor=ex,
+                    log_path=log)  # fmt: skip
+        ex.close()
+    finally:
+        rogue.close()
+    assert rogue.executes == 1
+    assert r.steps == 0 and "may have run" in r.reason
+    assert not [x for x in read_log(log) if x.get("event") == "retry"]

@@ -277,12 +277,16 @@ class DispatcherExecutor:
                 deadline = time.monotonic() + self._limit(call, timeout) + self.slack
                 msg = self._await_result(rid, deadline)
                 if msg is None:
+                    # connected, yet no result past the dispatcher's own deadline: the robot
+                    # may be acting still, so this is not a timeout the loop would retry
+                    # under a new id (which could run the action twice)
                     self._cancel(rid)
                     return self._outcome(
-                        call, rid, "timeout", None, t0,
+                        call, rid, "error", None, t0,
                         f"no result within {self._limit(call, timeout):g} s + "
-                        f"{self.slack:g} s slack",
-                        attempts - 1,
+                        f"{self.slack:g} s slack from a connected dispatcher; request {rid} "
+                        "may have run (resume asks it again)",
+                        attempts - 1, extra={"unknown_fate": True},
                     )  # fmt: skip
                 if msg.get("refused") and "retry_after" in msg:  # rate-limited: not run
                     pause = min(float(msg["retry_after"]), self.max_backoff)
