@@ -126,15 +126,26 @@ def test_unknown_observation_does_not_crash(armadillo, tmp_path):
     assert len(ex.calls) == 3
 
 
-def test_timeouts_are_retried_then_stop(armadillo, tmp_path):
-    ex = _Scripted([Outcome(None, 1, "timeout", "slow")] * 3)
+def test_unavailable_is_retried_then_stops(armadillo, tmp_path):
+    ex = _Scripted([Outcome(None, 1, "unavailable", "no service")] * 3)
     p = tmp_path / "t.jsonl"
     res = run_one(
         armadillo, "pomcp", SCFG, EpisodeConfig(seed=2, retries=2), executor=ex, log_path=p
     )
     events = [r for r in read_log(p) if r["type"] == "event"]
     assert [e["event"] for e in events] == ["retry", "retry"]
-    assert res.reason.startswith("executor: timeout") and res.steps == 0
+    assert res.reason.startswith("executor: unavailable") and res.steps == 0
+
+
+def test_a_timeout_is_not_run_again(armadillo, tmp_path):
+    """The skill may still be running on the robot: no retry, the episode stops."""
+    ex = _Scripted([Outcome(None, 1, "timeout", "slow"), Outcome("success", 0.1, "ok")])
+    p = tmp_path / "t.jsonl"
+    res = run_one(
+        armadillo, "pomcp", SCFG, EpisodeConfig(seed=2, retries=2), executor=ex, log_path=p
+    )
+    assert len(ex.calls) == 1 and res.reason.startswith("executor: timeout")
+    assert not [r for r in read_log(p) if r.get("event") == "retry"]
 
 
 def test_world_option_is_fixed(armadillo):

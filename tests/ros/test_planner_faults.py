@@ -84,12 +84,14 @@ def test_handler_raises_stops_cleanly_with_the_reason(ros_master, tmp_path, comp
     assert records[-1]["type"] == "end" and records[-1]["reason"] == r.reason
 
 
-def test_handler_hangs_then_the_loop_retries(ros_master, tmp_path, compiled):
+def test_handler_hangs_stops_without_running_it_again(ros_master, tmp_path, compiled):
+    """The skill may still be running when its call times out: the loop does not send it
+    again (it used to, under a new id); the episode stops with the reason."""
     r, records, robot_steps = _episode(ros_master, tmp_path, compiled, faults=["2:hang"])
-    assert r.steps == 4 and r.reason == "step limit"
-    retries = [x for x in records if x.get("event") == "retry"]
-    assert len(retries) == 1 and retries[0]["status"] == "timeout"
-    assert "did not answer within 1.5 s" in retries[0]["detail"]
+    assert r.steps == 1 and r.reason.startswith("executor: timeout")
+    assert "did not answer within 1.5 s" in r.reason
+    assert not [x for x in records if x.get("event") == "retry"]
+    assert len([x for x in records if x.get("event") == "sent"]) == 2
     _ok_steps_match(records, robot_steps)
 
 

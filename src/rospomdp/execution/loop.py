@@ -31,9 +31,11 @@ from rospomdp.model.interpreter import array_to_state, holds
 
 log = logging.getLogger(__name__)
 
-#: executor statuses worth retrying the same action for (the skill did not run or we do not
-#: know that it ran); anything else that is not "ok" stops the episode with the reason.
-RETRY_STATUSES = ("timeout", "unavailable")
+#: executor statuses worth retrying the same action for: ``unavailable`` means the skill was
+#: not called (its service is not advertised, the dispatcher could not be reached). A
+#: ``timeout`` is not among them: the skill may still be running on the robot, and running it
+#: again could do it twice. Anything else that is not "ok" stops the episode with the reason.
+RETRY_STATUSES = ("unavailable",)
 
 
 @dataclass(frozen=True)
@@ -44,7 +46,7 @@ class EpisodeConfig:
       RDDL horizons are episode lengths; PLP models set 100, their horizon is a planning depth).
     * ``goal_belief``: stop when P(goal) under the belief reaches this (None: only when the
       world reports it).
-    * ``retries``: how often a timed-out / unavailable action is retried before stopping.
+    * ``retries``: how often an ``unavailable`` action (not run) is retried before stopping.
     * ``depth_to_go``: limit the search depth to the steps left before ``max_steps``.
     """
 
