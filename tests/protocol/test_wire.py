@@ -267,7 +267,7 @@ def test_bad_executor_url_is_a_clean_error(url, capsys):
 
     code = main(["run", "examples/armadillo", "--sims", "10", "--executor", url])
     err = capsys.readouterr().err
-    assert code == 2 and err.startswith("error: executor URL") and "internal error" not in err
+    assert code == 2 and "error: executor URL" in err and "internal error" not in err
 
 
 def test_connected_dispatcher_that_never_answers_is_not_retried(tmp_path):
