@@ -83,8 +83,9 @@ def cmd_check(args: argparse.Namespace) -> int:
 #: Subcommands in the order ``--help`` lists them; add new ones here.
 def _plan_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
     from rospomdp.cli_plan import add_convert, add_demo, add_eval, add_ros, add_run
+    from rospomdp.cli_report import add_report, add_sweep
 
-    return [add_run, add_eval, add_convert, add_demo, add_ros]
+    return [add_run, add_eval, add_convert, add_demo, add_ros, add_report, add_sweep]
 
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_check, *_plan_commands()]

@@ -14,6 +14,14 @@ import re
 import sys
 from typing import Any
 
+from rospomdp.cli_report import (
+    add_backend_flags,
+    add_report_flag,
+    prepare_run_report,
+    write_eval_report,
+    write_run_report,
+)
+
 EXIT_OK = 0
 
 
@@ -180,6 +188,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--token", default=None, help="shared token for a non-loopback dispatcher")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_report_flag(p)
     p.set_defaults(func=cmd_run)
 
 
@@ -202,7 +211,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import compile_path
 
     compiled = compile_path(args.path, args.invalid_penalty, args.cache_dir)
-    return _run_and_report(args, compiled, _executor(args, compiled))
+    prepare_run_report(args)
+    code = _run_and_report(args, compiled, _executor(args, compiled))
+    write_run_report(args)
+    return code
 
 
 def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> int:
@@ -278,6 +290,8 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--log-dir", default=None, help="write each episode's log here")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_backend_flags(p)
+    add_report_flag(p)
     p.set_defaults(func=cmd_eval)
 
 
@@ -298,10 +312,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
             cache_dir=args.cache_dir,
             log_dir=args.log_dir,
             progress=progress_cb,
+            backend=args.backend,
+            address=args.address,
         )
     finally:
         close()
     d = res.as_dict()
+    write_eval_report(args, d)
     if args.json:
         print(json.dumps(d, indent=2))
         return EXIT_OK

@@ -1,8 +1,8 @@
 """Running episodes from a model path: ``run`` one episode, ``evaluate`` many in parallel.
 
-This is the library behind ``rospomdp run`` and ``rospomdp eval``; it never prints. Workers of
-``evaluate`` are separate processes (spawned, one model compile each, served from the on-disk
-cache), each running whole seeded episodes, so results do not depend on scheduling.
+This is the library behind ``rospomdp run`` and ``rospomdp eval``; it never prints. ``evaluate``
+runs whole seeded episodes on a backend (local processes or Ray tasks, ``backends.py``), each
+compiling the model once from the on-disk cache, so results do not depend on scheduling.
 """
 
 from __future__ import annotations
@@ -10,9 +10,7 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -129,42 +127,7 @@ class EvalResult:
         }
 
 
-# ---- process pool -------------------------------------------------------------------------
-_WORKER: dict[str, Any] = {}
-
-
-def _init_worker(path: str, invalid_penalty: float | None, cache_dir: str | None) -> None:
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-    _WORKER["compiled"] = compile_path(path, invalid_penalty, cache_dir)
-
-
-def _episode_job(
-    seed: int,
-    solver: str,
-    solver_config: Any,
-    config: EpisodeConfig,
-    world: int | None,
-    log_dir: str | None,
-) -> dict[str, Any]:
-    compiled = _WORKER["compiled"]
-    cfg = replace(config, seed=seed)
-    scfg = replace(solver_config, seed=seed)
-    log_path = os.path.join(log_dir, f"episode-{seed}.jsonl") if log_dir else None
-    r = run_one(compiled, solver, scfg, cfg, world=world, log_path=log_path)
-    pt = r.planning_times
-    return {
-        "seed": seed,
-        "reached_goal": r.reached_goal,
-        "discounted_return": r.discounted_return,
-        "total_reward": r.total_reward,
-        "steps": r.steps,
-        "reason": r.reason,
-        "mean_planning_time": sum(pt) / len(pt) if pt else 0.0,
-        "actions": [rec.action for rec in r.records],
-        "observations": [rec.observation for rec in r.records],
-    }
-
-
+# ---- many episodes --------------------------------------------------------------------------
 def evaluate(
     path: str | Path,
     episodes: int,
@@ -177,40 +140,59 @@ def evaluate(
     cache_dir: str | None = None,
     log_dir: str | None = None,
     progress: Callable[[int, int, dict[str, Any]], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> EvalResult:
-    """``episodes`` seeded episodes (seeds ``config.seed .. config.seed + episodes - 1``)."""
+    """``episodes`` seeded episodes (seeds ``config.seed .. config.seed + episodes - 1``).
+
+    ``backend`` is where they run: ``"local"`` processes (``workers`` of them, default the
+    number of cores) or ``"ray"`` tasks (a local Ray with ``workers`` CPUs, or the cluster at
+    ``address``); the same seeds give the same per-episode results on either
+    (``rospomdp.execution.backends``).
+    """
+    from rospomdp.execution.backends import EpisodeJob, ModelSpec, make_backend
+
     workers = max(1, min(workers or (os.cpu_count() or 1), episodes))
     if log_dir:
         os.makedirs(log_dir, exist_ok=True)
     compile_path(path, invalid_penalty, cache_dir)  # compile once here so workers hit the cache
+    spec = ModelSpec(os.path.abspath(path), invalid_penalty, cache_dir)
+    jobs = [
+        EpisodeJob(
+            spec,
+            solver,
+            solver_config,
+            replace(config, seed=config.seed + i),
+            world,
+            os.path.abspath(os.path.join(log_dir, f"episode-{config.seed + i}.jsonl"))
+            if log_dir
+            else None,
+        )
+        for i in range(episodes)
+    ]
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
-    ctx = get_context("spawn")
-    with ProcessPoolExecutor(
-        workers,
-        mp_context=ctx,
-        initializer=_init_worker,
-        initargs=(str(path), invalid_penalty, cache_dir),
-    ) as pool:
-        futs = [
-            pool.submit(
-                _episode_job, config.seed + i, solver, solver_config, config, world, log_dir
-            )
-            for i in range(episodes)
-        ]
-        for f in as_completed(futs):
-            res = f.result()
+    runner = make_backend(backend, workers, address)
+    try:
+        for _job, res in runner.run(jobs):
             results.append(res)
             if progress is not None:
                 progress(len(results), episodes, res)
+    finally:
+        runner.close()
     results.sort(key=lambda r: r["seed"])
+    return summarize_results(results, time.perf_counter() - t0)
+
+
+def summarize_results(results: list[dict[str, Any]], wall_time: float) -> EvalResult:
+    """An ``EvalResult`` of per-episode rows (sorted by seed by the caller)."""
     return EvalResult(
-        episodes,
-        sum(r["reached_goal"] for r in results),
+        len(results),
+        sum(bool(r["reached_goal"]) for r in results),
         summarize([r["discounted_return"] for r in results]),
         summarize([r["total_reward"] for r in results]),
         summarize([float(r["steps"]) for r in results]),
         summarize([r["mean_planning_time"] for r in results]),
-        time.perf_counter() - t0,
+        wall_time,
         results,
     )

@@ -111,7 +111,11 @@ class Evaluation:
         times = [t for tr in self.traces for t in tr.planning_times() if math.isfinite(t)]
         if times:
             return times
-        return [float(r["mean_planning_time"]) for r in self.rows if _finite(r.get("mean_planning_time"))]
+        return [
+            float(r["mean_planning_time"])
+            for r in self.rows
+            if _finite(r.get("mean_planning_time"))
+        ]
 
 
 def _finite(v: Any) -> bool:
@@ -145,7 +149,9 @@ def evaluation_from_eval_json(data: dict[str, Any], label: str, source: str) -> 
         rows.append({k: ep.get(k) for k in ROW_KEYS})
         steps = [
             {"type": "step", "t": t, "action": a, "observation": o, "reward": None}
-            for t, (a, o) in enumerate(zip(ep.get("actions", []), ep.get("observations", []), strict=False))
+            for t, (a, o) in enumerate(
+                zip(ep.get("actions", []), ep.get("observations", []), strict=False)
+            )
         ]
         end = {k: ep.get(k) for k in ROW_KEYS if k != "seed"}
         header = {"type": "header", "config": {"seed": ep.get("seed")}}
@@ -192,8 +198,13 @@ def load_sweep(folder: Path, progress: Callable[[str], None] | None = None) -> l
         settings = dict(first.get("settings", {}))
         label = str(first.get("label") or cfg)
         out.append(
-            Evaluation(label, f"{folder}:{cfg}", [{k: r[k] for k in ROW_KEYS} for r in rs],
-                       traces, settings)  # fmt: skip
+            Evaluation(
+                label,
+                f"{folder}:{cfg}",
+                [{k: r[k] for k in ROW_KEYS} for r in rs],
+                traces,
+                settings,
+            )  # fmt: skip
         )
     return out
 
@@ -235,7 +246,9 @@ def load_inputs(
                     progress(str(lp))
             out.append(evaluation_from_traces(traces, label, str(p)))
         elif p.suffix == ".jsonl":
-            out.append(evaluation_from_traces([trace_from_records(read_log(p), str(p))], label, str(p)))
+            out.append(
+                evaluation_from_traces([trace_from_records(read_log(p), str(p))], label, str(p))
+            )
             if progress is not None:
                 progress(str(p))
         else:

@@ -222,8 +222,11 @@ def _branch(br: dict[str, Any]) -> str:
         [
             svg.hbar_chart(
                 [
-                    (str(c.get("name", c.get("a"))), float(c.get("n", 0)),
-                     f"n={c.get('n', 0)}  Q={float(c.get('q', math.nan)):+.1f}")  # fmt: skip
+                    (
+                        str(c.get("name", c.get("a"))),
+                        float(c.get("n", 0)),
+                        f"n={c.get('n', 0)}  Q={float(c.get('q', math.nan)):+.1f}",
+                    )  # fmt: skip
                     for c in br.get("children", [])
                 ],
                 "visits",
@@ -282,9 +285,7 @@ def episode_section(tr: EpisodeTrace, anchor: str, title: str) -> str:
         r = s.get("reward")
         acc += float(r) if r is not None else 0.0
         p = s.get("planning") or {}
-        bel = "".join(
-            f"<td class=num>{_fmt((s.get('belief') or {}).get(k))}</td>" for k in fluents
-        )
+        bel = "".join(f"<td class=num>{_fmt((s.get('belief') or {}).get(k))}</td>" for k in fluents)
         lines.append(
             f"<tr><td class=num>{t}</td><td>{escape(str(s.get('action')))}</td>"
             f"<td>{escape(str(s.get('observation') or s.get('status', '')))}</td>"

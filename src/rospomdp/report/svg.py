@@ -82,8 +82,10 @@ class _Frame:
 
     def y(self, v: float) -> float:
         span = (self.y1 - self.y0) or 1.0
-        return self.height - self.bottom - (v - self.y0) / span * (
-            self.height - self.top - self.bottom
+        return (
+            self.height
+            - self.bottom
+            - (v - self.y0) / span * (self.height - self.top - self.bottom)
         )
 
 
