@@ -67,7 +67,8 @@ class Chromium:
                 raise CDPError("chromium did not open its DevTools port")
             time.sleep(0.05)
         port, path = port_file.read_text().split("\n")[:2]
-        self.ws = connect(f"ws://127.0.0.1:{port}{path}", max_size=None, open_timeout=30)
+        self._conn = connect(f"ws://127.0.0.1:{port}{path}", max_size=None, open_timeout=30)
+        self.ws = self._conn.__enter__()
         target = self.call("Target.createTarget", url="about:blank")["targetId"]
         self.session = self.call("Target.attachToTarget", targetId=target, flatten=True)[
             "sessionId"
@@ -86,7 +87,7 @@ class Chromium:
 
     def __exit__(self, *exc: object) -> None:
         try:
-            self.ws.close()
+            self._conn.__exit__(None, None, None)
         finally:
             self._stop()
 
@@ -170,15 +171,23 @@ class Chromium:
             raise CDPError(f"evaluate: {r['exceptionDetails']}")
         return r["result"].get("value")
 
-    def screenshot(self, out: str | Path, max_height: int = 6000) -> Path:
-        """The page from its top, as tall as its content (at most ``max_height`` px)."""
-        h = min(int(self.eval("document.documentElement.scrollHeight")), max_height)
+    def screenshot(self, out: str | Path, selector: str | None = None, max_height: int = 6000) -> Path:
+        """The page from its top (or the element ``selector`` matches first), as tall as its
+        content, at most ``max_height`` px."""
+        if selector is None:
+            y, h = 0, int(self.eval("document.documentElement.scrollHeight"))
+        else:
+            box = self.eval(
+                f"(() => {{ const r = document.querySelector({json.dumps(selector)})"
+                ".getBoundingClientRect(); return [r.top + window.scrollY, r.height]; })()"
+            )
+            y, h = int(box[0]), int(box[1]) + 8
         shot = self.call(
             "Page.captureScreenshot",
             session=True,
             format="png",
             captureBeyondViewport=True,
-            clip={"x": 0, "y": 0, "width": self.width, "height": h, "scale": 1},
+            clip={"x": 0, "y": y, "width": self.width, "height": min(h, max_height), "scale": 1},
         )
         out = Path(out)
         out.write_bytes(base64.b64decode(shot["data"]))

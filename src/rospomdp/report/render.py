@@ -55,14 +55,17 @@ def _fmt(v: Any, digits: int = 2) -> str:
     return str(v)
 
 
-def _mean_ci(ev: Evaluation, key: str) -> str:
+def _mean_ci(ev: Evaluation, key: str, sign: str = "+") -> str:
     s = ev.summary(key)
     if s.n == 0:
         return "n/a"
     lo, hi = s.ci95
     if s.n < 2:
-        return f"{s.mean:+.2f}"
-    return f"{s.mean:+.2f} ± {s.stderr:.2f} <span class=note>[{lo:+.2f}, {hi:+.2f}]</span>"
+        return f"{s.mean:{sign}.2f}"
+    return (
+        f"{s.mean:{sign}.2f} ± {s.stderr:.2f} "
+        f"<span class=note>[{lo:{sign}.2f}, {hi:{sign}.2f}]</span>"
+    )
 
 
 def differing_settings(evals: Sequence[Evaluation]) -> list[str]:
@@ -94,7 +97,7 @@ def comparison(evals: Sequence[Evaluation]) -> str:
             f"<span class=note>[{_fmt(lo)}, {_fmt(hi)}]</span></td>"
             f"<td class=num>{_mean_ci(ev, 'discounted_return')}</td>"
             f"<td class=num>{_mean_ci(ev, 'total_reward')}</td>"
-            f"<td class=num>{_mean_ci(ev, 'steps')}</td><td class=num>{pt}</td></tr>"
+            f"<td class=num>{_mean_ci(ev, 'steps', '')}</td><td class=num>{pt}</td></tr>"
         )
     table = (
         f"<table><tr><th>evaluation</th>{head}<th>episodes</th><th>success [95% Wilson]</th>"

@@ -157,7 +157,7 @@ def line_chart(
     colours = list(colours or [colour(i) for i in range(len(series))])
     xs_all = [x for _, xs, _ in series for x in xs]
     ys_all = [y for _, _, ys in series for y in ys if math.isfinite(y)]
-    legend_w = min(220, 14 + 6 * max((len(n) for n, _, _ in series), default=0))
+    legend_w = 0 if len(series) < 2 else min(260, 20 + 7 * max(len(n) for n, _, _ in series))
     if y_range is None:
         lo, hi = (min(ys_all), max(ys_all)) if ys_all else (0.0, 1.0)
         yticks = nice_ticks(lo, hi)
@@ -189,7 +189,8 @@ def line_chart(
                     f'<circle cx="{f.x(x):.1f}" cy="{f.y(y):.1f}" r="2.5" fill="{c}">'
                     f"<title>{escape(name)} at {fmt(x)}: {fmt(y)}</title></circle>"
                 )
-    out += _legend([n for n, _, _ in series], width + 4, 20, colours)
+    if legend_w:
+        out += _legend([n for n, _, _ in series], width + 4, 20, colours)
     out.append("</svg>")
     return "".join(out)
 
@@ -229,7 +230,7 @@ def hbar_chart(
     rows: Sequence[tuple[str, float, str]],
     xlabel: str,
     width: int = 360,
-    label_width: int = 320,
+    label_width: int = 380,
     highlight: int | None = None,
 ) -> str:
     """Horizontal bars, one per row (label, value, text shown after the bar)."""
@@ -242,7 +243,7 @@ def hbar_chart(
     for i, (lab, v, text) in enumerate(rows):
         y = f.top + i * rh
         c = colour(1) if i == highlight else colour(0)
-        short = lab if len(lab) <= 52 else lab[:50] + "…"
+        short = lab if len(lab) <= 62 else lab[:60] + "…"
         out.append(
             f'<text x="{label_width - 6}" y="{y + 13}" text-anchor="end" {_FONT}>'
             f"{escape(short)}</text>"
@@ -260,7 +261,7 @@ def hbar_chart(
             f'<text x="{f.x(t):.1f}" y="{height - 6}" text-anchor="middle" {_FONT}>{fmt(t)}</text>'
         )
     out.append(
-        f'<text x="{f.x(xticks[-1]) + 8:.1f}" y="{height - 6}" {_FONT}>{escape(xlabel)}</text>'
+        f'<text x="{f.x(xticks[-1]) + 24:.1f}" y="{height - 6}" {_FONT}>{escape(xlabel)}</text>'
     )
     out.append("</svg>")
     return "".join(out)
@@ -287,12 +288,12 @@ def distribution_chart(
     interval as a black bar (``(mean, lo, hi)``, or None)."""
     colours = list(colours or [colour(i) for i in range(len(groups))])
     rh = 46
-    height = 30 + rh * max(len(groups), 1)
+    height = 44 + rh * max(len(groups), 1)
     vals = [v for _, vs, _ in groups for v in vs if math.isfinite(v)]
     ends = [e for _, _, m in groups if m for e in m[1:] if math.isfinite(e)]
     lo, hi = (min(vals + ends), max(vals + ends)) if vals else (0.0, 1.0)
     xticks = nice_ticks(lo, hi, 6)
-    f = _Frame(label_width + width + 20, height, label_width, 20, 6, 24, xticks[0], xticks[-1],
+    f = _Frame(label_width + width + 20, height, label_width, 20, 6, 38, xticks[0], xticks[-1],
                0, 1)  # fmt: skip
     out = [_svg_open("distribution", f.width, height, xlabel)]
     for t in xticks:
@@ -302,7 +303,7 @@ def distribution_chart(
             'stroke="#ddd" stroke-width="0.5"/>'
         )
         out.append(
-            f'<text x="{x:.1f}" y="{height - 8}" text-anchor="middle" {_FONT}>{fmt(t)}</text>'
+            f'<text x="{x:.1f}" y="{height - 22}" text-anchor="middle" {_FONT}>{fmt(t)}</text>'
         )
     for gi, ((name, vs, mean_ci), c) in enumerate(zip(groups, colours, strict=True)):
         y = f.top + gi * rh
@@ -339,8 +340,8 @@ def distribution_chart(
             )
             out.append(f'<circle cx="{f.x(m):.1f}" cy="{mid + 17:.1f}" r="3.5" fill="#000"/>')
     out.append(
-        f'<text x="{f.x(xticks[-1]):.1f}" y="{height - 8}" text-anchor="end" dy="-12" '
-        f"{_FONT}>{escape(xlabel)}</text>"
+        f'<text x="{(f.x(xticks[0]) + f.x(xticks[-1])) / 2:.1f}" y="{height - 4}" '
+        f'text-anchor="middle" {_FONT}>{escape(xlabel)}</text>'
     )
     out.append("</svg>")
     return "".join(out)
@@ -358,9 +359,9 @@ def interval_chart(
     Wilson 95% interval on [0, 1]."""
     colours = list(colours or [colour(i) for i in range(len(rows))])
     rh = 26
-    height = 30 + rh * max(len(rows), 1)
+    height = 44 + rh * max(len(rows), 1)
     xticks = nice_ticks(*x_range, 5)
-    f = _Frame(label_width + width + 20, height, label_width, 20, 6, 24, xticks[0], xticks[-1],
+    f = _Frame(label_width + width + 20, height, label_width, 20, 6, 38, xticks[0], xticks[-1],
                0, 1)  # fmt: skip
     out = [_svg_open("interval", f.width, height, xlabel)]
     for t in xticks:
@@ -370,7 +371,7 @@ def interval_chart(
             'stroke="#ddd" stroke-width="0.5"/>'
         )
         out.append(
-            f'<text x="{x:.1f}" y="{height - 8}" text-anchor="middle" {_FONT}>{fmt(t)}</text>'
+            f'<text x="{x:.1f}" y="{height - 22}" text-anchor="middle" {_FONT}>{fmt(t)}</text>'
         )
     for gi, ((name, p, lo, hi), c) in enumerate(zip(rows, colours, strict=True)):
         mid = f.top + gi * rh + rh / 2
@@ -390,8 +391,8 @@ def interval_chart(
             f"{escape(name)}: {fmt(p)} (95% CI {fmt(lo)} .. {fmt(hi)})</title></circle>"
         )
     out.append(
-        f'<text x="{f.x(xticks[-1]):.1f}" y="{height - 8}" text-anchor="end" dy="-12" '
-        f"{_FONT}>{escape(xlabel)}</text>"
+        f'<text x="{(f.x(xticks[0]) + f.x(xticks[-1])) / 2:.1f}" y="{height - 4}" '
+        f'text-anchor="middle" {_FONT}>{escape(xlabel)}</text>'
     )
     out.append("</svg>")
     return "".join(out)
