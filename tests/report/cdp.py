@@ -171,7 +171,9 @@ class Chromium:
             raise CDPError(f"evaluate: {r['exceptionDetails']}")
         return r["result"].get("value")
 
-    def screenshot(self, out: str | Path, selector: str | None = None, max_height: int = 6000) -> Path:
+    def screenshot(
+        self, out: str | Path, selector: str | None = None, max_height: int = 6000
+    ) -> Path:
         """The page from its top (or the element ``selector`` matches first), as tall as its
         content, at most ``max_height`` px."""
         if selector is None:

@@ -94,7 +94,9 @@ def test_differing_settings_name_what_changed(evaluation: tuple[Path, Path]) -> 
     assert differing_settings([a, b]) == ["sims_per_move"]
 
 
-def test_unfinished_log_is_reported_from_its_steps(evaluation: tuple[Path, Path], tmp_path: Path) -> None:
+def test_unfinished_log_is_reported_from_its_steps(
+    evaluation: tuple[Path, Path], tmp_path: Path
+) -> None:
     logs, _ = evaluation
     lines = (logs / "episode-1.jsonl").read_text().splitlines()
     torn = tmp_path / "torn.jsonl"

@@ -39,7 +39,9 @@ def _eval(log_dir: Path, *extra: str) -> dict[str, Any]:
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        assert main(["eval", ARMADILLO, *SETTINGS, "--log-dir", str(log_dir), "--json", *extra]) == 0
+        assert (
+            main(["eval", ARMADILLO, *SETTINGS, "--log-dir", str(log_dir), "--json", *extra]) == 0
+        )
     return json.loads(buf.getvalue())
 
 
@@ -99,7 +101,18 @@ def _screenshots(browser: Chromium, shots: Path, name: str, episode: str) -> lis
 def test_armadillo_report_renders_in_chromium(runs: dict[str, Path], tmp_path: Path) -> None:
     page = tmp_path / "armadillo.html"
     args = ["report", str(runs["w1"]), str(runs["w2"]), "-o", str(page)]
-    assert main([*args, "--label", "world 1 (can at the corridor)", "--label", "world 2 (outside lab 211)"]) == 0
+    assert (
+        main(
+            [
+                *args,
+                "--label",
+                "world 1 (can at the corridor)",
+                "--label",
+                "world 2 (outside lab 211)",
+            ]
+        )
+        == 0
+    )
     with Chromium(height=1000) as browser:
         charts = _open_and_check(browser, page)
         kinds = [c["kind"] for c in charts]
@@ -123,11 +136,17 @@ def test_two_configuration_comparison_renders(runs: dict[str, Path], tmp_path: P
     # the comparison table names the setting that differs
     assert "<th>root_particles</th>" in html
     with Chromium(height=1000) as browser:
-        charts = _open_and_check(browser, page)
+        _open_and_check(browser, page)
         compare = browser.eval(
             "Array.from(document.querySelectorAll('#compare svg.chart')).map(s => s.dataset.chart)"
         )
-        assert sorted(compare) == ["distribution", "distribution", "distribution", "interval", "line"]
+        assert sorted(compare) == [
+            "distribution",
+            "distribution",
+            "distribution",
+            "interval",
+            "line",
+        ]
         # both configurations are drawn on each shared chart (one row / line each)
         rows = browser.eval(
             "Array.from(document.querySelectorAll('#compare svg.chart[data-chart=distribution]'))"

@@ -61,6 +61,8 @@ RESULT_KEYS = (
 )
 #: result columns that measure time, so differ between runs of the same seeds
 TIMING_KEYS = ("mean_planning_time",)
+#: the columns that name an episode's configuration, before its settings
+_HEAD = ("config", "label", "model", "model_path", "planner", "solver")
 _ALIASES = {"sims": "sims_per_move", "time": "time_per_move"}
 _MODEL_KEYS = ("world", "invalid_penalty")
 
@@ -417,7 +419,11 @@ def run_sweep(
         finally:
             runner.close()
     order = {c.id: i for i, c in enumerate(configs)}
-    rows = sorted(done.values(), key=lambda r: (order[r["config"]], r["seed"]))
+    cols = [*_HEAD, *dict.fromkeys(_short(k) for k in columns), *RESULT_KEYS]
+    rows = [
+        {**{k: r.get(k) for k in cols}, "settings": r["settings"]}
+        for r in sorted(done.values(), key=lambda r: (order[r["config"]], r["seed"]))
+    ]
     result = SweepResult(total, len(todo), skipped, time.perf_counter() - t0, rows)
     result.json = out / "results.json"
     result.json.write_text(
@@ -425,7 +431,7 @@ def run_sweep(
         encoding="utf-8",
     )
     result.csv = out / "results.csv"
-    write_csv(rows, result.csv)
+    write_csv(rows, result.csv, cols)
     if report:
         from rospomdp.report import write_report
 
@@ -441,11 +447,8 @@ def _jsonable(x: Any) -> Any:
     return str(x)
 
 
-def write_csv(rows: list[dict[str, Any]], path: Path) -> None:
-    """One line per episode: every setting column, then the results (no nested values)."""
-    cols: list[str] = []
-    for r in rows:
-        cols += [k for k, v in r.items() if k not in cols and not isinstance(v, (dict, list))]
+def write_csv(rows: list[dict[str, Any]], path: Path, cols: list[str]) -> None:
+    """One line per episode: the configuration, every setting, then the results."""
     with open(path, "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
