@@ -1,18 +1,20 @@
 #!/usr/bin/env bash
-# Set up rospomdp on a fresh Debian 12 machine: Debian's ROS 1 packages (rospy is not on PyPI),
-# a virtual environment in .venv with the project and its dev tools, and a .pth that makes the
-# ROS modules (only those) importable from the venv. Safe to run again; it skips what is done.
+# Set up rospomdp on a fresh Debian 12 machine: Debian's ROS 1 packages (rospy is not on PyPI)
+# and Chromium (the report tests open reports in it, headless), a virtual environment in .venv
+# with the project, its dev tools and the Ray extra, and a .pth that makes the ROS modules (only
+# those) importable from the venv. Safe to run again; it skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROS_PKGS="python3-rospy python3-rosmaster python3-std-srvs python3-genpy"
+DEB_PKGS="$ROS_PKGS chromium"
 
-if ! dpkg -s $ROS_PKGS >/dev/null 2>&1; then
+if ! dpkg -s $DEB_PKGS >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ]; then
-    echo "setup: installing Debian ROS packages: $ROS_PKGS"
+    echo "setup: installing Debian packages: $DEB_PKGS"
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $ROS_PKGS >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $DEB_PKGS >/dev/null
   else
-    echo "setup: warning: not root, cannot install $ROS_PKGS; ROS tests will be skipped" >&2
+    echo "setup: warning: not root, cannot install $DEB_PKGS; ROS and browser tests will be skipped" >&2
   fi
 fi
 
@@ -21,7 +23,7 @@ if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv with $($PY --version)"
   "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install -q -e ".[dev]"
+.venv/bin/python -m pip install -q -e ".[dev,ray]"
 
 # Debian's ROS modules live in /usr/lib/python3/dist-packages (built for CPython 3.11, like the
 # venv). Expose exactly the ones rospy needs through a symlink folder, so Debian's other

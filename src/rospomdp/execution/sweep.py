@@ -276,7 +276,9 @@ def load_sweep_spec(path: str | Path) -> SweepSpec:
     fixed = {k: v for k, v in settings.items() if not isinstance(v, list)}
     for k, vals in grid:
         if not vals:
-            raise SweepSpecError(f"{p}: settings: {k} is an empty list; give at least one value")
+            raise SweepSpecError(
+                f"{p}: settings: {_short(k)} is an empty list; give at least one value"
+            )
     seeds = _seeds(raw.get("seeds", 10), p)
     backend = str(raw.get("backend", "local"))
     if backend not in BACKENDS:
