@@ -124,6 +124,7 @@ def episode_config(args: argparse.Namespace) -> Any:
         particles=args.particles,
         max_steps=args.max_steps,
         goal_belief=args.goal_belief,
+        log_root=getattr(args, "log_root", 5),
     )
 
 

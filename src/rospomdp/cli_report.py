@@ -24,6 +24,14 @@ def add_report_flag(p: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="write a self-contained HTML report of the result to FILE at the end",
     )
+    p.add_argument(
+        "--log-root",
+        type=int,
+        default=5,
+        metavar="N",
+        help="root actions recorded per decision in the log and shown in the report "
+        "(default 5; 0: all the root considered)",
+    )
 
 
 def add_backend_flags(p: argparse.ArgumentParser) -> None:

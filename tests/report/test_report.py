@@ -161,11 +161,25 @@ def test_report_command_and_run_report(evaluation: tuple[Path, Path], tmp_path: 
     assert main(["report", str(logs), str(out), "-o", str(target), "--max-episodes", "1"]) == 0
     page = target.read_text()
     assert "2 more episode logs not shown in detail" in page
-    run_report = tmp_path / "run.html"
-    code = main(["run", ARMADILLO, "--world", "2", *FAST[:-2], "--report", str(run_report)])
+    run_report, run_log = tmp_path / "run.html", tmp_path / "run.jsonl"
+    args = ["run", ARMADILLO, "--world", "2", *FAST[:-2], "--report", str(run_report)]
+    code = main([*args, "--log", str(run_log), "--log-root", "0"])
     assert code in (0, 3)  # goal reached or not: the report is written either way
-    kinds = [s.get("data-chart") for s in _svgs(run_report.read_text())]
+    svgs = _svgs(run_report.read_text())
+    kinds = [s.get("data-chart") for s in svgs]
     assert kinds.count("hbar") >= 1 and "bar" in kinds
+    # --log-root 0 records every action the root considered, not the default top 5
+    (ev,) = load_inputs([run_log])
+    widest = max(len(s["planning"]["root"]) for s in ev.traces[0].steps)
+    assert widest > 5
+    bars = [
+        len(s.findall(".//{http://www.w3.org/2000/svg}rect"))
+        for s in svgs
+        if s.get("data-chart") == "hbar"
+    ]
+    assert max(bars) == widest
+    # without --log the run's report comes from a temporary log
+    assert main([*args]) in (0, 3)
 
 
 def test_eval_report_without_logs_uses_the_rows(tmp_path: Path) -> None:

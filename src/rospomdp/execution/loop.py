@@ -46,6 +46,9 @@ class EpisodeConfig:
       world reports it).
     * ``retries``: how often a timed-out / unavailable action is retried before stopping.
     * ``depth_to_go``: limit the search depth to the steps left before ``max_steps``.
+    * ``log_root``: how many of the root's most visited actions each step's log records, for
+      the report's view of a decision (0: every action the root considered; default 5, so
+      logs stay small).
     """
 
     seed: int = 0
@@ -54,6 +57,7 @@ class EpisodeConfig:
     goal_belief: float | None = 0.99
     retries: int = 2
     depth_to_go: bool = False
+    log_root: int = 5
 
 
 @dataclass
@@ -234,7 +238,7 @@ class Episode:
             outcome.observation,
             outcome.reward,
             outcome.status,
-            info.to_dict(top=5) if info is not None else {},
+            info.to_dict(top=self.config.log_root or None) if info is not None else {},
             self.belief_summary(),
             outcome.duration,
             detail or outcome.detail,

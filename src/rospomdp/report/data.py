@@ -219,13 +219,13 @@ def load_inputs(
     ``labels`` names the inputs one for one (default: the file or folder name); ``progress``
     is called with each file read, for a progress bar on large inputs.
     """
-    paths = [Path(p) for p in paths]
-    if labels and len(labels) != len(paths):
+    inputs = [Path(p) for p in paths]
+    if labels and len(labels) != len(inputs):
         raise ReportInputError(
-            f"{len(labels)} --label values for {len(paths)} inputs; give one label per input"
+            f"{len(labels)} --label values for {len(inputs)} inputs; give one label per input"
         )
     out: list[Evaluation] = []
-    for i, p in enumerate(paths):
+    for i, p in enumerate(inputs):
         label = labels[i] if labels else (p.stem if p.is_file() else p.name) or str(p)
         if not p.exists():
             raise ReportInputError(f"{p}: no such file or folder")

@@ -169,7 +169,7 @@ def mean_cumulative_reward(traces: Sequence[EpisodeTrace]) -> list[float]:
             continue
         acc, c = 0.0, []
         for r in rewards:
-            acc += float(r)
+            acc += float(r or 0.0)
             c.append(acc)
         cums.append(c)
     if not cums:
@@ -264,7 +264,7 @@ def episode_section(tr: EpisodeTrace, anchor: str, title: str) -> str:
     if steps and all(r is not None for r in rewards):
         acc, cum = 0.0, []
         for r in rewards:
-            acc += float(r)
+            acc += float(r or 0.0)
             cum.append(acc)
         charts.append(
             _figure(
