@@ -97,3 +97,9 @@ workers: 2
     assert main(["sweep", str(spec.source), "--json", "--no-report"]) == 0
     totals = json.loads(capsys.readouterr().out)
     assert (totals["ran"], totals["skipped"]) == (0, 6)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "benchmarks" / "sweeps").glob("*.yaml")), ids=str)
+def test_shipped_sweep_files_load(path: Path) -> None:
+    spec = load_sweep_spec(path)
+    assert spec.configs() and spec.seeds
