@@ -100,6 +100,7 @@ def _rows(path: Path) -> int:
     return sum('"type": "row"' in line for line in path.read_text().splitlines())
 
 
+@pytest.mark.slow
 def test_sweep_killed_half_way_on_ray_resumes_to_the_local_table(
     ray_address: str, tmp_path: Path
 ) -> None:
