@@ -5,8 +5,8 @@ Layout: a comparison of every evaluation on shared axes (success rate with its W
 interval, distributions of discounted return, steps and planning time per decision, mean
 cumulative reward by step), then per evaluation its episodes table and, per episode with a
 log, the timeline, belief marginals, cumulative reward, planning times and each decision's
-root search (actions' visit counts and values; the top branches below them when the log
-recorded them, see ``EpisodeConfig.log_search``).
+root search (the logged root actions' visit counts and values; ``EpisodeConfig.log_root``
+sets how many are logged).
 """
 
 from __future__ import annotations
@@ -199,7 +199,7 @@ def _episode_rows(ev: Evaluation, idx: int, detailed: int) -> str:
 
 
 def _search(planning: dict[str, Any], chosen: str) -> str:
-    """One decision's root: visit counts as bars, values as text; nested branches if logged."""
+    """One decision's root: the logged root actions' visit counts as bars, values Q as text."""
     root = planning.get("root") or []
     if not root:
         return "<p class=note>no search statistics in the log for this decision</p>"
@@ -209,37 +209,7 @@ def _search(planning: dict[str, Any], chosen: str) -> str:
         for nm, e in zip(names, root, strict=True)
     ]
     hi = names.index(chosen) if chosen in names else None
-    out = [svg.hbar_chart(rows, "visits", highlight=hi)]
-    for br in planning.get("branches") or []:
-        out.append(_branch(br))
-    return "".join(out)
-
-
-def _branch(br: dict[str, Any]) -> str:
-    """A recorded branch: action -> observation -> that node's root-like statistics."""
-    title = (
-        f"{br.get('action', '?')} → {br.get('observation', '?')} "
-        f"(n={br.get('n', 0)}, Q={float(br.get('q', math.nan)):+.1f})"
-    )
-    inner = "".join(
-        [
-            svg.hbar_chart(
-                [
-                    (
-                        str(c.get("name", c.get("a"))),
-                        float(c.get("n", 0)),
-                        f"n={c.get('n', 0)}  Q={float(c.get('q', math.nan)):+.1f}",
-                    )  # fmt: skip
-                    for c in br.get("children", [])
-                ],
-                "visits",
-            )
-            if br.get("children")
-            else "<p class=note>a leaf: nothing below it in the tree</p>",
-            *(_branch(b) for b in br.get("branches", [])),
-        ]
-    )
-    return f"<details class=branch><summary>{escape(title)}</summary>{inner}</details>"
+    return svg.hbar_chart(rows, "visits", highlight=hi)
 
 
 def episode_section(tr: EpisodeTrace, anchor: str, title: str) -> str:
