@@ -126,10 +126,10 @@ def add_report(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_report)
 
 
-def _file_progress(paths: list[str]) -> tuple[Any, Any]:
-    """A spinner that counts files read, when stderr is a terminal and inputs are many."""
+def _report_progress() -> tuple[Any, Any, Any]:
+    """A spinner counting files read, then evaluations drawn (when stderr is a terminal)."""
     if not sys.stderr.isatty():
-        return None, lambda: None
+        return None, None, lambda: None
     from rich.progress import Progress, SpinnerColumn, TextColumn
 
     prog = Progress(SpinnerColumn(), TextColumn("{task.description}"), transient=True)
@@ -137,28 +137,30 @@ def _file_progress(paths: list[str]) -> tuple[Any, Any]:
     task = prog.add_task("reading", total=None)
     count = [0]
 
-    def cb(path: str) -> None:
+    def on_file(path: str) -> None:
         count[0] += 1
         prog.update(task, description=f"read {count[0]} file(s): {Path(path).name}")
 
-    return cb, prog.stop
+    def on_eval(done: int, total: int) -> None:
+        prog.update(task, description=f"drew {done} of {total} evaluation(s)")
+
+    return on_file, on_eval, prog.stop
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from rospomdp.report import write_report
+    from rospomdp.report import load_inputs, render_html
 
-    cb, stop = _file_progress(args.inputs)
+    on_file, on_eval, stop = _report_progress()
     try:
-        out = write_report(
-            args.inputs,
-            args.output,
-            labels=args.label,
-            title=args.title,
-            max_episodes=args.max_episodes,
-            on_file=cb,
+        evals = load_inputs(args.inputs, args.label, progress=on_file)
+        page = render_html(
+            evals, title=args.title, max_episodes=args.max_episodes, progress=on_eval
         )
     finally:
         stop()
+    out = Path(args.output)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(page, encoding="utf-8")
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return EXIT_OK
 
