@@ -37,8 +37,8 @@ def ray_address() -> Iterator[str]:
     ray = pytest.importorskip(
         "ray", reason='the ray extra is not installed (pip install -e ".[ray]")'
     )
-    for k, v in ray_env().items():
-        os.environ.setdefault(k, v)
+    saved = dict(os.environ)
+    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
     ray.init(
         num_cpus=2,
         include_dashboard=False,
@@ -49,6 +49,8 @@ def ray_address() -> Iterator[str]:
         yield ray.get_runtime_context().gcs_address
     finally:
         ray.shutdown()
+        os.environ.clear()
+        os.environ.update(saved)
 
 
 def _deterministic(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:

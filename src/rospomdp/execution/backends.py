@@ -167,8 +167,7 @@ class RayBackend:
     def __init__(self, address: str | None = None, workers: int | None = None):
         ray = _import_ray()
         self.ray = ray
-        for k, v in ray_env().items():
-            os.environ.setdefault(k, v)
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # read by ray.init
         self.owned = not ray.is_initialized()
         if self.owned:
             kw: dict[str, Any] = {
