@@ -6,6 +6,7 @@ the work is in ``rospomdp.report`` and ``rospomdp.execution.sweep``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -90,7 +91,13 @@ def write_eval_report(args: argparse.Namespace, result: dict[str, Any]) -> None:
     if args.log_dir:
         out = write_report([args.log_dir], args.report, labels=[label], title=title)
     else:
+        from rospomdp.cli_plan import solver_config
+
         ev = evaluation_from_eval_json(result, label, args.path)
+        ev.settings = {"model": label, "world": args.world, "planner": args.solver}
+        ev.settings.update(dataclasses.asdict(solver_config(args)))
+        ev.settings.pop("seed", None)
+        ev.settings.pop("extra", None)
         out = Path(args.report)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(render_html([ev], title=title), encoding="utf-8")

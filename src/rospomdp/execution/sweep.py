@@ -33,7 +33,6 @@ import hashlib
 import itertools
 import json
 import logging
-import math
 import os
 import re
 import time
@@ -444,8 +443,6 @@ def run_sweep(
 
 
 def _jsonable(x: Any) -> Any:
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
     return str(x)
 
 

@@ -132,7 +132,6 @@ def settings_of(header: dict[str, Any]) -> dict[str, Any]:
     cfg = dict(header.get("config") or {})
     cfg.pop("seed", None)
     out.update({k: v for k, v in cfg.items() if k != "particles"})
-    out.update({k: v for k, v in header.get("sweep_settings", {}).items()})
     return out
 
 
@@ -156,7 +155,7 @@ def evaluation_from_eval_json(data: dict[str, Any], label: str, source: str) -> 
         end = {k: ep.get(k) for k in ROW_KEYS if k != "seed"}
         header = {"type": "header", "config": {"seed": ep.get("seed")}}
         traces.append(EpisodeTrace(f"{source}#seed{ep.get('seed')}", header, steps, [], end))
-    return Evaluation(label, source, rows, traces, dict(data.get("settings", {})))
+    return Evaluation(label, source, rows, traces)
 
 
 def _episode_logs(folder: Path) -> list[Path]:

@@ -20,9 +20,6 @@ from typing import Any
 from rospomdp.report import svg
 from rospomdp.report.data import EpisodeTrace, Evaluation
 
-#: settings that never describe a configuration (they differ run to run or are bookkeeping)
-_NOT_SETTINGS = {"time", "episode"}
-
 _CSS = """
 body{font-family:sans-serif;margin:1.5em auto;max-width:1200px;color:#222;padding:0 1em}
 h1{font-size:1.5em} h2{font-size:1.25em;border-bottom:1px solid #ccc;margin-top:2em}
@@ -72,7 +69,7 @@ def differing_settings(evals: Sequence[Evaluation]) -> list[str]:
     """Setting names whose values are not the same in every evaluation."""
     keys: list[str] = []
     for ev in evals:
-        keys += [k for k in ev.settings if k not in keys and k not in _NOT_SETTINGS]
+        keys += [k for k in ev.settings if k not in keys]
     return [k for k in keys if len({repr(ev.settings.get(k)) for ev in evals}) > 1]
 
 
@@ -309,9 +306,7 @@ def _episode_title(tr: EpisodeTrace) -> str:
 def evaluation_section(ev: Evaluation, idx: int, max_episodes: int) -> str:
     colour = svg.colour(idx)
     settings = "".join(
-        f"<tr><th>{escape(k)}</th><td>{escape(_fmt(v))}</td></tr>"
-        for k, v in ev.settings.items()
-        if k not in _NOT_SETTINGS
+        f"<tr><th>{escape(k)}</th><td>{escape(_fmt(v))}</td></tr>" for k, v in ev.settings.items()
     )
     detailed = min(len(ev.traces), max_episodes)
     more = (
