@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 
 from rospomdp.cli import main
-from rospomdp.execution.backends import BackendError, make_backend, ray_env
+from rospomdp.execution.backends import LOCAL_RAY_ENV, BackendError, make_backend, ray_env
 from rospomdp.execution.loop import EpisodeConfig
 from rospomdp.execution.session import evaluate
 from rospomdp.execution.sweep import TIMING_KEYS
@@ -34,11 +34,11 @@ ARMADILLO_RDDL = str(ROOT / "examples" / "armadillo-rddl")
 
 @pytest.fixture(scope="module")
 def ray_address() -> Iterator[str]:
+    saved = dict(os.environ)
+    os.environ.update({"RAY_USAGE_STATS_ENABLED": "0", **LOCAL_RAY_ENV})  # before importing ray
     ray = pytest.importorskip(
         "ray", reason='the ray extra is not installed (pip install -e ".[ray]")'
     )
-    saved = dict(os.environ)
-    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
     ray.init(
         num_cpus=2,
         include_dashboard=False,
@@ -46,7 +46,9 @@ def ray_address() -> Iterator[str]:
         runtime_env={"env_vars": ray_env()},
     )
     try:
-        yield ray.get_runtime_context().gcs_address
+        address = ray.get_runtime_context().gcs_address
+        assert address.startswith("127.0.0.1:")  # nothing listens beyond this machine
+        yield address
     finally:
         ray.shutdown()
         os.environ.clear()
@@ -92,7 +94,7 @@ def _sweep(spec: Path, out: Path, *extra: str) -> subprocess.Popen[str]:
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
-        env={**os.environ, **ray_env()},
+        env={**os.environ, **ray_env(), **LOCAL_RAY_ENV},
     )
 
 
@@ -158,6 +160,17 @@ def test_ray_missing_says_how_to_get_it(monkeypatch: pytest.MonkeyPatch, capsys:
     code = main(["eval", ARMADILLO, "--episodes", "1", "--sims", "10", "--backend", "ray"])
     assert code == 2
     assert 'pip install -e ".[ray]"' in capsys.readouterr().err
+
+
+def test_unreachable_cluster_fails_fast() -> None:
+    pytest.importorskip("ray")
+    import socket
+
+    with socket.socket() as s:  # a loopback port that nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(BackendError, match=f"no Ray cluster answers at 127.0.0.1:{port}"):
+        make_backend("ray", address=f"127.0.0.1:{port}")
 
 
 def test_backend_arguments_are_checked() -> None:

@@ -11,13 +11,15 @@ job as a Ray task to a local Ray (started for the run, ``workers`` CPUs) or to t
 ``address``; there the model files and the log folder must be at the same paths on every node
 (a shared file system), and rospomdp installed in the nodes' Python. Ray is an optional extra
 (``pip install -e ".[ray]"``); without it, asking for this backend raises ``BackendError``
-saying so. Ray never phones home here: usage stats and the dashboard are off.
+saying so. Ray never phones home here: usage stats and the dashboard are off, and a local Ray
+listens on the loopback address only.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import socket
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, replace
@@ -142,12 +144,34 @@ class LocalBackend:
         pass
 
 
-def _import_ray() -> Any:
+def _import_ray(local: bool) -> Any:
+    """Import Ray; for a local Ray, first tell it to bind every service to the loopback address
+    (Ray reads this when imported; it otherwise advertises the machine's network address)."""
+    if local:
+        os.environ.update(LOCAL_RAY_ENV)
     try:
         import ray
     except ImportError as e:
         raise BackendError(f"--backend ray needs Ray, which is not installed; {RAY_HINT}") from e
     return ray
+
+
+#: a Ray on this machine only: every service on 127.0.0.1 (``ray._private.ray_constants``)
+LOCAL_RAY_ENV = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0"}
+
+
+def _check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail fast on a ``HOST:PORT`` that does not answer: Ray itself retries for minutes."""
+    host, sep, port = address.rpartition(":")
+    if not sep or "://" in address or not port.isdigit():
+        return  # "auto", "ray://..." and the like: Ray's own resolution
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise BackendError(
+            f"no Ray cluster answers at {address} ({e.strerror or e}); start one with "
+            "`ray start --head` there, or leave out --address for a local Ray"
+        ) from e
 
 
 def ray_env() -> dict[str, str]:
@@ -165,7 +189,9 @@ class RayBackend:
     name = "ray"
 
     def __init__(self, address: str | None = None, workers: int | None = None):
-        ray = _import_ray()
+        if address is not None:
+            _check_reachable(address)
+        ray = _import_ray(local=address is None)
         self.ray = ray
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # read by ray.init
         self.owned = not ray.is_initialized()

@@ -129,8 +129,6 @@ class SweepSpec:
     def with_overrides(self, **kw: Any) -> SweepSpec:
         if "output" in kw:
             kw["output"] = os.path.abspath(kw["output"])
-        if kw.get("address") is not None and "backend" not in kw:
-            kw["backend"] = "ray"
         return dataclasses.replace(self, **kw)
 
     def configs(self) -> list[SweepConfig]:
