@@ -12,6 +12,7 @@ import dataclasses
 import json
 import re
 import sys
+from pathlib import Path
 from typing import Any
 
 from rospomdp.cli_common import (
@@ -24,6 +25,13 @@ from rospomdp.cli_common import (
     plural,
     probability,
     timed_phase,
+)
+from rospomdp.cli_report import (
+    add_backend_flags,
+    add_report_flag,
+    prepare_run_report,
+    write_eval_report,
+    write_run_report,
 )
 
 
@@ -126,6 +134,7 @@ def episode_config(args: argparse.Namespace) -> Any:
         particles=args.particles,
         max_steps=args.max_steps,
         goal_belief=args.goal_belief,
+        log_root=getattr(args, "log_root", 5),
     )
 
 
@@ -206,6 +215,15 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         help="continue an interrupted episode from its log (same belief)",
     )
     p.add_argument(
+        "--outcome",
+        default=None,
+        metavar="SYMBOL|none",
+        help="with --resume, when the interrupted run sent an action whose outcome nobody "
+        "knows (legacy mode, or the dispatcher and its call keeper both died): after checking "
+        "the robot, what it observed (an observation symbol, e.g. success) or 'none' if it did "
+        "not run; recorded in the log",
+    )
+    p.add_argument(
         "--executor",
         default="sim",
         metavar="sim|tcp://HOST:PORT|legacy://HOST:PORT",
@@ -214,6 +232,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--token", default=None, help="shared token for a non-loopback dispatcher")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_report_flag(p)
     p.set_defaults(func=cmd_run)
 
 
@@ -233,9 +252,52 @@ def _executor(args: argparse.Namespace, compiled: Any) -> Any:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    if args.outcome is not None and not args.resume:
+        print("error: --outcome needs --resume LOG", file=sys.stderr)
+        return 2
+    if args.executor not in ("sim", None):  # a bad URL is refused before the model compiles
+        from rospomdp.execution.dispatcher import parse_url
+
+        parse_url(args.executor)
     _announce(args, "run", args.path)
     compiled = _compile(args, args.path)
-    return _run_and_report(args, compiled, _executor(args, compiled))
+    if args.outcome is not None:
+        _record_operator_outcome(args.resume, args.outcome, compiled)
+    prepare_run_report(args)
+    code = _run_and_report(args, compiled, _executor(args, compiled))
+    write_run_report(args)
+    return code
+
+
+def _record_operator_outcome(path: str, outcome: str, compiled: Any) -> None:
+    """Append the operator's word on the action the interrupted run sent last (``--outcome``)
+    to its log, where ``Episode.replay`` applies it."""
+    from rospomdp.errors import RospomdpError
+    from rospomdp.execution.log import EpisodeLog, read_log
+
+    records = read_log(path)
+    done = {r["t"] for r in records if r.get("type") == "step" and r.get("status") == "ok"}
+    sent = [r for r in records if r.get("event") == "sent" and r["t"] not in done]
+    if not sent:
+        raise RospomdpError(f"{path}: no action waits for an outcome; resume without --outcome")
+    name = sent[-1]["action"]
+    if outcome != "none" and name in compiled.action_names:
+        a = list(compiled.action_names).index(name)
+        symbols = [*compiled.observation_symbols(a), "invalid"]
+        if outcome not in symbols:
+            raise RospomdpError(
+                f"--outcome {outcome!r} for {name}: expected one of {', '.join(symbols)} or none"
+            )
+    with EpisodeLog(path, append=True) as elog:
+        elog.write(
+            {
+                "type": "event",
+                "t": sent[-1]["t"],
+                "event": "operator_outcome",
+                "action": sent[-1]["action"],
+                "observation": None if outcome == "none" else outcome,
+            }
+        )
 
 
 def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> int:
@@ -327,6 +389,8 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
         help="write each episode's log here (episode-SEED.jsonl)",
     )
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_backend_flags(p)
+    add_report_flag(p)
     p.set_defaults(func=cmd_eval)
 
 
@@ -350,10 +414,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
             cache_dir=args.cache_dir,
             log_dir=args.log_dir,
             progress=progress_cb,
+            backend=args.backend,
+            address=args.address,
         )
     finally:
         close()
     d = res.as_dict()
+    write_eval_report(args, d)
     if args.json:
         print(json.dumps(d, indent=2))
         return EXIT_OK
@@ -437,6 +504,13 @@ def cmd_convert(args: argparse.Namespace) -> int:
 EXAMPLE = "examples/armadillo"
 
 
+def _example_dir() -> str:
+    """The ARMadillo example of this source tree (found from the package, not the current
+    directory), else ``examples/armadillo`` relative to where the command runs."""
+    here = Path(__file__).resolve().parents[2] / EXAMPLE
+    return str(here) if here.is_dir() else EXAMPLE
+
+
 def add_demo(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
@@ -447,7 +521,11 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         "ROS services), the dispatcher, and plan through TCP -> dispatcher -> "
         "rospy services.",
     )
-    p.add_argument("--model", default=EXAMPLE, help=f"model folder (default {EXAMPLE})")
+    p.add_argument(
+        "--model",
+        default=None,
+        help=f"model folder (default: the repository's {EXAMPLE}, wherever demo runs from)",
+    )
     p.add_argument("--ros", action="store_true", help="act through real ROS services")
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -475,18 +553,24 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
 def cmd_demo(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import compile_path
 
+    args.model = args.model or _example_dir()
     args.path = args.model
     compiled = compile_path(args.model, args.invalid_penalty, args.cache_dir)
     if not args.ros:
         return _run_and_report(args, compiled, None)
     from rospomdp.execution.dispatcher import DispatcherExecutor
-    from rospomdp.ros.launch import launch_armadillo
+    from rospomdp.ros.launch import launch_armadillo, terminate_on_signals
 
     print(
         f"starting rosmaster, the simulated robot (world {args.world}) and the dispatcher ...",
         file=sys.stderr,
     )
-    with launch_armadillo(args.model, world=args.world, seed=args.seed) as stack:
+    # SIGTERM/SIGHUP end the demo like Ctrl-C: the stack below stops every child and removes
+    # its temporary folders; the children also die with this process (PR_SET_PDEATHSIG)
+    with (
+        terminate_on_signals(),
+        launch_armadillo(args.model, world=args.world, seed=args.seed) as stack,
+    ):
         print(f"dispatcher at {stack.url}", file=sys.stderr)
         executor = DispatcherExecutor.for_model(stack.url, compiled.model)
         return _run_and_report(args, compiled, executor)

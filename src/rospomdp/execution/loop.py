@@ -31,9 +31,11 @@ from rospomdp.model.interpreter import array_to_state, holds
 
 log = logging.getLogger(__name__)
 
-#: executor statuses worth retrying the same action for (the skill did not run or we do not
-#: know that it ran); anything else that is not "ok" stops the episode with the reason.
-RETRY_STATUSES = ("timeout", "unavailable")
+#: executor statuses worth retrying the same action for: ``unavailable`` means the skill was
+#: not called (its service is not advertised, the dispatcher could not be reached). A
+#: ``timeout`` is not among them: the skill may still be running on the robot, and running it
+#: again could do it twice. Anything else that is not "ok" stops the episode with the reason.
+RETRY_STATUSES = ("unavailable",)
 
 
 @dataclass(frozen=True)
@@ -44,8 +46,11 @@ class EpisodeConfig:
       RDDL horizons are episode lengths; PLP models set 100, their horizon is a planning depth).
     * ``goal_belief``: stop when P(goal) under the belief reaches this (None: only when the
       world reports it).
-    * ``retries``: how often a timed-out / unavailable action is retried before stopping.
+    * ``retries``: how often an ``unavailable`` action (not run) is retried before stopping.
     * ``depth_to_go``: limit the search depth to the steps left before ``max_steps``.
+    * ``log_root``: how many of the root's most visited actions each step's log records, for
+      the report's view of a decision (0: every action the root considered; default 5, so
+      logs stay small).
     """
 
     seed: int = 0
@@ -54,6 +59,7 @@ class EpisodeConfig:
     goal_belief: float | None = 0.99
     retries: int = 2
     depth_to_go: bool = False
+    log_root: int = 5
 
 
 @dataclass
@@ -134,6 +140,11 @@ class Episode:
         self.result_records: list[StepRecord] = []
         self.planning_times: list[float] = []
         self.max_steps = config.max_steps or self.model.episode_steps or self.model.horizon
+        #: an action of the interrupted run that was sent but whose step is not in the log:
+        #: (action index, request id); ``run`` asks for its outcome before planning anew
+        self.pending: tuple[int, str] | None = None
+        #: step -> request ids already used for it (a resumed run must not reuse them)
+        self.used_tries: dict[int, int] = {}
         self.episode_id = (
             getattr(executor, "episode", None)
             or f"{compiled.model_hash[:8]}-s{config.seed}-{int(time.time() * 1000):x}"
@@ -192,11 +203,23 @@ class Episode:
             )
             self.belief = ParticleBelief.from_initial(self.c, self.config.particles, rng)
 
-    def _execute(self, call: ActionCall) -> Outcome:
+    def _sent(self, call: ActionCall, rid: str) -> None:
+        """Logged (fsynced) before the request goes out: a resumed run knows it may have run."""
+        self.log.write(
+            {"type": "event", "t": self.t, "event": "sent", "action": call.name, "request_id": rid}
+        )
+
+    def _execute(self, call: ActionCall, request_id: str | None = None) -> Outcome:
         set_step = getattr(self.executor, "set_step", None)
         if set_step is not None:  # request ids tied to the step: a resumed run is not re-executed
-            set_step(self.t)
-        outcome = self.executor.execute(call)
+            set_step(self.t, self.used_tries.get(self.t, 0))
+        if hasattr(self.executor, "on_send"):
+            self.executor.on_send = self._sent  # type: ignore[attr-defined]
+        if request_id is not None and hasattr(self.executor, "on_send"):
+            # the interrupted run's request: ask the dispatcher for its outcome
+            outcome = self.executor.execute(call, request_id=request_id)  # type: ignore[call-arg]
+        else:
+            outcome = self.executor.execute(call)
         tries = 0
         while outcome.status in RETRY_STATUSES and tries < self.config.retries:
             tries += 1
@@ -234,7 +257,7 @@ class Episode:
             outcome.observation,
             outcome.reward,
             outcome.status,
-            info.to_dict(top=5) if info is not None else {},
+            info.to_dict(top=self.config.log_root or None) if info is not None else {},
             self.belief_summary(),
             outcome.duration,
             detail or outcome.detail,
@@ -270,10 +293,17 @@ class Episode:
             if hasattr(self.planner, "rng"):
                 self.planner.rng = seed_stream(self.config.seed, 2 * self.t)
             depth = (self.max_steps - self.t) if self.config.depth_to_go else None
-            t0 = time.perf_counter()
-            a, info = self.planner.plan(self.belief, self.budget, depth=depth)
-            self.planning_times.append(time.perf_counter() - t0)
-            outcome = self._execute(ActionCall(*_split(self.c, a)))
+            rid = None
+            if self.pending is not None:  # sent before the interruption: never planned anew
+                (a, rid), info = self.pending, None
+                self.pending = None
+                log.info("step %d: asking for the outcome of %s (request %s)", self.t,
+                         self.names[a], rid)  # fmt: skip
+            else:
+                t0 = time.perf_counter()
+                a, info = self.planner.plan(self.belief, self.budget, depth=depth)
+                self.planning_times.append(time.perf_counter() - t0)
+            outcome = self._execute(ActionCall(*_split(self.c, a)), rid)
             if outcome.status != "ok":
                 self._record(a, outcome, info, "")
                 reason = f"executor: {outcome.status}: {outcome.detail}"
@@ -307,16 +337,35 @@ class Episode:
         return result
 
     def replay(self, records: list[dict[str, Any]]) -> None:
-        """Re-apply the logged steps of an interrupted episode (``run --resume``)."""
+        """Re-apply the logged steps of an interrupted episode (``run --resume``).
+
+        An action the interrupted run *sent* whose step is not logged as ok becomes
+        ``pending``: ``run`` asks the dispatcher for its outcome under the same request id
+        instead of planning anew (whatever the planner settings now). Where that cannot be
+        asked (legacy mode), or the dispatcher does not know, an ``operator_outcome`` event
+        (``run --resume LOG --outcome SYMBOL|none``, written after checking the robot)
+        settles it: the observation the robot made, or ``none``: it did not run.
+        """
         header = records[0]
         if header.get("model_hash") != self.c.model_hash:
             raise EpisodeLogError(
                 f"the log was written for model {header.get('model')!r} "
                 f"(hash {header.get('model_hash')}), not this one ({self.c.model_hash})"
             )
+        sent: dict[int, tuple[str, str]] = {}  # t -> (action, request id), last one sent
+        operator: dict[int, str | None] = {}  # t -> what the operator says the robot observed
         for r in records[1:]:
             if r.get("type") == "end":
-                raise EpisodeLogError("that episode already ended; nothing to resume")
+                if str(r.get("reason", "")).startswith("executor:"):
+                    continue  # stopped by an executor fault: resumable once it is fixed
+                raise EpisodeLogError(
+                    f"that episode already ended ({r.get('reason')}); nothing to resume"
+                )
+            if r.get("type") == "event" and r.get("event") == "sent":
+                sent[int(r["t"])] = (str(r["action"]), str(r["request_id"]))
+                self.used_tries[int(r["t"])] = self.used_tries.get(int(r["t"]), 0) + 1
+            if r.get("type") == "event" and r.get("event") == "operator_outcome":
+                operator[int(r["t"])] = r.get("observation")
             if r.get("type") != "step" or r.get("status") != "ok":
                 continue
             a = self.index.get(r["action"])
@@ -329,7 +378,53 @@ class Episode:
             self.planner.reset()
             self.t += 1
         self.log.records.extend(records)
-        self.log.write({"type": "event", "t": self.t, "event": "resumed"})
+        if self.t in sent:
+            name, rid = sent[self.t]
+            a = self.index.get(name)
+            if a is None:
+                raise EpisodeLogError(f"step {self.t}: unknown sent action {name!r}")
+            self.pending = (a, rid)
+            if self.t in operator:
+                self._settle_by_operator(a, operator[self.t])
+            elif not getattr(self.executor, "can_ask_again", True):
+                raise EpisodeLogError(
+                    f"step {self.t}: {name} was sent but its outcome is not in the log, and "
+                    "the legacy protocol cannot ask for it again without running it twice. "
+                    "Check on the robot whether it ran, then resume with --outcome SYMBOL "
+                    f"(what it observed: {', '.join(self._symbols(a))}) or --outcome none "
+                    "(it did not run)"
+                )
+        self.log.write(
+            {
+                "type": "event",
+                "t": self.t,
+                "event": "resumed",
+                **({"pending": self.names[self.pending[0]], "request_id": self.pending[1]}
+                   if self.pending else {}),
+            }
+        )  # fmt: skip
+
+    def _symbols(self, a: int) -> list[str]:
+        try:
+            return [*self.c.observation_symbols(a), "invalid"]
+        except RospomdpError:
+            return ["the model's observation symbols"]
+
+    def _settle_by_operator(self, a: int, observation: str | None) -> None:
+        """Apply what the operator found on the robot for the pending action."""
+        assert self.pending is not None
+        rid = self.pending[1]
+        self.pending = None
+        if observation is None or observation == "none":
+            log.info("step %d: the operator says %s did not run", self.t, self.names[a])
+            return
+        outcome = Outcome(observation, 0.0, "ok", detail=f"reported by the operator ({rid})")
+        obs_id, detail = self._obs_id(a, outcome)
+        if obs_id is None:
+            raise EpisodeLogError(f"--outcome {observation!r} for {self.names[a]}: {detail}")
+        self._apply(a, outcome)
+        self._record(a, outcome, None, "")
+        self.t += 1
 
 
 def _split(compiled: Any, a: int) -> tuple[str, tuple[str, ...]]:
