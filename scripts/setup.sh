@@ -1,18 +1,20 @@
 #!/usr/bin/env bash
-# Set up rospomdp on a fresh Debian 12 machine: Debian's ROS 1 packages (rospy is not on PyPI),
-# a virtual environment in .venv with the project and its dev tools, and a .pth that makes the
-# ROS modules (only those) importable from the venv. Safe to run again; it skips what is done.
+# Set up rospomdp on a fresh Debian 12 machine: Debian's ROS 1 packages (rospy is not on PyPI)
+# and Chromium (the report tests open reports in it, headless), a virtual environment in .venv
+# with the project, its dev tools and the Ray extra, and a .pth that makes the ROS modules (only
+# those) importable from the venv. Safe to run again; it skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROS_PKGS="python3-rospy python3-rosmaster python3-std-srvs python3-genpy"
+DEB_PKGS="$ROS_PKGS chromium"
 
-if ! dpkg -s $ROS_PKGS >/dev/null 2>&1; then
+if ! dpkg -s $DEB_PKGS >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ]; then
-    echo "setup: installing Debian ROS packages: $ROS_PKGS"
+    echo "setup: installing Debian packages: $DEB_PKGS"
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $ROS_PKGS >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $DEB_PKGS >/dev/null
   else
-    echo "setup: warning: not root, cannot install $ROS_PKGS; ROS tests will be skipped" >&2
+    echo "setup: warning: not root, cannot install $DEB_PKGS; ROS and browser tests will be skipped" >&2
   fi
 fi
 
@@ -21,7 +23,7 @@ if [ ! -x .venv/bin/python ]; then
   echo "setup: creating .venv with $($PY --version)"
   "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install -q -e ".[dev]"
+.venv/bin/python -m pip install -q -e ".[dev,ray]"
 
 # Debian's ROS modules live in /usr/lib/python3/dist-packages (built for CPython 3.11, like the
 # venv). Expose exactly the ones rospy needs through a symlink folder, so Debian's other
@@ -37,4 +39,30 @@ if [ -d "$DIST/rospy" ]; then
   SITE=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
   echo "$(pwd)/$LINKS" > "$SITE/rospomdp-ros.pth"
 fi
+# Compile the planners' shared numba kernels now, once (numba caches them beside their sources;
+# about a minute), so a first `rospomdp run` compiles only its own model. The warm-up plans a
+# few steps of ARMadillo with every registered planner through the public API, with a
+# throw-away model cache so the example does not land in the user's.
+echo "setup: compiling the planners' numba kernels (once; about a minute the first time) ..."
+SECONDS=0
+WARM_CACHE=$(mktemp -d)
+ROSPOMDP_CACHE="$WARM_CACHE" .venv/bin/python - <<'PY'
+from rospomdp.belief import ParticleBelief
+from rospomdp.gym import POMDPEnv
+from rospomdp.solvers import SolverConfig, available_planners, make_planner
+
+world = POMDPEnv("examples/armadillo", world=2)
+for name in available_planners():
+    belief = ParticleBelief.from_initial(world.compiled, 50, rng=0)
+    config = SolverConfig(sims_per_move=300, root_particles=100, seed=0)
+    planner = make_planner(name, world.compiled, config)
+    world.reset(seed=0)
+    for _ in range(3):
+        action, info = planner.plan(belief)
+        _, _, done, _, step = world.step(action)
+        belief.update(action, step["observation"])
+        planner.update(action, step["obs_id"])
+PY
+rm -rf "$WARM_CACHE"
+echo "setup: kernels ready (${SECONDS} s)"
 echo "setup: done ($(.venv/bin/python --version), rospomdp $(.venv/bin/python -c 'import rospomdp; print(rospomdp.__version__)'))"
