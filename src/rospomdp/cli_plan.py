@@ -95,7 +95,7 @@ def add_solver_args(p: argparse.ArgumentParser) -> None:
     from rospomdp.solvers import available_planners
     from rospomdp.solvers.base import DespotConfig, SolverConfig
 
-    g = p.add_argument_group("planner (rospomdp.solvers.SolverConfig)")
+    g = p.add_argument_group("planner (SolverConfig fields)")
     g.add_argument(
         "--solver",
         default="pomcp",
