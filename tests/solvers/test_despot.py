@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numba import njit
 
 from rospomdp.belief import ParticleBelief
 from rospomdp.solvers import DESPOT, DespotConfig, SolverConfig, SolverConfigError, make_planner
@@ -142,3 +143,26 @@ def test_scenario_streams_are_distinct_and_repeatable():
     a = int(rng[0])
     D.scenario_stream(rng, np.uint64(9), 3, 4)
     assert int(rng[0]) == a
+
+
+def test_scenario_streams_draw_uniform_independent_numbers():
+    """chi-square: the first draw of the streams of 100 x 100 (scenario, depth) pairs is
+    uniform, and so is the pair (draw at depth d, draw at depth d + 1) on a 5 x 5 grid."""
+    from scipy import stats
+
+    from rospomdp.compile.rng import rand01
+
+    @njit
+    def first_draws(seed, n_i, n_d, out):  # pragma: no cover - compiled
+        rng = np.zeros(1, np.uint64)
+        for i in range(n_i):
+            for d in range(n_d):
+                D.scenario_stream(rng, seed, i, d)
+                out[i, d] = rand01(rng)
+
+    u = np.empty((100, 100))
+    first_draws(np.uint64(77), 100, 100, u)
+    assert stats.chisquare(np.histogram(u, bins=20, range=(0, 1))[0]).pvalue > 1e-3
+    a = np.floor(u[:, :-1] * 5).astype(int).ravel()
+    b = np.floor(u[:, 1:] * 5).astype(int).ravel()
+    assert stats.chisquare(np.bincount(a * 5 + b, minlength=25)).pvalue > 1e-3
