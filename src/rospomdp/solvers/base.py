@@ -153,10 +153,10 @@ def _opt(default: Any, help: str, choices: Any = None) -> Any:
 @dataclass(frozen=True)
 class SolverConfig:
     """Planner settings; every field maps one for one onto a CLI flag, whose text is the
-    field's ``help`` metadata. The fields up to ``rollout_noop_redraws`` are POMCP's (its
-    tree, rollouts and priors); ``despot`` holds AR-DESPOT's own; the rest (budget, depth,
-    belief size, MDP table size, threads, seed) are shared. ``benchmarks/results/README.md``
-    has the measurements behind the defaults."""
+    field's ``help`` metadata. Fields whose help starts with "POMCP" are POMCP's (its tree,
+    rollouts and priors), ``despot`` holds AR-DESPOT's own (``DespotConfig``), and the rest
+    (budget, depth, belief size, MDP table size, legal-action cache, threads, seed) are
+    shared. ``benchmarks/results/README.md`` has the measurements behind the defaults."""
 
     ucb_c: float | None = _opt(
         None,
