@@ -24,10 +24,12 @@ from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, replace
 from multiprocessing import get_context
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rospomdp.errors import RospomdpError
-from rospomdp.execution.loop import EpisodeConfig
+
+if TYPE_CHECKING:  # the loop imports numba; listing the backends must not
+    from rospomdp.execution.loop import EpisodeConfig
 
 log = logging.getLogger(__name__)
 

@@ -23,8 +23,25 @@ from rospomdp.solvers.base import (
     make_planner,
     register_planner,
 )
-from rospomdp.solvers.despot import DESPOT
-from rospomdp.solvers.pomcp import POMCP
+
+TYPE_CHECKING = False
+if TYPE_CHECKING:
+    from rospomdp.solvers.despot import DESPOT
+    from rospomdp.solvers.pomcp import POMCP
+
+
+def __getattr__(name: str) -> object:
+    """``POMCP`` and ``DESPOT`` load their numba kernels only when first asked for (PEP 562)."""
+    if name == "POMCP":
+        from rospomdp.solvers.pomcp import POMCP
+
+        return POMCP
+    if name == "DESPOT":
+        from rospomdp.solvers.despot import DESPOT
+
+        return DESPOT
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "CANDIDATES",

@@ -469,6 +469,9 @@ def posterior_sample(
 
 PlannerFactory = Callable[[CompiledLike, SolverConfig], Planner]
 _REGISTRY: dict[str, PlannerFactory] = {}
+#: Built-in planners by the module that registers them, imported on first use: importing a
+#: planner loads numba and its kernels (about a second), which ``--help`` and ``check`` skip.
+_BUILTIN = {"pomcp": "rospomdp.solvers.pomcp", "despot": "rospomdp.solvers.despot"}
 
 
 def register_planner(name: str, factory: PlannerFactory) -> None:
@@ -477,11 +480,16 @@ def register_planner(name: str, factory: PlannerFactory) -> None:
 
 
 def available_planners() -> tuple[str, ...]:
-    return tuple(sorted(_REGISTRY))
+    """The planner names ``make_planner`` accepts (built-in ones without importing them)."""
+    return tuple(sorted(set(_REGISTRY) | set(_BUILTIN)))
 
 
 def make_planner(name: str, compiled: CompiledLike, config: SolverConfig | None = None) -> Planner:
     """Build the planner registered as ``name`` for ``compiled``."""
+    if name not in _REGISTRY and name in _BUILTIN:
+        import importlib
+
+        importlib.import_module(_BUILTIN[name])
     if name not in _REGISTRY:
         hint = did_you_mean(name, _REGISTRY)
         msg = f"unknown planner {name!r}; expected one of {list(available_planners())}"
