@@ -83,7 +83,9 @@ def test_internal_error_has_its_own_code(capsys, monkeypatch):
     monkeypatch.setattr(cli, "cmd_check", broken)
     code, out, err = run(capsys, "check", ARM)
     assert code == cli_common.EXIT_INTERNAL != cli_common.EXIT_NOT_REACHED
-    assert err.startswith("internal error: ZeroDivisionError") and err.count("\n") == 1
+    # one line and no traceback (a log line another test's handler adds may precede it)
+    assert err.splitlines()[-1].startswith("internal error: ZeroDivisionError")
+    assert err.count("internal error") == 1 and "Traceback" not in err
 
 
 def test_run_stopped_before_the_goal_exits_3(capsys):
