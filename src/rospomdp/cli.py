@@ -87,7 +87,17 @@ def _plan_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
     return [add_run, add_eval, add_convert, add_demo, add_ros]
 
 
-COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_check, *_plan_commands()]
+def _learn_command(sub: argparse._SubParsersAction) -> None:
+    from rospomdp.cli_learn import add_learn
+
+    add_learn(sub)
+
+
+COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _add_check,
+    *_plan_commands(),
+    _learn_command,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,6 +14,8 @@ import re
 import sys
 from typing import Any
 
+from rospomdp.cli_learn import add_learn_every_args, add_world_model_arg, world_arg
+
 EXIT_OK = 0
 
 
@@ -152,6 +154,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
         help="reward of an invalid action (overrides the model's)",
     )
     p.add_argument("--cache-dir", default=None, help="compiled-model cache folder")
+    add_world_model_arg(p)
     add_solver_args(p)
 
 
@@ -229,7 +232,7 @@ def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> i
             args.solver,
             solver_config(args),
             episode_config(args),
-            world=args.world,
+            world=world_arg(args) if executor is None else args.world,
             executor=executor,
             log_path=getattr(args, "log", None),
             on_step=show,
@@ -277,6 +280,7 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
         help="parallel processes (default: the number of cores)",
     )
     p.add_argument("--log-dir", default=None, help="write each episode's log here")
+    add_learn_every_args(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=cmd_eval)
 
@@ -284,6 +288,10 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
 def cmd_eval(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import evaluate
 
+    if args.learn_every is not None:
+        from rospomdp.cli_learn import cmd_eval_learning
+
+        return cmd_eval_learning(args)
     progress_cb, close = _progress(args.episodes, quiet=args.json)
     try:
         res = evaluate(
@@ -292,7 +300,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             args.solver,
             solver_config(args),
             episode_config(args),
-            world=args.world,
+            world=world_arg(args),
             workers=args.workers,
             invalid_penalty=args.invalid_penalty,
             cache_dir=args.cache_dir,

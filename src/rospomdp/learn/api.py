@@ -144,8 +144,8 @@ def learn(
     for pid, p in enumerate(ps.params):
         mean = fit.posterior[offsets[pid] : offsets[pid] + len(p.categories)]
         mean = mean / mean.sum()
-        if p.edit is not None:
-            v = float(mean[p.edit.category])
+        v = float(mean[p.edit.category]) if p.edit is not None else 0.0
+        if p.edit is not None and float(_fmt(v)) != p.values[p.edit.category]:
             result.edits.append(
                 (p.edit.file, p.edit.line, "probability", _fmt(v), p.values[p.edit.category], v)
             )
@@ -230,7 +230,7 @@ def _runtime_rows(
         est, ci = fit_with_interval(rt.family, x)
         for (tag, old), new, (lo, hi) in zip(rt.params, est, ci, strict=True):
             rows.append(_rt_row(f"{base}.{rt.family}.{tag}", rt, old, new, (lo, hi), len(x), ""))
-            if rt.src is not None:
+            if rt.src is not None and float(_fmt(new)) != old:
                 edits.append((rt.src.file, rt.src.line or 1, tag, _fmt(new), old, new))
         rows[-1]["episodes"] = len(files.get(key, ()))
     return rows, edits
