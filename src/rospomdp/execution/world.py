@@ -190,17 +190,25 @@ def _first_diff(a: dict, b: dict) -> str:
 
 
 @lru_cache(maxsize=8)
-def load_true_world(path: str, invalid_penalty: float, planner_hash: str) -> Any:
-    """The compiled true-world model at ``path`` (checked against the planner's model by the
-    caller once per process; cached so that each episode does not re-read it)."""
+def load_true_world(path: str, invalid_penalty: float, stamp: tuple) -> Any:
+    """The compiled true-world model at ``path``, cached per process by its files' ``stamp``
+    so that each episode does not read it again."""
     from rospomdp.execution.session import compile_path
 
     return compile_path(path, invalid_penalty)
 
 
+def _stamp(path: str) -> tuple:
+    p = Path(path)
+    files = sorted(p.iterdir()) if p.is_dir() else [p]
+    return tuple((f.name, f.stat().st_mtime_ns, f.stat().st_size) for f in files if f.is_file())
+
+
 def true_world_for(compiled: Any, path: str) -> Any:
     """Load, check and compile the true-world model for ``compiled``'s planner model."""
-    true = load_true_world(str(path), compiled.model.invalid_penalty, compiled.model_hash)
+    if not Path(path).exists():
+        raise WorldModelError(f"{path}: --world-model: no such file or folder")
+    true = load_true_world(str(path), compiled.model.invalid_penalty, _stamp(str(path)))
     _checked(str(path), compiled.model_hash, true.model_hash, compiled, true)
     return true
 

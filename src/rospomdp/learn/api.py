@@ -50,7 +50,9 @@ class LearnResult:
     converged: bool
     #: (file, line, anchor element, value text) edits that ``write_learned`` applies
     edits: list[tuple[str, int, str, str, float, float]] = field(default_factory=list)
-    rddl_literals: list[tuple[Any, float]] = field(default_factory=list)
+    #: RDDL: (file, start offset, end offset, new text) and the files to copy
+    text_edits: list[tuple[str, int, int, str]] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -155,9 +157,15 @@ def learn(
         result.runtimes, rt_edits = _runtime_rows(declared, kinds, used)
         result.edits.extend(rt_edits)
     else:
+        from rospomdp.learn.rddl_text import rddl_edits
+
+        means = []
         for pid, p in enumerate(ps.params):
             mean = fit.posterior[offsets[pid] : offsets[pid] + len(p.categories)]
-            result.rddl_literals.append((p, mean / mean.sum()))
+            means.append(mean / mean.sum())
+        result.text_edits, unwritten = rddl_edits(model, ps, means, _fmt)
+        result.sources = [str(s) for s in model.sources]
+        result.not_learned += [{"parameter": n, "why": f"not written: {w}"} for n, w in unwritten]
     return result
 
 
@@ -275,10 +283,10 @@ def write_learned(result: LearnResult, out_dir: str | Path) -> list[Path]:
             target.write_bytes(data.encode("utf-8"))
             written.append(target)
     else:
-        from rospomdp.learn.rddl_text import write_rddl_literals
+        from rospomdp.learn.rddl_text import apply_edits
 
         out.mkdir(parents=True, exist_ok=True)
-        written = write_rddl_literals(result, src, out)
+        written = apply_edits(result.sources, result.text_edits, out)
     report = out / "learn-report.json"
     report.write_text(json.dumps(result.as_dict(), indent=2) + "\n", encoding="utf-8")
     return [*written, report]
