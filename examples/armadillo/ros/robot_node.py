@@ -168,6 +168,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="fix the true world: option N of the initial choice (1: can in the "
                         "corridor, 2: outside lab 211); default: sampled")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--world-model", default=None, metavar="TRUE_MODEL",
+                   help="step this model instead (same structure as --model, other "
+                        "probabilities): a world that differs from the planner's model")  # fmt: skip
     p.add_argument("--trace", default=None, help="append each step as a JSON line to this file")
     p.add_argument("--delay", type=float, default=0.0, help="seconds each skill takes")
     p.add_argument("--node-name", default="armadillo_sim")
@@ -192,6 +195,12 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--fault {f!r}: expected N:raise|hang|crash|garbage")
         faults[int(n)] = kind
     model = load_model(args.model)
+    if args.world_model:
+        from rospomdp.execution.world import check_compatible
+
+        true = load_model(args.world_model)
+        check_compatible(model, true, args.world_model)
+        model = true
     mapping = load_mapping(args.mapping)
     generate_srv_modules(mapping.srv_files)
     trace = Path(args.trace) if args.trace else None
