@@ -126,6 +126,8 @@ def render(d: dict[str, Any]) -> str:
     if d["not_learned"]:
         lines += ["", "not learned:"]
         lines += [f"  {r['parameter']}: {r['why']}" for r in d["not_learned"]]
+    if d["approximations"]:
+        lines += ["", "approximate smoothing:"] + [f"  {a}" for a in d["approximations"]]
     if d["skipped"]:
         lines += ["", f"skipped {len(d['skipped'])} log(s):"]
         lines += [f"  {s['file']}:{s['line']}: {s['problem']}" for s in d["skipped"]]

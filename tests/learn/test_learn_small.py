@@ -112,3 +112,17 @@ def test_unexercised_parameter_keeps_its_prior(setup, tmp_path):
             assert "keeps its prior" in p["note"]
     assert any(not p["exercised"] for p in r.params)
     assert np.isfinite(r.log_likelihood)
+
+
+def test_state_limit_keeps_the_most_probable_states_and_says_so(setup, big_logs):
+    _root, model, _true, _c = setup
+    exact = learn(model, big_logs[:30], prior_strength=2)
+    assert exact.approximations == []
+    beam = learn(model, big_logs[:30], prior_strength=2, max_states=1)
+    assert beam.approximations and "most probable" in beam.approximations[0]
+    # an episode whose later steps need a state the cut dropped is skipped, with its line
+    assert len(beam.episodes) + len(beam.problems) == len(exact.episodes)
+    assert all("cannot happen" in p.what for p in beam.problems)
+    a = {p["parameter"]: p["new"] for p in exact.params}
+    b = {p["parameter"]: p["new"] for p in beam.params}
+    assert all(abs(a[k] - b[k]) < 0.15 for k in a)

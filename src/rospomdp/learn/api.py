@@ -53,6 +53,8 @@ class LearnResult:
     #: RDDL: (file, start offset, end offset, new text) and the files to copy
     text_edits: list[tuple[str, int, int, str]] = field(default_factory=list)
     sources: list[str] = field(default_factory=list)
+    #: episodes smoothed over a cut state set (``max_states``), with how much was dropped
+    approximations: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -69,6 +71,7 @@ class LearnResult:
             "parameters": self.params,
             "runtimes": self.runtimes,
             "not_learned": self.not_learned,
+            "approximations": self.approximations,
         }
 
     def values(self) -> dict[str, float]:
@@ -115,6 +118,7 @@ def learn(
     outcomes = Outcomes(model, ps)
     init = initial_support(model)
     trellises, used = [], []
+    pruned: list[str] = []
     for ep in episodes:
         tr = build_trellis(ep, compiled, outcomes, init, max_states)
         if isinstance(tr, Problem):
@@ -122,6 +126,11 @@ def learn(
             continue
         trellises.append(tr)
         used.append(ep)
+        if tr.pruned_steps:
+            pruned.append(
+                f"{ep.file}: {tr.pruned_steps} step(s) kept only the {max_states} most probable "
+                f"hidden states (dropped probability {tr.pruned_mass:.2g})"
+            )
     if not trellises:
         detail = "; ".join(str(p) for p in problems[:3])
         raise LearnError(
@@ -142,6 +151,7 @@ def learn(
         fit.iterations,
         fit.converged,
     )
+    result.approximations = pruned
     offsets = ps.offsets
     for pid, p in enumerate(ps.params):
         mean = fit.posterior[offsets[pid] : offsets[pid] + len(p.categories)]

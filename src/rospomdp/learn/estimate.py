@@ -14,7 +14,9 @@ observation and, when the log has it, the logged reward), then EM alternates:
 At the fixed point the report gives the posterior ``Dirichlet(α0 + E[n])``: its mean, a 95 %
 credible interval and ``E[n]`` (the informative events). The interval counts the expected
 draws as if they had been seen, so it is slightly narrow when the hidden state stays
-ambiguous. A parameter no episode draws keeps its prior and is reported as unexercised.
+ambiguous. When a step allows more than ``max_states`` hidden states, only the most probable
+ones (filtered with the model's values) are kept, a beam of weighted particles; the report
+says how many steps were cut and how much probability they dropped. A parameter no episode draws keeps its prior and is reported as unexercised.
 """
 
 from __future__ import annotations
@@ -42,6 +44,10 @@ class Trellis:
         default_factory=list
     )
     max_states: int = 0
+    #: steps where the state set was cut to the ``max_states`` most probable states, and the
+    #: filtering probability that was dropped in total (0 = exact smoothing)
+    pruned_steps: int = 0
+    pruned_mass: float = 0.0
 
 
 def build_trellis(
@@ -56,6 +62,9 @@ def build_trellis(
     support = [s for s, _ in init]
     tr = Trellis(ep.file, np.array([p for _, p in init], dtype=float))
     tr.init /= tr.init.sum()
+    alpha = tr.init
+    theta0 = np.concatenate([np.asarray(p.values, dtype=float) for p in outcomes.ps.params] or [[]])
+    log_theta0 = np.log(np.where(theta0 > 0, theta0, 1e-300))
     oid_cache: dict[tuple[tuple[int, ...], int], list[int]] = {}
     for t, st in enumerate(ep.steps):
         index: dict[tuple[int, ...], int] = {}
@@ -88,24 +97,27 @@ def build_trellis(
                 "in any state the earlier steps allow (hand-edited, or logged with a model of "
                 "another structure?)",
             )
-        if len(index) > max_states:
-            return Problem(
-                ep.file,
-                st.line,
-                f"step {t}: {len(index)} possible hidden states, more than the exact smoother's "
-                f"limit of {max_states}",
-            )
-        tr.steps.append(
-            (
-                np.array(src, dtype=np.int64),
-                np.array(dst, dtype=np.int64),
-                np.array(lf),
-                np.array(rows).reshape(len(src), K),
-                len(index),
-            )
-        )
-        tr.max_states = max(tr.max_states, len(index))
-        support = list(index)
+        S = np.array(src, dtype=np.int64)
+        D = np.array(dst, dtype=np.int64)
+        LF = np.array(lf)
+        C = np.array(rows).reshape(len(src), K)
+        states = list(index)
+        tr.max_states = max(tr.max_states, len(states))
+        w = alpha[S] * np.exp(LF + C @ log_theta0)
+        nxt = np.bincount(D, w, minlength=len(states))
+        if len(states) > max_states:  # keep the most probable states (under the prior values)
+            keep = np.sort(np.argsort(-nxt, kind="stable")[:max_states])
+            tr.pruned_mass += float(1.0 - nxt[keep].sum() / nxt.sum())
+            tr.pruned_steps += 1
+            new_id = np.full(len(states), -1)
+            new_id[keep] = np.arange(len(keep))
+            sel = new_id[D] >= 0
+            S, D, LF, C = S[sel], new_id[D[sel]], LF[sel], C[sel]
+            states = [states[i] for i in keep]
+            nxt = nxt[keep]
+        tr.steps.append((S, D, LF, C, len(states)))
+        alpha = nxt / nxt.sum()
+        support = states
     return tr
 
 
