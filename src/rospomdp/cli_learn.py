@@ -154,7 +154,13 @@ def add_learn_every_args(p: argparse.ArgumentParser) -> None:
         help="refit the model from all logs after every K episodes and plan the next ones "
         "with it (needs --log-dir for the logs and refitted models)",
     )
-    p.add_argument("--prior-strength", type=float, default=10.0, metavar="N")
+    p.add_argument(
+        "--prior-strength",
+        type=float,
+        default=10.0,
+        metavar="N",
+        help="with --learn-every: weight of MODEL's values in each refit, in events (default 10)",
+    )
 
 
 def world_arg(args: argparse.Namespace) -> Any:
