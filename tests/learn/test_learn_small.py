@@ -64,7 +64,9 @@ def test_coverage_of_credible_intervals(setup):
     root, model, true, compiled = setup
     hits, total = 0, 0
     for k in range(12):
-        logs = run_episodes(compiled, str(true), range(1000 + 40 * k, 1040 + 40 * k), root / f"c{k}")
+        logs = run_episodes(
+            compiled, str(true), range(1000 + 40 * k, 1040 + 40 * k), root / f"c{k}"
+        )
         r = learn(model, logs, prior_strength=2)
         for p in r.params:
             lo, hi = p["ci95"]

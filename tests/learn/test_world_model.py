@@ -42,7 +42,10 @@ def test_own_world_samples_the_model_runtimes_and_option(models):
     compiled, _true, _root = models
     w = SimulatedWorld(compiled, 3, 2)
     assert w.spec == WorldSpec(2, None) and w.true is compiled
-    names = [compiled.model.grounding.key_name(compiled.model, k) for k in compiled.model.grounding.state.keys]
+    names = [
+        compiled.model.grounding.key_name(compiled.model, k)
+        for k in compiled.model.grounding.state.keys
+    ]
     assert w.state[names.index("item_at(b)")] == 1
     d = w.execute(ActionCall("grab", ("r", "b"))).duration  # invalid: robot at a
     assert d == 0.0
