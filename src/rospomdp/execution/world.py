@@ -121,9 +121,13 @@ def check_compatible(model: Model, true_model: Model, where: str) -> None:
     if set(model.actions) != set(true_model.actions):
         faults.append(f"actions differ: {sorted(set(model.actions) ^ set(true_model.actions))}")
     else:
-        for name, a in model.actions.items():
-            b = true_model.actions[name]
-            if (a.params, a.precondition, a.observes) != (b.params, b.precondition, b.observes):
+        for name, act in model.actions.items():
+            other = true_model.actions[name]
+            if (act.params, act.precondition, act.observes) != (
+                other.params,
+                other.precondition,
+                other.observes,
+            ):
                 faults.append(f"action '{name}': parameters, precondition or observations differ")
     for what in ("reward", "goal", "terminal", "invalid_penalty", "nonfluent_values"):
         if getattr(model, what) != getattr(true_model, what):

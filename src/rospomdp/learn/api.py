@@ -305,13 +305,11 @@ def write_learned(result: LearnResult, out_dir: str | Path) -> list[Path]:
 def _edit_value(text: str, where: SourceRef, tag: str, value: str, old: float) -> str:
     """``text`` with the ``value`` attribute of the first ``<tag>`` from ``where.line`` on set
     to ``value`` (checked to hold ``old`` now)."""
-    starts = [0]
-    for m in re.finditer("\n", text):
-        starts.append(m.end())
+    starts = [0] + [nl.end() for nl in re.finditer("\n", text)]
     pos = starts[min((where.line or 1) - 1, len(starts) - 1)]
-    m = re.compile(r"<" + re.escape(tag) + r"(?=[\s/>])[^>]*?\bvalue\s*=\s*([\"'])(.*?)\1").search(
-        text, pos
-    )
+    m: re.Match[str] | None = re.compile(
+        r"<" + re.escape(tag) + r"(?=[\s/>])[^>]*?\bvalue\s*=\s*([\"'])(.*?)\1"
+    ).search(text, pos)
     if m is None:
         raise LearnError(f"{where}: no <{tag} value=...> found to write the learned value into")
     try:

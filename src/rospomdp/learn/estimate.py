@@ -63,7 +63,7 @@ def build_trellis(
     tr = Trellis(ep.file, np.array([p for _, p in init], dtype=float))
     tr.init /= tr.init.sum()
     alpha = tr.init
-    theta0 = np.concatenate([np.asarray(p.values, dtype=float) for p in outcomes.ps.params] or [[]])
+    theta0 = current_values(outcomes.ps)
     log_theta0 = np.log(np.where(theta0 > 0, theta0, 1e-300))
     oid_cache: dict[tuple[tuple[int, ...], int], list[int]] = {}
     for t, st in enumerate(ep.steps):
@@ -75,12 +75,12 @@ def build_trellis(
             oids = oid_cache.get(key)
             if oids is None:
                 oids = oid_cache[key] = [compiled.obs_from_tuple(st.action, o[1]) for o in outs]
-            for (nxt, _obs, rew, _done, counts, logp), oid in zip(outs, oids, strict=True):
+            for (s_next, _obs, rew, _done, counts, logp), oid in zip(outs, oids, strict=True):
                 if oid != st.obs_id:
                     continue
                 if st.reward is not None and abs(rew - st.reward) > 1e-6 * max(1.0, abs(rew)):
                     continue
-                j = index.setdefault(nxt, len(index))
+                j = index.setdefault(s_next, len(index))
                 src.append(i)
                 dst.append(j)
                 lf.append(logp)
@@ -119,6 +119,11 @@ def build_trellis(
         alpha = nxt / nxt.sum()
         support = states
     return tr
+
+
+def current_values(ps: ParamSet) -> np.ndarray:
+    """The model's values of every parameter category, concatenated."""
+    return np.array([v for p in ps.params for v in p.values], dtype=float)
 
 
 def initial_support(model: Any) -> list[tuple[tuple[int, ...], float]]:
@@ -178,7 +183,7 @@ def em(
 ) -> Fit:
     """Expectation-maximisation of the posterior mean (see the module docstring)."""
     offsets = ps.offsets
-    theta0 = np.concatenate([np.asarray(p.values, dtype=float) for p in ps.params] or [[]])
+    theta0 = current_values(ps)
     prior = strength * theta0
     theta = theta0.copy()
     K = len(theta)

@@ -53,7 +53,7 @@ def _records(path: Path) -> tuple[list[tuple[int, dict[str, Any]]], Problem | No
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         return [], Problem(str(path), 1, f"cannot read the log: {e}")
-    out = []
+    out: list[tuple[int, dict[str, Any]]] = []
     lines = text.split("\n")
     for i, line in enumerate(lines, 1):
         if not line.strip():

@@ -40,7 +40,7 @@ def learn_while_acting(
     work.mkdir(parents=True, exist_ok=True)
     current = Path(path)
     hashes: set[str] = set()
-    logs: list[Path] = []
+    logs: list[str | Path] = []
     blocks: list[dict[str, Any]] = []
     n_blocks = math.ceil(episodes / every)
     for b in range(n_blocks):

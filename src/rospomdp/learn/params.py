@@ -204,6 +204,7 @@ def _observe_param(model: Model, d: object, ps: ParamSet) -> None:
         )
     )
     for node, correct in ((inner.then, "observed_true"), (inner.else_, "observed_false")):
+        assert isinstance(node, Discrete)
         cats = tuple(
             0 if isinstance(v, Obj) and v.name == correct else 1 for v, _p in node.outcomes
         )

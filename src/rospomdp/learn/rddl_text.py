@@ -113,13 +113,13 @@ def rddl_edits(
                 pid, cats = ps.discrete[id(node)]
                 pairs = {m.group(1): m for m in _PAIR.finditer(text, a, b)}
                 for (v, p), c in zip(node.outcomes, cats, strict=True):
-                    m = pairs.get(to_text(v))
-                    if m is None or abs(float(m.group(2)) - float(p.value)) > 1e-9:  # type: ignore[attr-defined]
+                    pm = pairs.get(to_text(v))
+                    if pm is None or abs(float(pm.group(2)) - float(p.value)) > 1e-9:  # type: ignore[attr-defined]
                         unwritten.append((f.name, f"{f.cpf.src}: outcome {to_text(v)} not found"))
                         continue
                     new = fmt(float(means[pid][c]))
-                    if float(new) != float(m.group(2)):
-                        edits.append((file, m.start(2), m.end(2), new))
+                    if float(new) != float(pm.group(2)):
+                        edits.append((file, pm.start(2), pm.end(2), new))
     return edits, unwritten
 
 
