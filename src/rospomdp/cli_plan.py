@@ -27,6 +27,13 @@ from rospomdp.cli_common import (
     timed_phase,
 )
 from rospomdp.cli_learn import add_learn_every_args, add_world_model_arg, world_arg
+from rospomdp.cli_report import (
+    add_backend_flags,
+    add_report_flag,
+    prepare_run_report,
+    write_eval_report,
+    write_run_report,
+)
 
 
 # ---- solver flags, one per SolverConfig field ----------------------------------------------
@@ -128,6 +135,7 @@ def episode_config(args: argparse.Namespace) -> Any:
         particles=args.particles,
         max_steps=args.max_steps,
         goal_belief=args.goal_belief,
+        log_root=getattr(args, "log_root", 5),
     )
 
 
@@ -226,6 +234,7 @@ def add_run(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--token", default=None, help="shared token for a non-loopback dispatcher")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_report_flag(p)
     p.set_defaults(func=cmd_run)
 
 
@@ -256,7 +265,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     compiled = _compile(args, args.path)
     if args.outcome is not None:
         _record_operator_outcome(args.resume, args.outcome, compiled)
-    return _run_and_report(args, compiled, _executor(args, compiled))
+    prepare_run_report(args)
+    code = _run_and_report(args, compiled, _executor(args, compiled))
+    write_run_report(args)
+    return code
 
 
 def _record_operator_outcome(path: str, outcome: str, compiled: Any) -> None:
@@ -380,6 +392,8 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
     )
     add_learn_every_args(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    add_backend_flags(p)
+    add_report_flag(p)
     p.set_defaults(func=cmd_eval)
 
 
@@ -407,10 +421,13 @@ def cmd_eval(args: argparse.Namespace) -> int:
             cache_dir=args.cache_dir,
             log_dir=args.log_dir,
             progress=progress_cb,
+            backend=args.backend,
+            address=args.address,
         )
     finally:
         close()
     d = res.as_dict()
+    write_eval_report(args, d)
     if args.json:
         print(json.dumps(d, indent=2))
         return EXIT_OK
