@@ -25,6 +25,7 @@ from rospomdp.cli_common import (
     probability,
     timed_phase,
 )
+from rospomdp.cli_learn import add_learn_every_args, add_world_model_arg, world_arg
 from rospomdp.cli_report import (
     add_backend_flags,
     add_report_flag,
@@ -201,6 +202,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--invalid-penalty", type=float, metavar="X", default=None, help=PENALTY_HELP)
     p.add_argument("--cache-dir", default=None, metavar="DIR", help=CACHE_HELP)
+    add_world_model_arg(p)
     add_solver_args(p)
 
 
@@ -362,7 +364,7 @@ def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> i
             args.solver,
             solver_config(args),
             episode_config(args),
-            world=args.world,
+            world=world_arg(args) if executor is None else args.world,
             executor=executor,
             log_path=getattr(args, "log", None),
             on_step=show,
@@ -427,6 +429,7 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="write each episode's log here (episode-SEED.jsonl)",
     )
+    add_learn_every_args(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     add_backend_flags(p)
     add_report_flag(p)
@@ -436,6 +439,10 @@ def add_eval(sub: argparse._SubParsersAction) -> None:
 def cmd_eval(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import evaluate
 
+    if args.learn_every is not None:
+        from rospomdp.cli_learn import cmd_eval_learning
+
+        return cmd_eval_learning(args)
     _announce(args, "eval", args.path)
     has_goal = _compile(args, args.path).model.goal is not None  # workers load it from cache
     note(f"running {plural(args.episodes, 'episode')} ...")
@@ -447,7 +454,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
             args.solver,
             solver_config(args),
             episode_config(args),
-            world=args.world,
+            world=world_arg(args),
             workers=args.workers,
             invalid_penalty=args.invalid_penalty,
             cache_dir=args.cache_dir,
