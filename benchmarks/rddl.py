@@ -8,15 +8,23 @@ On sysadmin_pomdp, elevators_pomdp, traffic_pomdp and crossing_traffic_pomdp, in
   written into ``subs`` first (``PyRDDLSim.set_state``; its cost is printed separately).
 Target: compiled >= 1,000 x pyRDDLGym on every instance.
 
+``--cold-compile`` instead times ``compile_model`` from an empty model cache, each case in a
+fresh process (best of ``--repeats``; issue 18's target: <= 5 s for every IPPC POMDP instance).
+
     .venv/bin/python benchmarks/rddl.py [--samples 1000000] [--pyrddl-steps 300] \
         [--only sysadmin:10 traffic:1]
+    .venv/bin/python benchmarks/rddl.py --cold-compile --only elevators:10 traffic:10
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -68,6 +76,50 @@ def pairs(c, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:  # type: ignor
     return np.ascontiguousarray(np.array(S, dtype=np.int64)), np.array(A, dtype=np.int64)
 
 
+COLD = r"""
+import json, sys, time
+from rospomdp.compile import compile_model
+from rospomdp.io.rddl import read_rddl
+from rospomdp.io.rddl.corpus import problem
+m = read_rddl(problem(sys.argv[1]).folder, int(sys.argv[2]))
+t, c = time.perf_counter(), time.process_time()
+cm = compile_model(m, cache_dir=sys.argv[3])
+print(json.dumps({"wall": time.perf_counter() - t, "cpu": time.process_time() - c,
+                  "generated": cm.generated, "hits": cm.cache_hits,
+                  "S": cm.state_size, "A": cm.n_actions}))
+"""
+
+
+def cold_compile(cases: list[tuple[str, int]], repeats: int) -> int:
+    """``compile_model`` from an empty cache, each case in a fresh process."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    print(f"{'instance':26} {'S':>4} {'A':>4} {'cold compile s (wall)':>22} {'CPU s':>7}")
+    worst = 0.0
+    for name, k in cases:
+        runs = []
+        for _ in range(repeats):
+            with tempfile.TemporaryDirectory() as d:
+                res = subprocess.run(
+                    [sys.executable, "-c", COLD, f"{name}_pomdp", str(k), d],
+                    env=env,
+                    capture_output=True,
+                    text=True,
+                    timeout=900,
+                    check=True,
+                )
+            runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+        best = min(runs, key=lambda r: r["wall"])
+        assert best["generated"] and best["hits"] == 0, best
+        worst = max(worst, best["wall"])
+        print(
+            f"{name + '_pomdp ' + str(k):26} {best['S']:>4} {best['A']:>4} "
+            f"{best['wall']:>22.2f} {best['cpu']:>7.2f}",
+            flush=True,
+        )
+    print(f"\nslowest cold compile: {worst:.2f} s (target <= 5 s)")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--samples", type=int, default=1_000_000)
@@ -80,8 +132,12 @@ def main() -> int:
         metavar="NAME:K",
         help="run only these cases, e.g. sysadmin:10 traffic:1 (default: all 8)",
     )
+    ap.add_argument("--cold-compile", action="store_true", help="time cold compiles only")
+    ap.add_argument("--repeats", type=int, default=1, help="cold compiles per case (best of)")
     args = ap.parse_args()
     cases = CASES if not args.only else [(x.split(":")[0], int(x.split(":")[1])) for x in args.only]
+    if args.cold_compile:
+        return cold_compile(cases, args.repeats)
     logging.basicConfig(level=logging.ERROR)
     print(
         f"{'instance':26} {'S':>4} {'A':>4} {'compiled steps/s':>17} "

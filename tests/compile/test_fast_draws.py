@@ -16,7 +16,9 @@ from numba import njit
 from scipy.stats import binomtest, chi2_contingency, chisquare
 
 from rospomdp.compile import compile_model
-from rospomdp.compile.codegen import Codegen, Ctx, _speculable, generate
+from rospomdp.compile.codegen import generate
+from rospomdp.compile.codegen.emit import Ctx
+from rospomdp.compile.codegen.expr import ExprEmitter, speculable
 from rospomdp.compile.rng import bern_threshold32, next_u64, out_at, seed_stream, skip, u32_at
 from rospomdp.io.rddl import read_rddl
 from rospomdp.io.rddl.corpus import problem
@@ -136,20 +138,20 @@ def test_speculable_arms() -> None:
     """Which ``if`` arms ``select`` may compute where their condition is false."""
     x = Var("?x")
     run = Fluent("running", (x,))
-    assert _speculable(Op("+", (Const(0.45), Op("*", (Const(0.5), run)))), "(0.45 + (0.5 * a))")
-    assert not _speculable(Op("/", (Const(1.0), run)), "(1.0 / a)")  # may divide by zero
+    assert speculable(Op("+", (Const(0.45), Op("*", (Const(0.5), run)))), "(0.45 + (0.5 * a))")
+    assert not speculable(Op("/", (Const(1.0), run)), "(1.0 / a)")  # may divide by zero
     # a division generated as a reciprocal table lookup cannot fail
-    assert _speculable(Op("/", (run, Fluent("DEGREE", (x,)))), "(a * RCP_0[i1])")
-    assert not _speculable(Op("mod", (Const(3), run)), "(3 % a)")
-    assert not _speculable(Op("ln", (run,)), "math.log(a)")
-    assert not _speculable(Bernoulli(Const(0.5)), "t1")  # a draw
-    assert not _speculable(Fluent("running", (Op("+", (x, Const(1))),)), "s[i1 + 1]")
-    assert not _speculable(Const(1.0), "x" * 200)  # too long to be worth computing always
+    assert speculable(Op("/", (run, Fluent("DEGREE", (x,)))), "(a * RCP_0[i1])")
+    assert not speculable(Op("mod", (Const(3), run)), "(3 % a)")
+    assert not speculable(Op("ln", (run,)), "math.log(a)")
+    assert not speculable(Bernoulli(Const(0.5)), "t1")  # a draw
+    assert not speculable(Fluent("running", (Op("+", (x, Const(1))),)), "s[i1 + 1]")
+    assert not speculable(Const(1.0), "x" * 200)  # too long to be worth computing always
 
 
 def test_reciprocal_table_only_when_never_zero() -> None:
     m = read_rddl(problem("sysadmin").folder, 1)
-    cg = Codegen(m)
+    cg = ExprEmitter(m)
     ctx = Ctx({"?x": "i1"}, {"?x": "computer"})
     y = Var("?y")
     degree = Agg("sum", (("?y", "computer"),), Fluent("CONNECTED", (y, Var("?x"))))

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from rospomdp.compile import compile_model
-from rospomdp.compile.codegen import Codegen, generate
+from rospomdp.compile.codegen import aggregates, generate
+from rospomdp.compile.codegen.expr import ExprEmitter
 from rospomdp.compile.rng import seed_stream
 from rospomdp.io.rddl import read_rddl
 from rospomdp.model.expr import Agg, Const, Fluent, If, Op, Var, and_
@@ -113,24 +114,24 @@ def test_sparse_split_forms() -> None:
     """Which body shapes have a constant guard, and whether it filters or absorbs."""
     from rospomdp.io.rddl.corpus import problem
 
-    cg = Codegen(read_rddl(problem("sysadmin").folder, 1))
+    cg = ExprEmitter(read_rddl(problem("sysadmin").folder, 1))
     G = Fluent("CONNECTED", (Var("?y"), Var("?x")))
     B = Fluent("running", (Var("?y"),))
 
     def ok(c: object) -> bool:
-        return cg.is_const(c, {"?x", "?y"})  # type: ignore[arg-type]
+        return aggregates.is_const(cg, c, {"?x", "?y"})  # type: ignore[arg-type]
 
     v = (("?y", "computer"),)
-    assert cg.sparse_split(Agg("sum", v, and_(G, B)), ok) == (G, B, "filter")
-    assert cg.sparse_split(Agg("exists", v, and_(B, G)), ok) == (G, B, "filter")
-    assert cg.sparse_split(Agg("forall", v, Op("=>", (G, B))), ok) == (G, B, "filter")
-    assert cg.sparse_split(Agg("forall", v, and_(G, B)), ok) == (G, B, "absorb")
-    assert cg.sparse_split(Agg("prod", v, and_(G, B)), ok) == (G, B, "absorb")
+    assert aggregates.sparse_split(cg, Agg("sum", v, and_(G, B)), ok) == (G, B, "filter")
+    assert aggregates.sparse_split(cg, Agg("exists", v, and_(B, G)), ok) == (G, B, "filter")
+    assert aggregates.sparse_split(cg, Agg("forall", v, Op("=>", (G, B))), ok) == (G, B, "filter")
+    assert aggregates.sparse_split(cg, Agg("forall", v, and_(G, B)), ok) == (G, B, "absorb")
+    assert aggregates.sparse_split(cg, Agg("prod", v, and_(G, B)), ok) == (G, B, "absorb")
     x = If(G, Const(0.5), Const(1.0))
-    assert cg.sparse_split(Agg("prod", v, x), ok) == (G, Const(0.5), "filter")
-    assert cg.sparse_split(Agg("prod", v, If(G, Const(0.5), Const(0.0))), ok) is None
-    assert cg.sparse_split(Agg("sum", v, B), ok) is None  # no constant part
-    assert cg.sparse_split(Agg("max", v, and_(G, B)), ok) is None
+    assert aggregates.sparse_split(cg, Agg("prod", v, x), ok) == (G, Const(0.5), "filter")
+    assert aggregates.sparse_split(cg, Agg("prod", v, If(G, Const(0.5), Const(0.0))), ok) is None
+    assert aggregates.sparse_split(cg, Agg("sum", v, B), ok) is None  # no constant part
+    assert aggregates.sparse_split(cg, Agg("max", v, and_(G, B)), ok) is None
 
 
 def test_hand_model_is_generated_sparse(hand: Path) -> None:

@@ -1,0 +1,101 @@
+"""Module-level constant arrays of a generated module (non-fluent values, tabulated constant
+aggregates, reciprocals, sparse index lists, bit masks) and the generation-time evaluator of
+state-free expressions that fills them."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from rospomdp.compile.codegen.emit import float_array, int_array
+from rospomdp.model.expr import Agg, Const, Expr, Fluent, If, Obj, Op, Var
+from rospomdp.model.pomdp import FluentDef, Model
+from rospomdp.model.simplify import apply_op
+
+#: what ``const_value`` raises for an expression it cannot evaluate at generation time
+NOT_CONSTANT = (TypeError, ValueError, ZeroDivisionError, OverflowError)
+
+_AGG_VALUE: dict[str, Callable[[Iterable[Any]], Any]] = {
+    "exists": any,
+    "forall": all,
+    "sum": sum,
+    "prod": math.prod,
+    "min": min,
+    "max": max,
+}
+
+
+class ConstTables:
+    """The named constant arrays of one module, each distinct array text stored once."""
+
+    def __init__(self, model: Model) -> None:
+        self.m = model
+        self.arrays: dict[str, str] = {}  # name -> array text
+        self.nonfluents: dict[str, str] = {}  # non-fluent name -> table name
+
+    def intern(self, stem: str, text: str) -> str:
+        """The module constant holding array ``text`` (a new ``STEM_k`` if none holds it)."""
+        name = next((k for k, t in self.arrays.items() if t == text), None) or self.fresh(stem)
+        self.arrays[name] = text
+        return name
+
+    def fresh(self, stem: str) -> str:
+        """A fresh module-constant name ``STEM_k`` (numbered per stem)."""
+        return f"{stem}_{sum(k.startswith(stem + '_') for k in self.arrays)}"
+
+    def nonfluent(self, f: FluentDef) -> str:
+        """The table name of non-fluent ``f`` (its ground values, row-major)."""
+        if f.name not in self.nonfluents:
+            self.nonfluents[f.name] = f"NF_{len(self.nonfluents)}"
+        return self.nonfluents[f.name]
+
+    def nonfluent_array(self, f: FluentDef) -> str:
+        vals = []
+        for args in self.m.ground_args(f.params):
+            v = self.m.nonfluent_values.get((f.name, tuple(args)), f.default)
+            if isinstance(v, str):
+                v = self.m.types[f.range].index(v)
+            vals.append(v)
+        if f.range == "real":
+            return float_array(vals)
+        return int_array([int(v) for v in vals])
+
+    def lines(self) -> list[str]:
+        """The module's assignments: non-fluent tables first, then the others."""
+        out = [
+            f"{tab} = {self.nonfluent_array(self.m.fluents[name])}  # {name}"
+            for name, tab in self.nonfluents.items()
+        ]
+        out.extend(f"{tab} = {text}" for tab, text in self.arrays.items())
+        return out
+
+
+def const_value(model: Model, e: Expr, b: dict[str, int]) -> Any:
+    """The value of a state-free, deterministic expression under variable bindings ``b``
+    (raises one of ``NOT_CONSTANT`` when it has no value at generation time)."""
+    if isinstance(e, Const):
+        return e.value
+    if isinstance(e, Var):
+        return b[e.name]
+    if isinstance(e, Obj):
+        return model.types[e.type].index(e.name)
+    if isinstance(e, Fluent):
+        f = model.fluents[e.name]
+        key = (e.name, tuple(int(const_value(model, a, b)) for a in e.args))
+        return model.nonfluent_values.get(key, f.default)
+    if isinstance(e, Op):
+        return apply_op(e.op, [const_value(model, a, b) for a in e.args])
+    if isinstance(e, If):
+        return const_value(model, e.then if const_value(model, e.cond, b) else e.else_, b)
+    if isinstance(e, Agg):
+        names = [v for v, _ in e.vars]
+        vals = [
+            const_value(model, e.body, {**b, **dict(zip(names, combo, strict=True))})
+            for combo in model.ground_args(tuple(ty for _, ty in e.vars))
+        ]
+        fn = _AGG_VALUE.get(e.op)
+        if fn is None:
+            raise TypeError(f"aggregate '{e.op}'")
+        return fn(vals)
+    raise TypeError(type(e).__name__)

@@ -1,0 +1,43 @@
+"""The code generator package: its cache key covers every file of it, and the numba
+decorator options are parameters of the function builder."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from rospomdp.compile.codegen import version
+from rospomdp.compile.codegen.module import FASTMATH, njit_function
+
+PACKAGE = Path(version.__file__).parent
+
+
+def test_every_package_file_is_hashed() -> None:
+    names = {p.name for p in version.hashed_sources() if p.parent == PACKAGE}
+    assert names == {p.name for p in PACKAGE.glob("*.py")}
+    assert {"lower.py", "rng.py", "api.py", "bits.py"} <= {p.name for p in version.hashed_sources()}
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in PACKAGE.glob("*.py")))
+def test_editing_any_package_file_changes_the_generator_hash(
+    name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A copy of compile/ whose ``name`` gets one more comment line hashes differently."""
+    shutil.copytree(PACKAGE.parent, tmp_path / "compile", ignore=shutil.ignore_patterns("*.pyc"))
+    copy = tmp_path / "compile" / "codegen"
+    monkeypatch.setattr(version, "_PACKAGE", copy)
+    before = version.generator_hash.__wrapped__()
+    with (copy / name).open("a") as f:
+        f.write("# edited\n")
+    assert version.generator_hash.__wrapped__() != before
+
+
+def test_decorator_options_are_parameters() -> None:
+    body = "    return 0\n"
+    assert njit_function("f", "x", body).startswith("@njit(cache=True)\ndef f(x):\n")
+    text = njit_function("step", "s", body, sig="STEP_SIG", fastmath=FASTMATH, nrt=False)
+    assert text.splitlines()[0] == (
+        "@njit(STEP_SIG, fastmath={'reassoc', 'nsz'}, cache=True, _nrt=False)"
+    )
