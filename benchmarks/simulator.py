@@ -34,19 +34,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from rospomdp.compile import compile_model  # noqa: E402
-from rospomdp.compile.api import RNG, STATE, STEP_FT  # noqa: E402
+from rospomdp.compile.api import RNG, STATE, STATES, STEP_FT  # noqa: E402
 from rospomdp.compile.rng import rand01, seed_stream  # noqa: E402
 from rospomdp.model import interpreter as interp  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "armadillo"
 TARGET = 5_000_000
-STATES2D = types.Array(types.int64, 2, "C")
 WALL: dict[int, float] = {}  # wall-clock rates, in measurement order (printed for reference)
 IDX = types.Array(types.int64, 1, "C")
 
 
 # ---- loops ------------------------------------------------------------------------------------
-@njit(types.float64(STEP_FT, STATES2D, IDX, types.int64, STATE, STATE, RNG), cache=True)
+@njit(types.float64(STEP_FT, STATES, IDX, types.int64, STATE, STATE, RNG), cache=True)
 def loop_fp(step_fn, S, A, n, s, out, rng):  # pragma: no cover - compiled
     acc = 0.0
     k = A.shape[0]

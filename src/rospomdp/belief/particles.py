@@ -19,14 +19,12 @@ from typing import Any
 import numpy as np
 from numba import njit, types
 
-from rospomdp.compile.api import INIT_FT, INVALID_OBS, RNG, STEP_FT
+from rospomdp.compile.api import INIT_FT, INVALID_OBS, RNG, STATE, STATES, STEP_FT
 from rospomdp.compile.rng import randint
 from rospomdp.errors import RospomdpError
 
 log = logging.getLogger(__name__)
 
-I64_1D = types.Array(types.int64, 1, "C")
-I64_2D = types.Array(types.int64, 2, "C")
 _PAIR = types.UniTuple(types.int64, 2)
 
 
@@ -49,7 +47,7 @@ class BeliefDepletedError(RospomdpError):
 
 
 @njit(
-    _PAIR(STEP_FT, I64_2D, types.int64, types.int64, I64_2D, types.int64, types.int64, RNG),
+    _PAIR(STEP_FT, STATES, types.int64, types.int64, STATES, types.int64, types.int64, RNG),
     cache=True,
 )
 def reject_update(step, particles, action, obs, out, n_target, max_tries, rng):  # pragma: no cover
@@ -84,7 +82,7 @@ def reject_update(step, particles, action, obs, out, n_target, max_tries, rng): 
 
 
 @njit(
-    _PAIR(STEP_FT, INIT_FT, I64_1D, I64_1D, I64_2D, types.int64, types.int64, types.int64, RNG),
+    _PAIR(STEP_FT, INIT_FT, STATE, STATE, STATES, types.int64, types.int64, types.int64, RNG),
     cache=True,
 )
 def replay_fill(
@@ -114,7 +112,7 @@ def replay_fill(
     return k, tries
 
 
-@njit(types.void(INIT_FT, I64_2D, RNG), cache=True)
+@njit(types.void(INIT_FT, STATES, RNG), cache=True)
 def sample_initial(init, out, rng):  # pragma: no cover - compiled
     for i in range(out.shape[0]):
         init(out[i], rng)

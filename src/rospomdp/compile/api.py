@@ -11,14 +11,19 @@ serves every model (shared/notes/numba.md §2, pattern B):
 * ``init(out, rng)``: samples an initial state from the initial belief into ``out``.
 
 States are ``int64[::1]`` of length ``state_size`` in ``Grounding.state`` order; ``rng`` is a
-``uint64[::1]`` stream from ``rng.seed_stream``.
+``uint64[::1]`` stream from ``rng.seed_stream``. ``INVALID_OBS`` (the model's invalid
+observation id) is re-exported here for compiled-code users.
 """
 
 from __future__ import annotations
 
 from numba import types
 
+from rospomdp.model.ground import INVALID_OBS
+
 STATE = types.Array(types.int64, 1, "C")
+#: states as rows (particle sets, batches of states)
+STATES = types.Array(types.int64, 2, "C")
 RNG = types.Array(types.uint64, 1, "C")
 STEP_SIG = types.Tuple((types.int64, types.float64, types.boolean))(STATE, types.int64, STATE, RNG)
 LEGAL_SIG = types.boolean(STATE, types.int64)
@@ -27,4 +32,15 @@ STEP_FT = types.FunctionType(STEP_SIG)
 LEGAL_FT = types.FunctionType(LEGAL_SIG)
 INIT_FT = types.FunctionType(INIT_SIG)
 
-INVALID_OBS = -1
+__all__ = [
+    "INIT_FT",
+    "INIT_SIG",
+    "INVALID_OBS",
+    "LEGAL_FT",
+    "LEGAL_SIG",
+    "RNG",
+    "STATE",
+    "STATES",
+    "STEP_FT",
+    "STEP_SIG",
+]

@@ -21,12 +21,12 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from rospomdp.execution.executor import ActionCall, Outcome
+from rospomdp.model.pomdp import INVALID
 from rospomdp.protocol import legacy, wire
 from rospomdp.protocol.wire import ConnectionClosed, FrameReader, ProtocolError
 
 log = logging.getLogger(__name__)
 
-INVALID = "invalid"
 Observations = Mapping[str, Sequence[str]] | Callable[[ActionCall], Sequence[str] | None]
 
 #: handshake refusals that no retry can fix
