@@ -13,9 +13,15 @@ fluent named by ``observes`` (``success``, ``observed_true``), else ``name(args)
 joined by ``;``; ``invalid`` for -1; ``none`` for an action that observes nothing. When the
 radix product would not fit in 62 bits (or a fluent is unbounded) the id is a 63-bit hash of the
 values: ``obs_id(symbol)`` still works, ``obs_symbol(id)`` raises.
+
+Compiles report their progress as log records (``compile.progress``); a front-end renders them
+with ``show_compile_progress(sys.stderr)``. Warming the cache for a model is ``compile_model``
+once: the rest of ``compile/`` (``rng``, ``bits``) is inlined into each model's code and has no
+compiled kernel of its own.
 """
 
 from rospomdp.compile.cache import prune_cache
 from rospomdp.compile.compiled import CompiledModel, compile_model
+from rospomdp.compile.progress import compiling, show_compile_progress
 
-__all__ = ["CompiledModel", "compile_model", "prune_cache"]
+__all__ = ["CompiledModel", "compile_model", "compiling", "prune_cache", "show_compile_progress"]

@@ -3,7 +3,8 @@
 The cache key is the model's content hash plus the generator's own hash, so a second process
 with the same model imports the generated module and loads numba's cached machine code without
 generating or compiling anything (``CompiledModel.generated`` / ``.cache_hits`` tell which
-happened).
+happened). Generating and loading is reported through ``compile.progress`` (a front-end shows
+it with ``show_compile_progress``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from numba.core.errors import NumbaError
 from rospomdp.compile.api import INVALID_OBS
 from rospomdp.compile.cache import cache_root, import_module, module_path, write_if_absent
 from rospomdp.compile.codegen import ObsCoding, generate, generator_hash, obs_coding, obs_hash
+from rospomdp.compile.progress import compiling
 from rospomdp.errors import ModelError, did_you_mean
 from rospomdp.model.interpreter import array_to_state, state_to_array
 from rospomdp.model.pomdp import INVALID, GroundAction, GroundKey, Model, Value
@@ -267,20 +269,22 @@ def compile_model(
         per_schema[a.name] = len(codings)
         codings.append(c)
     generated = False
-    if path.exists():
-        os.utime(path)  # recently used (``prune_cache`` keeps these)
-    else:
-        text = generate(model, sparse, fast)
-        generated = write_if_absent(path, text)
-        log.info("generated %s for model %s", path.name, model.name)
-    try:
-        mod = import_module(path)
-    except NumbaError as ex:  # generated code numba rejects: a compiler bug, not the user's
-        first = str(ex).strip().splitlines()[0] if str(ex).strip() else type(ex).__name__
-        raise ModelError(
-            f"internal error: the code generated for model '{model.name}' does "
-            f"not compile ({first}); please report it with {path}"
-        ) from ex
+    n_branches = len({ga.schema for ga in g.actions})
+    with compiling(f"model {model.name} (step, {n_branches} branch{'es' * (n_branches != 1)})"):
+        if path.exists():
+            os.utime(path)  # recently used (``prune_cache`` keeps these)
+        else:
+            text = generate(model, sparse, fast)
+            generated = write_if_absent(path, text)
+            log.info("generated %s for model %s", path.name, model.name)
+        try:
+            mod = import_module(path)  # numba compiles (or loads) step/legal/init here
+        except NumbaError as ex:  # generated code numba rejects: a compiler bug, not the user's
+            first = str(ex).strip().splitlines()[0] if str(ex).strip() else type(ex).__name__
+            raise ModelError(
+                f"internal error: the code generated for model '{model.name}' does "
+                f"not compile ({first}); please report it with {path}"
+            ) from ex
     if getattr(mod, "MODEL_HASH", None) != model.content_hash:
         raise ModelError(
             f"compiled module {path} belongs to another model (hash collision?); delete it"
