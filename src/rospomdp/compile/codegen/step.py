@@ -8,6 +8,8 @@ and terminal on ``s'``."""
 from __future__ import annotations
 
 import math
+from collections.abc import Hashable
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from rospomdp.compile.codegen.emit import Block, Ctx, cast, ident, int_array, lit
@@ -48,8 +50,37 @@ def interm_order(em: ExprEmitter) -> list[FluentDef]:
     return sorted(ims, key=lambda f: (f.level, ims.index(f)))
 
 
+@dataclass
+class Piece:
+    """One statement group of a schema's branch, in order: an intermediate fluent, one state
+    fluent's writes, the observation id or the reward. ``key`` says what it computes (its
+    specialised expression and every intermediate definition it reads, transitively); None
+    when that depends on the schema (it reads the action's arguments)."""
+
+    kind: str  # "interm", "write", "obs" or "reward"
+    fluent: FluentDef | None
+    expr: Expr | None
+    key: Hashable | None
+    #: emitted (non-macro) intermediates it reads, transitively
+    reads: frozenset[str] = frozenset()
+    obs: list[tuple[FluentDef, Expr | None]] = field(default_factory=list)
+    coding: ObsCoding | None = None
+
+
+@dataclass
+class Branch:
+    """A schema's pieces and the naming context they are emitted in."""
+
+    schema: ActionDef
+    index: int
+    ctx: Ctx
+    pieces: list[Piece]
+
+
 def step_body(em: ExprEmitter, schemas: list[ActionDef], act_schema: list[int]) -> Block:
-    """The statements of ``step(s, a, out, rng)``."""
+    """The statements of ``step(s, a, out, rng)``. Pieces that every schema's branch starts
+    (or ends) with, computing the same thing, are emitted once before (after) the branches:
+    the same statements in the same order, so the same draws, in less code to compile."""
     m = em.m
     st = Block()
     st.emit(f"for i in range({em.g.state.size}):")
@@ -59,52 +90,89 @@ def step_body(em: ExprEmitter, schemas: list[ActionDef], act_schema: list[int]) 
     st.emit("sch = ACT_SCHEMA[a]")
     st.emit("oid = np.int64(0)")
     st.emit("r = 0.0")
-    branches: list[tuple[int, Block]] = []
+    live = [schema_pieces(em, a, si) for si, a in enumerate(schemas) if si in act_schema]
+    n_pre, n_post = _common_ends([b.pieces for b in live])
     em.in_step = True
-    for si, a in enumerate(schemas):
-        if si not in act_schema:
-            continue
-        b = Block()
-        schema_branch(em, a, si, b, 0)
-        if not b.lines:
-            b.emit("pass")
-        branches.append((si, b))
+    before, after = Block(), Block()
+    for k in range(n_pre):
+        emit_piece(em, live[0], live[0].pieces[k], before, shared=True, others=live[1:])
+    branches: list[tuple[int, Block]] = []
+    for b in live:
+        blk = Block()
+        middle = b.pieces[n_pre : len(b.pieces) - n_post]
+        if middle:
+            for k in range(len(b.schema.params)):
+                blk.emit(f"p{k} = ACT_ARGS[a, {k}]")
+        for piece in middle:
+            emit_piece(em, b, piece, blk)
+        if not blk.lines:
+            blk.emit("pass")
+        branches.append((b.index, blk))
+    for piece in live[0].pieces[len(live[0].pieces) - n_post :]:
+        emit_piece(em, live[0], piece, after, shared=True)
     em.in_step = False
     for bm, base, cnt in em.bitmasks.values():  # bit j = instance j is true in ``s``
         st.emit(f"{bm} = np.int64(0)")
         st.emit(f"for jm in range({cnt}):")
         st.emit(f"{bm} |= np.int64(s[{f'{base} + jm' if base else 'jm'}] != 0) << jm", 1)
-    for si, b in branches:
-        st.emit(f"{'if' if si == min(act_schema) else 'elif'} sch == {si}:")
-        st.splice(b, 1)
+    st.splice(before, 0)
+    if any(blk.lines != ["pass"] for _, blk in branches):
+        for j, (si, blk) in enumerate(branches):
+            st.emit(f"{'if' if j == 0 else 'elif'} sch == {si}:")
+            st.splice(blk, 1)
+    st.splice(after, 0)
     st.emit("done = False")
-    after = Ctx({}, {}, cur="out", primed="out", where="goal")
+    goal_ctx = Ctx({}, {}, cur="out", primed="out", where="goal")
     if m.goal is not None:
         ge = spec(em, m.goal.condition, None, {})
-        b = Block()
-        c = em.as_bool(ge, after, b)
-        st.splice(b, 0)
+        gb = Block()
+        c = em.as_bool(ge, goal_ctx, gb)
+        st.splice(gb, 0)
         st.emit(f"if {c}:")
         st.emit(f"r += {lit(float(m.goal.reward))}", 1)
         st.emit("done = True", 1)
     if m.terminal is not None:
-        after.where = "terminal condition"
+        goal_ctx.where = "terminal condition"
         te = spec(em, m.terminal, None, {})
-        b = Block()
-        c = em.as_bool(te, after, b)
-        st.splice(b, 0)
+        gb = Block()
+        c = em.as_bool(te, goal_ctx, gb)
+        st.splice(gb, 0)
         st.emit(f"if {c}:")
         st.emit("done = True", 1)
     st.emit("return oid, r, done")
     return st
 
 
-def schema_branch(em: ExprEmitter, a: ActionDef, si: int, blk: Block, ind: int) -> None:
-    """The body of schema ``a``'s (index ``si``) branch in ``step``."""
+def _common_ends(lists: list[list[Piece]]) -> tuple[int, int]:
+    """How many leading and trailing pieces all branches share (same keys); a shared
+    trailing piece must read only intermediates computed in the shared leading ones."""
+    if not lists:
+        return 0, 0
+    n = min(len(x) for x in lists)
+    pre = 0
+    while (
+        pre < n
+        and lists[0][pre].key is not None
+        and all(x[pre].key == lists[0][pre].key for x in lists)
+    ):
+        pre += 1
+    hoisted = {p.fluent.name for p in lists[0][:pre] if p.kind == "interm" and p.fluent}
+    post = 0
+    while post < n - pre:
+        p0 = lists[0][len(lists[0]) - 1 - post]
+        if p0.key is None or not p0.reads <= hoisted:
+            break
+        if not all(x[len(x) - 1 - post].key == p0.key for x in lists):
+            break
+        post += 1
+    return pre, post
+
+
+def schema_pieces(em: ExprEmitter, a: ActionDef, si: int) -> Branch:
+    """Schema ``a``'s (index ``si``) branch as pieces; deterministic parametric
+    intermediates become macros of its context (expanded where read, no code of their own)."""
     penv = schema_env(a)
     vars_ = {param_var(k): f"p{k}" for k in range(len(a.params))}
-    for k in range(len(a.params)):
-        blk.emit(f"p{k} = ACT_ARGS[a, {k}]", ind)
     # specialise every piece first, then compute only the live intermediates
     nxt: list[tuple[FluentDef, Expr]] = []
     for f in em.m.fluents_of("state"):
@@ -125,55 +193,127 @@ def schema_branch(em: ExprEmitter, a: ActionDef, si: int, blk: Block, ind: int) 
         if f.cpf is not None
     }
     live = _live_interms([e for _, e in nxt] + [e for _, e in obs if e is not None] + [reward], ims)
-    interm_names: dict[str, str] = {}
-    base_ctx = Ctx(vars_, dict(penv), interm=interm_names)
+    ctx = Ctx(vars_, dict(penv), interm={})
+    pieces: list[Piece] = []
+    emitted: set[str] = set()
+
+    def piece(kind: str, f: FluentDef | None, exprs: list[Expr], key: Hashable) -> Piece:
+        defs, reads = _definitions(exprs, ims, ctx.macros)
+        params = any(
+            isinstance(x, Var) and x.name.startswith("$p") for e in exprs for x in e.walk()
+        )
+        params = params or any(
+            isinstance(x, Var) and x.name.startswith("$p") for _, d in defs for x in d.walk()
+        )
+        return Piece(kind, f, None, None if params else (key, defs), frozenset(reads & emitted))
+
     for f in _topo(interm_order(em), ims, live):
         if f.cpf is None:
             raise ModelError(f"intermediate fluent '{f.name}' has no CPF", f.src)
         e = ims[f.name][1]
-        ctx = base_ctx.child({}, {})
+        if (
+            f.params
+            and not is_stochastic(e)
+            and not any(isinstance(x, Fluent) and x.primed for x in e.walk())
+        ):
+            # deterministic: expand at each read instead of filling an array (no
+            # allocation, so the step can run without reference counting)
+            ctx.macros[f.name] = (f.cpf.vars, e)
+            continue
+        p = piece("interm", f, [e], ("interm", f.name, e))
+        p.expr = e
+        pieces.append(p)
+        emitted.add(f.name)
+    for f, e in nxt:
+        p = piece("write", f, [e], ("write", f.name, e))
+        p.expr = e
+        pieces.append(p)
+    p = piece("obs", None, [e for _, e in obs if e is not None], ("obs", coding, tuple(obs)))
+    p.obs, p.coding = obs, coding
+    pieces.append(p)
+    p = piece("reward", None, [reward], ("reward", reward))
+    p.expr = reward
+    pieces.append(p)
+    return Branch(a, si, ctx, pieces)
+
+
+def _definitions(
+    exprs: list[Expr],
+    ims: dict[str, tuple[FluentDef, Expr]],
+    macros: dict[str, tuple[tuple[str, ...], Expr]],
+) -> tuple[tuple[tuple[str, Expr], ...], set[str]]:
+    """The intermediate definitions ``exprs`` read, transitively (sorted by name), and the
+    names of those read that are not macros."""
+    seen: dict[str, Expr] = {}
+    todo = list(exprs)
+    while todo:
+        for x in todo.pop().walk():
+            if isinstance(x, Fluent) and x.name in ims and x.name not in seen:
+                seen[x.name] = ims[x.name][1]
+                todo.append(seen[x.name])
+    return tuple(sorted(seen.items())), {n for n in seen if n not in macros}
+
+
+def emit_piece(
+    em: ExprEmitter,
+    b: Branch,
+    p: Piece,
+    blk: Block,
+    shared: bool = False,
+    others: list[Branch] | None = None,
+) -> None:
+    """Code of piece ``p`` of branch ``b`` (``shared``: emitted once for every branch; an
+    intermediate it computes is then named for all of them, ``others`` included)."""
+    a = b.schema
+    if p.kind == "interm":
+        f, e = p.fluent, p.expr
+        assert f is not None and f.cpf is not None and e is not None
+        ctx = b.ctx.child({}, {})
         ctx.primed = None
         ctx.where = f"intermediate fluent '{f.name}' under action '{a.name}'"
         tt = fluent_type(f)
+        stem = "c" if shared else f"b{b.index}"
         if not f.params:
-            b = Block()
-            code = em.as_type(e, tt, ctx, b)
-            blk.splice(b, ind)
-            name = f"b{si}_{ident(f.name)}"
-            blk.emit(f"{name} = {code}", ind)
-        elif not is_stochastic(e) and not any(isinstance(x, Fluent) and x.primed for x in e.walk()):
-            # deterministic: expand at each read instead of filling an array (no
-            # allocation, so the step can run without reference counting)
-            base_ctx.macros[f.name] = (f.cpf.vars, e)
-            continue
+            sub = Block()
+            code = em.as_type(e, tt, ctx, sub)
+            blk.splice(sub, 0)
+            name = f"{stem}_{ident(f.name)}"
+            blk.emit(f"{name} = {code}")
         else:
-            name = f"b{si}_I{len(interm_names)}"
+            name = f"{stem}_I{len(b.ctx.interm)}"
             n = math.prod(em.sizes(f.params))
             dt = "np.float64" if tt == "real" else "np.int64"
-            blk.emit(f"{name} = np.empty({n}, dtype={dt})", ind)
+            blk.emit(f"{name} = np.empty({n}, dtype={dt})")
             em.allocates = True
-            vm, te, i2 = em.loops(list(zip(f.cpf.vars, f.params, strict=True)), blk, ind)
-            b = Block()
-            code = em.gen(e, ctx.child(vm, te), b)
-            blk.splice(b, i2)
+            vm, te, i2 = em.loops(list(zip(f.cpf.vars, f.params, strict=True)), blk, 0)
+            sub = Block()
+            code = em.gen(e, ctx.child(vm, te), sub)
+            blk.splice(sub, i2)
             idx = em.index_code(0, f.params, [vm[v] for v in f.cpf.vars])
             blk.emit(
                 f"{name}[{idx}] = {cast(code, em.etype(e), 'real' if tt == 'real' else 'int')}",
                 i2,
             )
-        interm_names[f.name] = name
-    for f, e in nxt:
-        ctx = base_ctx.child({}, {})
+        for other in [b, *(others or [])]:
+            other.ctx.interm[f.name] = name
+    elif p.kind == "write":
+        f, e = p.fluent, p.expr
+        assert f is not None and e is not None
+        ctx = b.ctx.child({}, {})
         ctx.primed = None
         ctx.where = f"next-state CPF of '{f.name}' under action '{a.name}'"
-        gen_writes(em, f, e, ctx, blk, ind)
-    gen_obs(em, coding, obs, base_ctx, blk, ind, a)
-    ctx = base_ctx.child({}, {})
-    ctx.where = f"reward under action '{a.name}'"
-    b = Block()
-    code = em.as_type(reward, "real", ctx, b)
-    blk.splice(b, ind)
-    blk.emit(f"r = {code}", ind)
+        gen_writes(em, f, e, ctx, blk, 0)
+    elif p.kind == "obs":
+        assert p.coding is not None
+        gen_obs(em, p.coding, p.obs, b.ctx, blk, 0, a)
+    else:
+        assert p.expr is not None
+        ctx = b.ctx.child({}, {})
+        ctx.where = f"reward under action '{a.name}'"
+        sub = Block()
+        code = em.as_type(p.expr, "real", ctx, sub)
+        blk.splice(sub, 0)
+        blk.emit(f"r = {code}")
 
 
 def gen_writes(em: ExprEmitter, f: FluentDef, e: Expr, ctx: Ctx, blk: Block, ind: int) -> None:
