@@ -14,6 +14,7 @@ fresh process (best of ``--repeats``; issue 18's target: <= 5 s for every IPPC P
     .venv/bin/python benchmarks/rddl.py [--samples 1000000] [--pyrddl-steps 300] \
         [--only sysadmin:10 traffic:1]
     .venv/bin/python benchmarks/rddl.py --cold-compile --only elevators:10 traffic:10
+    .venv/bin/python benchmarks/rddl.py --cold-compile --ippc 1 10      # all 12 domains
 """
 
 from __future__ import annotations
@@ -93,8 +94,11 @@ print(json.dumps({"wall": time.perf_counter() - t, "cpu": time.process_time() - 
 def cold_compile(cases: list[tuple[str, int]], repeats: int) -> int:
     """``compile_model`` from an empty cache, each case in a fresh process."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    print(f"{'instance':26} {'S':>4} {'A':>4} {'cold compile s (wall)':>22} {'CPU s':>7}")
-    worst = 0.0
+    print(
+        f"{'instance':26} {'S':>4} {'A':>4} {'cold compile s (wall)':>22} {'CPU s':>7}"
+        f"  (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
+    )
+    worst = worst_cpu = 0.0
     for name, k in cases:
         runs = []
         for _ in range(repeats):
@@ -111,12 +115,13 @@ def cold_compile(cases: list[tuple[str, int]], repeats: int) -> int:
         best = min(runs, key=lambda r: r["wall"])
         assert best["generated"] and best["hits"] == 0, best
         worst = max(worst, best["wall"])
+        worst_cpu = max(worst_cpu, best["cpu"])
         print(
             f"{name + '_pomdp ' + str(k):26} {best['S']:>4} {best['A']:>4} "
             f"{best['wall']:>22.2f} {best['cpu']:>7.2f}",
             flush=True,
         )
-    print(f"\nslowest cold compile: {worst:.2f} s (target <= 5 s)")
+    print(f"\nslowest cold compile: {worst:.2f} s wall, {worst_cpu:.2f} s CPU (target <= 5 s)")
     return 0
 
 
@@ -134,8 +139,20 @@ def main() -> int:
     )
     ap.add_argument("--cold-compile", action="store_true", help="time cold compiles only")
     ap.add_argument("--repeats", type=int, default=1, help="cold compiles per case (best of)")
+    ap.add_argument(
+        "--ippc",
+        type=int,
+        nargs="*",
+        metavar="K",
+        help="with --cold-compile: every IPPC POMDP domain at these instances (e.g. 1 10)",
+    )
     args = ap.parse_args()
     cases = CASES if not args.only else [(x.split(":")[0], int(x.split(":")[1])) for x in args.only]
+    if args.ippc:
+        from rospomdp.io.rddl.corpus import ippc_pomdp
+
+        names = [p.name.removesuffix("_pomdp") for p in ippc_pomdp()]
+        cases = [(n, k) for n in names for k in args.ippc]
     if args.cold_compile:
         return cold_compile(cases, args.repeats)
     logging.basicConfig(level=logging.ERROR)

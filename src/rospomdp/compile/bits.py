@@ -1,7 +1,8 @@
 """Branch-free helpers for generated code: ``popcount`` (LLVM's ``ctpop``, one instruction on
 x86-64 with POPCNT), used to count a bool fluent's true instances over a constant set as
 ``popcount(mask & SET)`` instead of a data-dependent loop; ``select(c, a, b)``, an ``if`` whose
-arms are both computed (call arguments), so LLVM emits a select instead of a branch."""
+arms are both computed (call arguments), so LLVM emits a select instead of a branch (it
+inlines ``select``; numba-level inlining only costs compile time, see ``rng``)."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ def popcount(typingctx: Any, x: Any) -> Any:  # pragma: no cover - typed by numb
     return x(x), codegen
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def select(c, a, b):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """``a if c else b`` with both already computed (the caller guarantees both are safe)."""
     return a if c else b

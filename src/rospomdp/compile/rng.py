@@ -8,6 +8,12 @@ SplitMix64 is counter-based: output ``k`` (0-based) after state ``x`` is
 ``mix64(x + (k+1)*G)``. ``out_at`` + ``skip`` let generated loops take their draws without a
 loop-carried state (so LLVM can vectorise them); Bernoulli loops take two 32-bit draws from
 each output (``u32_at``, ``bern_threshold32``: probabilities to within 2**-32).
+
+The functions generated models call are ordinary cached numba functions: LLVM inlines them
+into the caller just the same (equal or better step speed), while numba-level inlining
+(``inline="always"``) re-types and re-lowers their bodies at every call site, which made the
+cold compile of a large model about twice as long (``benchmarks/rddl.py --cold-compile``).
+``mix64``, ``next_u64`` and ``randint`` (the search kernel's) stay inlined at numba level.
 """
 
 from __future__ import annotations
@@ -46,37 +52,37 @@ def next_u64(st):  # pragma: no cover - compiled
     return mix64(z)
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def rand01(st):  # pragma: no cover - compiled
     """A uniform float in [0, 1) with 53 random bits."""
     return (next_u64(st) >> _S11) * _INV53
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def skip(x, n):  # pragma: no cover - compiled
     """The stream state after ``n`` draws from state ``x``."""
     return x + np.uint64(n) * _GOLDEN
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def out_at(x, k):  # pragma: no cover - compiled
     """The 64-bit output ``k`` (0-based) of the stream at state ``x``."""
     return mix64(x + np.uint64(k + 1) * _GOLDEN)
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def hi32(z):  # pragma: no cover - compiled
     """The high 32 bits of an output, as int64 in [0, 2**32)."""
     return np.int64(z >> _S32)
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def lo32(z):  # pragma: no cover - compiled
     """The low 32 bits of an output, as int64 in [0, 2**32)."""
     return np.int64(z & _M32)
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def u32_at(x, j, m):  # pragma: no cover - compiled
     """32-bit draw ``j`` of a block of ``n`` (``m = n // 2``) taken from the first
     ``(n + 1) // 2`` outputs at state ``x``: for ``j < m`` the high half of output ``j``, for
@@ -89,7 +95,7 @@ def u32_at(x, j, m):  # pragma: no cover - compiled
     return hi32(out_at(x, m))
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def bern_threshold32(p):  # pragma: no cover - compiled
     """An int64 ``t`` with ``u < t`` (``u`` a 32-bit draw) true with probability
     ``floor(p * 2**32) / 2**32``, i.e. ``p`` to within 2**-32 below, for ``p`` in [0, 1];
@@ -102,8 +108,8 @@ def bern_threshold32(p):  # pragma: no cover - compiled
 
 @njit(inline="always", cache=True)
 def randint(st, n):  # pragma: no cover - compiled
-    """A uniform int in [0, n)."""
-    return np.int64(rand01(st) * n)
+    """A uniform int in [0, n) (``rand01(st) * n``, truncated)."""
+    return np.int64((next_u64(st) >> _S11) * _INV53 * n)
 
 
 def seed_stream(seed: int, worker: int = 0) -> np.ndarray:
