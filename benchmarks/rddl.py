@@ -15,6 +15,8 @@ fresh process (best of ``--repeats``; issue 18's target: <= 5 s for every IPPC P
         [--only sysadmin:10 traffic:1]
     .venv/bin/python benchmarks/rddl.py --cold-compile --only elevators:10 traffic:10
     .venv/bin/python benchmarks/rddl.py --cold-compile --ippc 1 10      # all 12 domains
+    git archive main src | tar -x -C /tmp/main && .venv/bin/python benchmarks/rddl.py \
+        --cold-compile --repeats 2 --baseline-src /tmp/main/src --only elevators:10
 """
 
 from __future__ import annotations
@@ -91,34 +93,48 @@ print(json.dumps({"wall": time.perf_counter() - t, "cpu": time.process_time() - 
 """
 
 
-def cold_compile(cases: list[tuple[str, int]], repeats: int) -> int:
-    """``compile_model`` from an empty cache, each case in a fresh process."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+def _cold_once(src: Path, name: str, k: int) -> dict:
+    env = {**os.environ, "PYTHONPATH": str(src)}
+    with tempfile.TemporaryDirectory() as d:
+        res = subprocess.run(
+            [sys.executable, "-c", COLD, f"{name}_pomdp", str(k), d],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=900,
+            check=True,
+        )
+    run = json.loads(res.stdout.strip().splitlines()[-1])
+    assert run["generated"] and run["hits"] == 0, run
+    return run
+
+
+def cold_compile(cases: list[tuple[str, int]], repeats: int, baseline: Path | None) -> int:
+    """``compile_model`` from an empty cache, each case in a fresh process; with a baseline
+    source tree, both trees alternate run by run (best of ``repeats`` each)."""
+    trees = [("this", ROOT / "src")] + ([("baseline", baseline)] if baseline else [])
     print(
-        f"{'instance':26} {'S':>4} {'A':>4} {'cold compile s (wall)':>22} {'CPU s':>7}"
-        f"  (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
+        f"{'instance':26} {'S':>4} {'A':>4} "
+        + " ".join(f"{label + ' wall s':>15} {label + ' CPU s':>15}" for label, _ in trees)
+        + (f" {'CPU ratio':>10}" if baseline else "")
+        + f"  (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
     )
     worst = worst_cpu = 0.0
     for name, k in cases:
-        runs = []
+        runs: dict[str, list[dict]] = {label: [] for label, _ in trees}
         for _ in range(repeats):
-            with tempfile.TemporaryDirectory() as d:
-                res = subprocess.run(
-                    [sys.executable, "-c", COLD, f"{name}_pomdp", str(k), d],
-                    env=env,
-                    capture_output=True,
-                    text=True,
-                    timeout=900,
-                    check=True,
-                )
-            runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
-        best = min(runs, key=lambda r: r["wall"])
-        assert best["generated"] and best["hits"] == 0, best
-        worst = max(worst, best["wall"])
-        worst_cpu = max(worst_cpu, best["cpu"])
+            for label, src in trees:
+                runs[label].append(_cold_once(src, name, k))
+        best = {
+            lb: (min(r["wall"] for r in rs), min(r["cpu"] for r in rs)) for lb, rs in runs.items()
+        }
+        worst = max(worst, best["this"][0])
+        worst_cpu = max(worst_cpu, best["this"][1])
+        first = runs["this"][0]
+        cols = " ".join(f"{best[lb][0]:>15.2f} {best[lb][1]:>15.2f}" for lb, _ in trees)
+        ratio = f" {best['this'][1] / best['baseline'][1]:>10.2f}" if baseline else ""
         print(
-            f"{name + '_pomdp ' + str(k):26} {best['S']:>4} {best['A']:>4} "
-            f"{best['wall']:>22.2f} {best['cpu']:>7.2f}",
+            f"{name + '_pomdp ' + str(k):26} {first['S']:>4} {first['A']:>4} {cols}{ratio}",
             flush=True,
         )
     print(f"\nslowest cold compile: {worst:.2f} s wall, {worst_cpu:.2f} s CPU (target <= 5 s)")
@@ -140,6 +156,12 @@ def main() -> int:
     ap.add_argument("--cold-compile", action="store_true", help="time cold compiles only")
     ap.add_argument("--repeats", type=int, default=1, help="cold compiles per case (best of)")
     ap.add_argument(
+        "--baseline-src",
+        type=Path,
+        help="with --cold-compile: also time the rospomdp package under this src folder "
+        "(e.g. an export of another branch), alternating with this one",
+    )
+    ap.add_argument(
         "--ippc",
         type=int,
         nargs="*",
@@ -154,7 +176,7 @@ def main() -> int:
         names = [p.name.removesuffix("_pomdp") for p in ippc_pomdp()]
         cases = [(n, k) for n in names for k in args.ippc]
     if args.cold_compile:
-        return cold_compile(cases, args.repeats)
+        return cold_compile(cases, args.repeats, args.baseline_src)
     logging.basicConfig(level=logging.ERROR)
     print(
         f"{'instance':26} {'S':>4} {'A':>4} {'compiled steps/s':>17} "
