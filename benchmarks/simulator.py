@@ -13,7 +13,13 @@ Then the time to the first ``step`` in a fresh process: cold (empty cache) and w
 
 Targets: compiled >= 5,000,000 samples/s on one core and >= 0.5 x the yardstick.
 
+``--baseline-src DIR`` adds a side-by-side table: this benchmark run in fresh processes on this
+checkout's sources and on the rospomdp sources under ``DIR`` (e.g. an export of main),
+alternating, best of ``--ab-rounds`` each, with the ratio.
+
     .venv/bin/python benchmarks/simulator.py [--samples 4000000] [--no-startup]
+    git archive main src | tar -x -C /tmp/main && \
+        .venv/bin/python benchmarks/simulator.py --no-startup --baseline-src /tmp/main/src
 """
 
 from __future__ import annotations
@@ -31,15 +37,18 @@ import numpy as np
 from numba import njit, types
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
+#: the rospomdp sources benchmarked (``--src DIR``; default this checkout's)
+SRC = Path(sys.argv[sys.argv.index("--src") + 1]).resolve() if "--src" in sys.argv else ROOT / "src"
+sys.path.insert(0, str(SRC))
 
 from rospomdp.compile import compile_model  # noqa: E402
-from rospomdp.compile.api import RNG, STATE, STATES, STEP_FT  # noqa: E402
+from rospomdp.compile.api import RNG, STATE, STEP_FT  # noqa: E402
 from rospomdp.compile.rng import rand01, seed_stream  # noqa: E402
 from rospomdp.model import interpreter as interp  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "armadillo"
 TARGET = 5_000_000
+STATES = types.Array(types.int64, 2, "C")
 WALL: dict[int, float] = {}  # wall-clock rates, in measurement order (printed for reference)
 IDX = types.Array(types.int64, 1, "C")
 
@@ -357,11 +366,43 @@ def startup() -> list[tuple[str, dict]]:
     return out
 
 
+def side_by_side(baseline: Path, samples: int, rounds: int) -> None:
+    """This benchmark in fresh processes on this checkout's sources and on ``baseline``,
+    alternating; best of ``rounds`` each (CPU-time rates)."""
+    trees = {"this": ROOT / "src", "baseline": baseline}
+    best: dict[str, dict[str, float]] = {k: {} for k in trees}
+    for _ in range(rounds):
+        for label, src in trees.items():
+            res = subprocess.run(
+                [sys.executable, __file__, "--src", str(src), "--json", "--samples", str(samples)],
+                capture_output=True,
+                text=True,
+                timeout=900,
+                check=True,
+            )
+            got = json.loads(res.stdout.strip().splitlines()[-1])
+            for table, rows in got.items():
+                for name, rate in rows.items():
+                    key = f"{table}: {name}"
+                    best[label][key] = max(best[label].get(key, 0.0), rate)
+    print(f"\nside by side, fresh processes, best of {rounds} (samples/s, CPU time):")
+    print(f"{'variant':46s} {'this':>14s} {'baseline':>14s} {'ratio':>7s}")
+    for key, rate in best["this"].items():
+        if "interpreter" in key or "copy only" in key:
+            continue
+        base = best["baseline"][key]
+        print(f"{key:46s} {rate:14,.0f} {base:14,.0f} {rate / base:7.3f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--samples", type=int, default=4_000_000)
     ap.add_argument("--interp-samples", type=int, default=1500)
     ap.add_argument("--no-startup", action="store_true")
+    ap.add_argument("--src", type=Path, default=ROOT / "src", help="rospomdp sources to time")
+    ap.add_argument("--baseline-src", type=Path, help="also time these sources, side by side")
+    ap.add_argument("--ab-rounds", type=int, default=2)
+    ap.add_argument("--json", action="store_true", help="print only the rates, as JSON")
     args = ap.parse_args()
 
     from rospomdp.io.plp import read_plp_folder
@@ -415,6 +456,9 @@ def main() -> None:
         ),
     }
 
+    if args.json:
+        print(json.dumps({"pairs": rates, "chained": chain}))
+        return
     yard = rates["hand-written yardstick"]
     interp_rate = rates["reference interpreter"]
     print(
@@ -452,6 +496,8 @@ def main() -> None:
         f"{'MET' if fp >= 0.5 * yard else 'MISSED'} ({fp / yard:.2f})"
     )
     print("(paper, for context: 82,844 samples/s generated Java simulator, 957/s rddlsim)")
+    if args.baseline_src:
+        side_by_side(args.baseline_src.resolve(), args.samples, args.ab_rounds)
     if not args.no_startup:
         print("\ntime to the first step in a fresh process (s):")
         for label, d in startup():
