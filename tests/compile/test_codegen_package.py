@@ -41,3 +41,12 @@ def test_decorator_options_are_parameters() -> None:
     assert text.splitlines()[0] == (
         "@njit(STEP_SIG, fastmath={'reassoc', 'nsz'}, cache=True, _nrt=False)"
     )
+
+
+def test_warm_shared_compiles_every_helper_generated_code_calls() -> None:
+    from rospomdp.compile import warm_shared
+    from rospomdp.compile.bits import select
+    from rospomdp.compile.rng import out_at, rand01
+
+    assert warm_shared() >= 10
+    assert rand01.signatures and out_at.signatures and len(select.signatures) >= 3

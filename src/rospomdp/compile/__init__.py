@@ -16,12 +16,20 @@ values: ``obs_id(symbol)`` still works, ``obs_symbol(id)`` raises.
 
 Compiles report their progress as log records (``compile.progress``); a front-end renders them
 with ``show_compile_progress(sys.stderr)``. Warming the cache for a model is ``compile_model``
-once: the rest of ``compile/`` (``rng``, ``bits``) is inlined into each model's code and has no
-compiled kernel of its own.
+once; ``warm_shared()`` compiles the ``rng``/``bits`` helpers every model calls (set-up does it
+once, so a new model pays only for its own code).
 """
 
 from rospomdp.compile.cache import prune_cache
 from rospomdp.compile.compiled import CompiledModel, compile_model
 from rospomdp.compile.progress import compiling, show_compile_progress
+from rospomdp.compile.warm import warm_shared
 
-__all__ = ["CompiledModel", "compile_model", "compiling", "prune_cache", "show_compile_progress"]
+__all__ = [
+    "CompiledModel",
+    "compile_model",
+    "compiling",
+    "prune_cache",
+    "show_compile_progress",
+    "warm_shared",
+]
