@@ -2,7 +2,8 @@
 
 ``data/golden_steps.json`` holds, per model, seeded walks of the compiled ``init``/``legal``/
 ``step`` (observation id, reward, done, a CRC of the next state and of the legal-action
-vector at each step), recorded from the code generator before it was restructured. Any change
+vector at each step), recorded from the code generator before it was restructured (run with that tree's
+sources first on ``PYTHONPATH``). Any change
 of the generated code that changes a sample fails here. Re-record only for an intended change
 of the generated samplers:
 
@@ -39,8 +40,10 @@ MODELS: list[tuple[str, str, int, dict[str, bool]]] = [
     ("crossing_traffic_pomdp-1", "crossing_traffic_pomdp", 1, {}),
     ("elevators_pomdp-10", "elevators_pomdp", 10, {}),
     ("traffic_pomdp-10", "traffic_pomdp", 10, {}),
+    ("recon_pomdp-10", "recon_pomdp", 10, {}),
+    ("tamarisk_pomdp-10", "tamarisk_pomdp", 10, {}),
 ]
-SLOW = {"elevators_pomdp-10", "traffic_pomdp-10"}
+SLOW = {"elevators_pomdp-10", "traffic_pomdp-10", "recon_pomdp-10", "tamarisk_pomdp-10"}
 
 
 def load(source: str, instance: int, cache_dir: Any, opts: dict[str, bool]) -> CompiledModel:

@@ -75,6 +75,8 @@ class Branch:
     index: int
     ctx: Ctx
     pieces: list[Piece]
+    #: the reward (the last piece) may be computed anywhere after the intermediates
+    reward_movable: bool = False
 
 
 def step_body(em: ExprEmitter, schemas: list[ActionDef], act_schema: list[int]) -> Block:
@@ -92,6 +94,19 @@ def step_body(em: ExprEmitter, schemas: list[ActionDef], act_schema: list[int]) 
     st.emit("r = 0.0")
     live = [schema_pieces(em, a, si) for si, a in enumerate(schemas) if si in act_schema]
     n_pre, n_post = _common_ends([b.pieces for b in live])
+    if live and all(b.reward_movable for b in live):
+        # the reward placed where branches stop sharing pieces (or shared itself), if that
+        # lets more pieces be shared
+        lists = [b.pieces[:-1] for b in live]
+        pre, post = _common_ends(lists)
+        rewards = [b.pieces[-1] for b in live]
+        hoisted = {p.fluent.name for p in lists[0][:pre] if p.kind == "interm" and p.fluent}
+        shared = rewards[0].key is not None and rewards[0].reads <= hoisted
+        shared = shared and all(r.key == rewards[0].key for r in rewards)
+        if pre + shared + post > n_pre + n_post:
+            for b, x, r in zip(live, lists, rewards, strict=True):
+                b.pieces = [*x[:pre], r, *x[pre:]]
+            n_pre, n_post = pre + shared, post
     em.in_step = True
     before, after = Block(), Block()
     for k in range(n_pre):
@@ -234,7 +249,14 @@ def schema_pieces(em: ExprEmitter, a: ActionDef, si: int) -> Branch:
     p = piece("reward", None, [reward], ("reward", reward))
     p.expr = reward
     pieces.append(p)
-    return Branch(a, si, ctx, pieces)
+    # a reward that draws nothing and reads only ``s`` (no next-state fluent, here or in the
+    # macros it expands) commutes with the writes and the observation
+    defs, _ = _definitions([reward], ims, ctx.macros)
+    movable = not any(
+        is_stochastic(x) or any(isinstance(n, Fluent) and n.primed for n in x.walk())
+        for x in [reward, *(d for _, d in defs)]
+    )
+    return Branch(a, si, ctx, pieces, movable)
 
 
 def _definitions(
