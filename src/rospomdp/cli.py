@@ -1,9 +1,16 @@
 """The ``rospomdp`` command: argument parsing, what the user sees, and exit codes.
 
 Each subcommand is two small functions: ``_add_<name>(subparsers)`` declares its arguments and
-``cmd_<name>(args) -> int`` runs it. Exit codes: 0 success, 1 the model check failed, 2 bad
-input or usage (a ``RospomdpError`` is shown as one ``error: ...`` line, no traceback), 3 an
-internal error (a bug; ``-vv`` shows its traceback).
+``cmd_<name>(args) -> int`` runs it. Every error a user can cause is one ``error: ...`` line on
+stderr (a model check lists its faults under it), never a traceback. Exit codes (``EXIT_*``):
+
+* 0 done (``run``/``demo``: the goal was reached or believed, or a model without a goal ran
+  to its end);
+* 1 the model is wrong: a reader error (file:line) or a fault ``check_model`` found;
+* 2 usage or other bad input: a bad flag or value, a missing path, a log that does not fit;
+* 3 ``run``/``demo`` stopped before the goal (step limit, or the executor could not go on);
+* 4 internal error: a bug in rospomdp (``-vv`` shows its traceback);
+* 130 interrupted (Ctrl-C); 141 the output pipe was closed (``| head``), as for SIGPIPE.
 """
 
 from __future__ import annotations
@@ -11,16 +18,25 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
-from rospomdp.errors import ModelCheckError, RospomdpError
-
-EXIT_OK = 0
-EXIT_CHECK_FAILED = 1
-EXIT_ERROR = 2
-EXIT_INTERNAL = 3
+from rospomdp.cli_common import (
+    EXIT_ERROR,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_MODEL,
+    EXIT_OK,
+    EXIT_PIPE,
+    MODEL_HELP,
+    Parser,
+    model_path,
+    plural,
+    timed_phase,
+)
+from rospomdp.errors import ModelCheckError, ModelError, RospomdpError
 
 
 # ----------------------------------------------------------------------------- shared
@@ -40,13 +56,13 @@ def load_with_notes(path: str, invalid_penalty: float | None = None) -> tuple[An
 
 
 def _add_model_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("path", metavar="MODEL", help="a PLP folder (with environment*.xml) or RDDL")
+    p.add_argument("path", metavar="MODEL", type=model_path, help=MODEL_HELP)
     p.add_argument(
         "--invalid-penalty",
         type=float,
         metavar="X",
         default=None,
-        help="reward of an invalid action, e.g. -3400 (overrides the model's; PLP default -400)",
+        help="reward of an invalid action, e.g. -3400 (default: the model's; PLP -400)",
     )
 
 
@@ -54,6 +70,7 @@ def _add_model_args(p: argparse.ArgumentParser) -> None:
 def _add_check(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "check",
+        usage="%(prog)s MODEL [--json] [--invalid-penalty X]",
         help="read and check a model; print what was built",
         description="Read a PLP folder or RDDL model, check it, and print objects, fluents, "
         "ground actions, observations, the initial belief, goal, reward, horizon and discount. "
@@ -83,34 +100,89 @@ def cmd_check(args: argparse.Namespace) -> int:
 #: Subcommands in the order ``--help`` lists them; add new ones here.
 def _plan_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
     from rospomdp.cli_plan import add_convert, add_demo, add_eval, add_ros, add_run
+    from rospomdp.cli_report import add_report, add_sweep
 
-    return [add_run, add_eval, add_convert, add_demo, add_ros]
+    return [add_run, add_eval, add_convert, add_demo, add_ros, add_report, add_sweep]
 
 
 COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_check, *_plan_commands()]
 
 
+EPILOG = (
+    "exit codes: 0 done; 1 the model is wrong; 2 usage or bad input; 3 run stopped before "
+    "the goal; 4 internal error (a bug); 130 interrupted; 141 output pipe closed"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="rospomdp",
         description="Online POMDP planning for ROS robots described by PLPs or RDDL.",
+        epilog=EPILOG,
     )
     parser.add_argument(
         "-v", "--verbose", action="count", default=0, help="log more (-v info, -vv debug) to stderr"
     )
+    parser.add_argument("--version", action="version", version=f"rospomdp {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in COMMANDS:
         add(sub)
     return parser
 
 
+def _version() -> str:
+    from rospomdp import __version__
+
+    return __version__
+
+
 def _one_line(e: BaseException) -> str:
     return " ".join(str(e).split("\n"))
 
 
+#: user-facing errors of modules that do not derive from ``RospomdpError`` (the dispatcher
+#: client and the stdlib-only wire format): (module, class), looked up only when loaded
+_FOREIGN_USER_ERRORS = (
+    ("rospomdp.execution.dispatcher", "DispatcherError"),
+    ("rospomdp.protocol.wire", "ProtocolError"),
+)
+
+
+def _foreign_user_error(e: BaseException) -> bool:
+    for module, name in _FOREIGN_USER_ERRORS:
+        cls = getattr(sys.modules.get(module), name, None)
+        if isinstance(cls, type) and isinstance(e, cls):
+            return True
+    return False
+
+
+def _pipe_closed() -> int:
+    """The reader of our stdout went away (``| head``): stop quietly. stdout is pointed at
+    /dev/null so the interpreter's final flush does not complain again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is not a real file (captured by a test)
+        pass
+    return EXIT_PIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``rospomdp`` command line; returns the exit code."""
-    parser = build_parser()
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        return _pipe_closed()
+
+
+#: said when building the parser (which loads the planners) is slow: their shared numba
+#: kernels compile on first use unless ``scripts/setup.sh`` compiled them
+KERNELS_NOTE = "loading the planners (their numba kernels compile once if setup did not)"
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    with timed_phase(KERNELS_NOTE, after=5.0):
+        parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # argparse: --help (0) or a usage error (2)
@@ -120,17 +192,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args))
     except ModelCheckError as e:
-        print(f"error: the model has {len(e.faults)} fault(s):", file=sys.stderr)
+        print(f"error: the model has {plural(len(e.faults), 'fault')}:", file=sys.stderr)
         for f in e.faults:
             print(f"  {_one_line(f)}", file=sys.stderr)
-        return EXIT_CHECK_FAILED
+        return EXIT_MODEL
+    except ModelError as e:
+        print(f"error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_MODEL
     except RospomdpError as e:
         print(f"error: {_one_line(e)}", file=sys.stderr)
         return EXIT_ERROR
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        raise
+    except OSError as e:  # a path the user gave: missing, not writable, already there
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
+        return EXIT_ERROR
     except Exception as e:  # a bug, not bad input: say so; -vv shows the traceback
+        if _foreign_user_error(e):
+            print(f"error: {_one_line(e)}", file=sys.stderr)
+            return EXIT_ERROR
         if args.verbose >= 2:
             raise
         print(
@@ -141,5 +225,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INTERNAL
 
 
+def console() -> NoReturn:
+    """The ``rospomdp`` executable: ``main``, then a fast exit. Tearing down numba's loaded
+    machine code costs about 0.3 s of CPU at interpreter exit (measured: ``import
+    rospomdp.solvers`` then exit, against ``os._exit``); every file, log, process and socket is
+    closed by then, so only the standard streams and logging are flushed first."""
+    code = main()
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        code = _pipe_closed()
+    except (OSError, ValueError):
+        pass
+    try:
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+    logging.shutdown()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

@@ -101,16 +101,63 @@ def test_legacy_server_gone_is_unavailable():
     assert o.status == "unavailable" and o.extra["attempts"] == 2
 
 
-def test_legacy_silent_server_times_out():
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    s.listen(1)
+class SilentServer:
+    """Accepts, reads the request and never answers (``close_after``: closes without a word)."""
+
+    def __init__(self, close_after: bool = False):
+        self.requests: list[bytes] = []
+        self.close_after = close_after
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.port = self.sock.getsockname()[1]
+        self.conns: list[socket.socket] = []
+        threading.Thread(target=self.serve, daemon=True).start()
+
+    def serve(self):
+        while True:
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                return
+            self.requests.append(conn.recv(1024))
+            if self.close_after:
+                conn.close()
+            else:
+                self.conns.append(conn)
+
+    def close(self):
+        self.sock.close()
+        for c in self.conns:
+            c.close()
+
+
+@pytest.mark.parametrize("close_after", [False, True])
+def test_legacy_lost_answer_is_never_resent_by_the_loop(close_after, tmp_path):
+    """A legacy server that never answers (or closes without answering): the episode loop sends
+    the action once, stops, and says what the operator must check; nothing is resent."""
+    from rospomdp.execution.log import read_log
+    from rospomdp.execution.loop import EpisodeConfig
+    from rospomdp.execution.session import compile_path, run_one
+    from rospomdp.solvers.base import SolverConfig
+
+    compiled = compile_path("examples/armadillo")
+    srv = SilentServer(close_after)
     try:
-        ex = DispatcherExecutor(f"legacy://127.0.0.1:{s.getsockname()[1]}")
-        o = ex.execute(ActionCall("pick_unknown", ("a", "b", "c")), 0.3)
-        assert o.status == "timeout"
+        ex = DispatcherExecutor.for_model(
+            f"legacy://127.0.0.1:{srv.port}", compiled.model, default_timeout=0.5
+        )
+        log = tmp_path / "e.jsonl"
+        r = run_one(compiled, "pomcp", SolverConfig(sims_per_move=50, time_per_move=None),
+                    EpisodeConfig(seed=1, max_steps=3, retries=2), executor=ex,
+                    log_path=log)  # fmt: skip
     finally:
-        s.close()
+        srv.close()
+    assert len(srv.requests) == 1, srv.requests
+    assert r.steps == 0 and "not resent" in r.reason and "Check on the robot" in r.reason
+    recs = read_log(log)
+    assert [x["event"] for x in recs if x["type"] == "event"] == ["sent"]
+    assert recs[-1]["type"] == "end" and not [x for x in recs if x.get("event") == "retry"]
 
 
 def test_legacy_codec():
@@ -126,3 +173,75 @@ def test_legacy_codec():
     assert legacy.decode_value("-1", ACHIEVE) is None
     assert legacy.decode_value("1", ACHIEVE) == "success"
     assert legacy.decode_value("0", OBSERVE) == "failure"
+
+
+def test_resume_after_a_lost_legacy_answer_needs_the_operator(tmp_path, capsys):
+    """A lost legacy answer stops the run; ``run --resume`` then refuses to send the action
+    again and says how to go on; ``--outcome`` (after checking the robot) settles it in the
+    log and the episode continues, the lost action never sent twice."""
+    from rospomdp.cli import main
+    from rospomdp.execution.log import read_log
+
+    silent = SilentServer(close_after=True)
+    log = tmp_path / "e.jsonl"
+    common = ["examples/armadillo", "--sims", "50", "--seed", "1", "--max-steps", "3"]
+    try:
+        code = main(["run", *common, "--executor", f"legacy://127.0.0.1:{silent.port}",
+                     "--log", str(log)])  # fmt: skip
+        assert code == 3 and len(silent.requests) == 1
+        err = capsys.readouterr()
+        assert "internal error" not in err.err
+        code = main(["run", *common, "--executor", f"legacy://127.0.0.1:{silent.port}",
+                     "--resume", str(log)])  # fmt: skip
+        err = capsys.readouterr().err
+        assert code == 2 and "cannot ask for it again" in err and "--outcome" in err
+        assert len(silent.requests) == 1  # not resent
+    finally:
+        silent.close()
+    sent = next(r for r in read_log(log) if r.get("event") == "sent")
+    original = OriginalDispatcher()
+    try:
+        code = main(["run", *common, "--executor", f"legacy://127.0.0.1:{original.port}",
+                     "--resume", str(log), "--outcome", "none"])  # fmt: skip
+        assert code in (0, 3), capsys.readouterr().err
+    finally:
+        original.close()
+    recs = read_log(log)
+    op = [r for r in recs if r.get("event") == "operator_outcome"]
+    assert op == [{"type": "event", "t": 0, "event": "operator_outcome",
+                   "action": sent["action"], "observation": None}]  # fmt: skip
+    ok = [r for r in recs if r["type"] == "step" and r["status"] == "ok"]
+    assert len(ok) == 3 and len(original.received) == 3
+    assert recs[-1]["type"] == "end"
+
+
+def test_operator_outcome_becomes_the_step(tmp_path, capsys):
+    from rospomdp.cli import main
+    from rospomdp.execution.dispatcher import model_observations
+    from rospomdp.execution.log import read_log
+    from rospomdp.io.loader import load_model
+
+    silent = SilentServer(close_after=True)
+    log = tmp_path / "e.jsonl"
+    common = ["examples/armadillo", "--sims", "50", "--seed", "1", "--max-steps", "2"]
+    try:
+        main(["run", *common, "--executor", f"legacy://127.0.0.1:{silent.port}",
+              "--log", str(log)])  # fmt: skip
+    finally:
+        silent.close()
+    sent = next(r for r in read_log(log) if r.get("event") == "sent")
+    symbol = model_observations(load_model("examples/armadillo"))[sent["action"].split("(")[0]][-1]
+    code = main(["run", *common, "--executor", "legacy://127.0.0.1:1", "--resume", str(log),
+                 "--outcome", "teleported"])  # fmt: skip
+    assert code == 2 and "--outcome 'teleported'" in capsys.readouterr().err
+    assert not [r for r in read_log(log) if r.get("event") == "operator_outcome"]
+    original = OriginalDispatcher()
+    try:
+        code = main(["run", *common, "--executor", f"legacy://127.0.0.1:{original.port}",
+                     "--resume", str(log), "--outcome", symbol])  # fmt: skip
+    finally:
+        original.close()
+    ok = [r for r in read_log(log) if r["type"] == "step" and r["status"] == "ok"]
+    assert ok[0]["action"] == sent["action"] and ok[0]["observation"] == symbol
+    assert "reported by the operator" in ok[0]["detail"]
+    assert len(ok) == 2 and len(original.received) == 1

@@ -22,18 +22,20 @@ import itertools
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from rospomdp.errors import SourceRef
 from rospomdp.model.expr import TRUE, Expr
 
+# the ground view's names, defined in ground.py and re-exported here
+from rospomdp.model.ground import INVALID, GroundAction, GroundKey  # noqa: F401
+
+if TYPE_CHECKING:
+    from rospomdp.model.ground import Grounding
+
+
 FluentKind = Literal["state", "nonfluent", "interm", "observ"]
 Value = bool | int | float
-#: A ground fluent: (fluent name, object indices of its arguments).
-GroundKey = tuple[str, tuple[int, ...]]
-
-#: The observation of an invalid action (precondition false in the true state).
-INVALID = "invalid"
 
 BASIC_RANGES = ("bool", "int", "real")
 
@@ -152,18 +154,6 @@ class Goal:
 
 
 @dataclass(frozen=True)
-class GroundAction:
-    index: int
-    schema: str
-    args: tuple[int, ...]  # object indices
-    arg_names: tuple[str, ...]
-
-    @property
-    def name(self) -> str:
-        return f"{self.schema}({','.join(self.arg_names)})" if self.arg_names else self.schema
-
-
-@dataclass(frozen=True)
 class Model:
     """The whole POMDP. Plain data: build it with a reader, check it with ``check_model``."""
 
@@ -186,6 +176,21 @@ class Model:
     #: what the reader wants the user to know (documentation-only parts, readings of quirks)
     notes: tuple[str, ...] = field(default=(), compare=False)
     src: SourceRef | None = field(default=None, compare=False, repr=False)
+
+    def __repr__(self) -> str:
+        """One line of sizes (the dataclass repr would print every expression)."""
+        counts = {k: len(self.fluents_of(k)) for k in ("state", "observ")}  # type: ignore[arg-type]
+        try:
+            g = self.grounding
+            ground = f"{g.state.size} ground state fluents, {len(g.actions)} ground actions, "
+        except Exception:  # a model too broken to ground still gets a repr
+            ground = ""
+        goal = "a goal" if self.goal is not None else "no goal"
+        return (
+            f"Model({self.name!r}: {counts['state']} state / {counts['observ']} observation "
+            f"fluent schemas, {len(self.actions)} action schemas, {ground}{goal}, "
+            f"horizon {self.horizon}, discount {self.discount:g})"
+        )
 
     # ---- ground view -------------------------------------------------------------------
     def objects(self, type_name: str) -> tuple[str, ...]:
@@ -224,7 +229,3 @@ class Model:
             )
         )
         return hashlib.sha256(text.encode()).hexdigest()[:20]
-
-
-# imported late to avoid a cycle (ground.py needs the classes above)
-from rospomdp.model.ground import Grounding  # noqa: E402

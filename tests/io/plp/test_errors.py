@@ -155,6 +155,29 @@ def test_environment_name_differs_from_file(ours: Folder):
     assert "named 'environment_armadillo' but its file is 'environment_x.xml'" in str(e)
 
 
+def test_environment_rename_advice_keeps_the_model_findable(ours: Folder):
+    """environment.xml with name="drawers": renaming to drawers.xml would hide the model from
+    the loader (it looks for environment*.xml); the advice is to set the name, and it works."""
+    from rospomdp.io.loader import load_model
+
+    (ours.path / "environment_armadillo.xml").rename(ours.path / "environment.xml")
+    ours.edit("environment.xml", 'name="environment_armadillo"', 'name="drawers"')
+    with pytest.raises(ModelError) as info:
+        load_model(ours.path)
+    hint = info.value.hint or ""
+    assert "drawers.xml" not in hint
+    assert hint.startswith('set name="environment"'), hint
+    ours.edit("environment.xml", 'name="drawers"', 'name="environment"')
+    assert load_model(ours.path).actions
+
+
+def test_environment_rename_advice_when_the_name_is_findable(ours: Folder):
+    (ours.path / "environment_armadillo.xml").rename(ours.path / "env.xml")
+    with pytest.raises(ModelError) as info:
+        read_plp_folder(ours.path)
+    assert (info.value.hint or "").startswith("rename the file to 'environment_armadillo.xml'")
+
+
 def test_bad_horizon(ours: Folder):
     ours.edit("environment_armadillo.xml", 'horizon="15"', 'horizon="fifteen"')
     e = err(ours, "environment_armadillo.xml", 8)
@@ -353,7 +376,7 @@ def test_read_plp_file_rejects_environment(ours: Folder):
 
 # ----------------------------------------------------------------------------- documentation-only
 MAINTAIN = """<?xml version="1.0" encoding="utf-8"?>
-<plps:maintain_plp name="keep_can_upright" version="1.0" xmlns:plps="PLP-schemas">
+<plps:maintain_plp name="keep_can_upright" version="1.0" action_cost="3" xmlns:plps="PLP-schemas">
   <parameters><execution_parameters/></parameters>
   <maintained_condition>
     <predicate_condition name="holding"><field value="$armadillo"/><field value="$can"/></predicate_condition>
@@ -364,12 +387,12 @@ MAINTAIN = """<?xml version="1.0" encoding="utf-8"?>
 """
 
 
-def test_maintain_plp_is_read_but_documentation_only(ours: Folder):
+def test_maintain_plp_is_an_action(ours: Folder):
     ours.write("keep_can_upright.xml", MAINTAIN)
     folder = read_plp_folder_full(ours.path)
-    assert "keep_can_upright" not in folder.model.actions  # type: ignore[union-attr]
+    assert "keep_can_upright" in folder.model.actions  # type: ignore[union-attr]
     assert any(d.__class__.__name__ == "MaintainDoc" for d in folder.documents)
-    assert any("Maintain PLP 'keep_can_upright' is documentation only" in n for n in folder.notes)
+    assert not any("documentation only" in n and "Maintain" in n for n in folder.notes)
 
 
 def test_maintain_plp_is_still_validated(ours: Folder):

@@ -13,7 +13,9 @@ import contextlib
 import io
 import itertools
 import logging
+import math
 import re
+import warnings
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -27,6 +29,7 @@ from rospomdp.io.rddl.actions import (
     mentions_state,
     one_point,
 )
+from rospomdp.io.rddl.initstate import lower_initial_state
 from rospomdp.io.rddl.lower import Lowerer
 from rospomdp.io.rddl.source import (
     RDDL_SUFFIXES,
@@ -34,6 +37,7 @@ from rospomdp.io.rddl.source import (
     RddlFile,
     find,
     load_file,
+    matching_brace,
     strip_dollar_objects,
 )
 from rospomdp.model.expr import (
@@ -52,25 +56,27 @@ from rospomdp.model.expr import (
     or_,
     to_text,
 )
+from rospomdp.model.limits import Limits, check_limits, resolve
 from rospomdp.model.pomdp import (
     CPF,
     ActionDef,
     Assignment,
     FluentDef,
+    FluentKind,
     Goal,
     InitialBelief,
     Model,
     TypeDef,
     Value,
 )
-from rospomdp.model.rewrite import rebuild, subst
+from rospomdp.model.rewrite import prime, rebuild, subst, transform
 from rospomdp.model.simplify import partial_eval
 
 log = logging.getLogger(__name__)
 
 #: ``ActionDef.meta`` of the no-op (every action fluent false) read from RDDL.
 NOOP_META = ("rddl", "noop")
-KINDS = {
+KINDS: dict[str, FluentKind] = {
     "state-fluent": "state",
     "non-fluent": "nonfluent",
     "interm-fluent": "interm",
@@ -219,7 +225,152 @@ def find_sources(path: str | Path, instance: str | int | None = None) -> Sources
 
 
 # ---- parsing ---------------------------------------------------------------------------------
-def parse_sources(src: Sources) -> Any:
+def _implicit_nonfluents(src: Sources) -> str:
+    """A non-fluents block holding the instance's own ``objects``, for an instance that names
+    no non-fluents block and has no ``non-fluents { ... }`` section (RDDL allows it; pyRDDLGym
+    needs one). Appended after every real block, so line numbers stay those of the files."""
+    inst = src.instance.text
+    if src.nonfluents is not None or re.search(r"\bnon-fluents\s*[{=]", inst):
+        return ""
+    dom = _ref_name(src.instance, "domain")
+    assert dom is not None  # find_sources checked it
+    objects = ""
+    m = re.search(r"\bobjects\s*\{", inst)
+    if m:
+        end = matching_brace(inst, m.end() - 1)
+        if end is not None:
+            objects = inst[m.start() : end] + ";"
+    return f"\nnon-fluents {src.instance.name}_implicit_nf {{ domain = {dom[0]}; {objects} }}\n"
+
+
+def _ast_depth(root: Any) -> int:
+    """Nesting of pyRDDLGym ``Expression`` nodes below ``root``, walked without recursion."""
+    from pyRDDLGym.core.parser.expr import Expression
+
+    best = 0
+    stack: list[tuple[Any, int]] = [(root, 0)]
+    while stack:
+        node, d = stack.pop()
+        if isinstance(node, Expression):
+            d += 1
+            best = max(best, d)
+            node = node._expr
+        if isinstance(node, list | tuple):
+            stack.extend((c, d) for c in node)
+    return best
+
+
+def _check_ast_depth(ast: Any, src: Sources, limits: Limits) -> None:
+    """Refuse an expression nested deeper than ``limits.max_depth`` before anything (pyRDDLGym's
+    compiler or our lowering, both recursive) walks it."""
+    dom = ast.domain
+    items: list[tuple[str, Any, str]] = []
+    cpfs = getattr(dom, "cpfs", None)
+    for c in cpfs[1] if isinstance(cpfs, tuple) and len(cpfs) == 2 else ():
+        name = c.pvar[1][0]
+        items.append((f"the CPF of '{name}'", c.expr, re.escape(name) + r"\s*(\([^)]*\))?\s*="))
+    items.append(("the reward", getattr(dom, "reward", None), r"\breward\s*="))
+    for attr in ("preconds", "constraints", "invariants", "terminals"):
+        for e in getattr(dom, attr, None) or ():
+            items.append(
+                (
+                    f"a constraint ({attr})",
+                    e,
+                    r"\b(action-preconditions|"
+                    r"state-action-constraints|state-invariants|termination)\s*\{",
+                )
+            )
+    for what, e, pattern in items:
+        d = _ast_depth(e)
+        if d > limits.max_depth:
+            where = find(src.files, r"(?<![\w\-])" + pattern, [src.domain]) or src.domain.ref()
+            raise limits.exceeded(f"the nesting depth of {what}", d, "max_depth", where)
+
+
+def _check_ast_sizes(ast: Any, src: Sources, limits: Limits) -> None:
+    """Refuse groundings past the limits from the declarations alone, before pyRDDLGym's
+    compiler enumerates every ground variable and allocates a tensor per fluent (it would take
+    minutes and gigabytes)."""
+    sizes: dict[str, int] = {}
+    for name, parent in ast.domain.types:
+        if isinstance(parent, list | tuple):
+            sizes[name] = len(parent)
+    for block in (ast.non_fluents, ast.instance):
+        for name, objs in getattr(block, "objects", None) or ():
+            sizes[name] = len(objs)
+    counts: dict[str, int] = {}
+    for pv in ast.domain.pvariables:
+        n = math.prod(sizes.get(t, 0) for t in pv.param_types or ())
+        kind = "action" if pv.fluent_type == "action-fluent" else pv.fluent_type
+        counts[kind] = counts.get(kind, 0) + n
+        limit_name = "max_ground_actions" if kind == "action" else "max_ground_fluents"
+        if counts[kind] > getattr(limits, limit_name):
+            what = (
+                "the number of ground actions"
+                if kind == "action"
+                else f"the number of ground {kind}s"
+            )
+            where = find(
+                src.files,
+                r"(?<![\w\-])" + re.escape(pv.name) + r"\s*(\([^)]*\))?\s*:",
+                [src.domain],
+            )
+            raise limits.exceeded(
+                f"{what} (with {n:,} of '{pv.name}')",
+                counts[kind],
+                limit_name,
+                where or src.domain.ref(),
+            )
+
+
+#: RDDL words a misspelling is most likely meant to be (for "did you mean")
+RDDL_WORDS = tuple(
+    """
+    domain instance non-fluents types pvariables cpfs cdfs reward objects init-state horizon
+    discount max-nondef-actions termination action-preconditions state-invariants
+    state-action-constraints requirements state-fluent non-fluent action-fluent interm-fluent
+    observ-fluent derived-fluent default level bool int real object true false if then else
+    switch case otherwise exists_ forall_ sum_ prod_ min_ max_ Bernoulli Discrete
+    UnnormDiscrete KronDelta DiracDelta Normal Uniform pos-inf neg-inf
+    """.split()
+)
+
+
+def _declared_names(src: Sources) -> list[str]:
+    """Names declared in the domain text (pvariables, types), found without parsing."""
+    text = src.domain.text
+    return sorted(set(re.findall(r"([A-Za-z_][\w\-]*)\s*(?:\([^)]*\))?\s*:\s*[{]", text)))
+
+
+def _refuse_illegal_characters(
+    caught: list[warnings.WarningMessage], src: Sources, segs: list[tuple[int, Block]]
+) -> None:
+    """pyRDDLGym's lexer skips an illegal character with a warning; we refuse it, at its line."""
+    for w in caught:
+        m = re.search(r"illegal character (.) at line (\d+)", str(w.message))
+        if m:
+            raise ModelError(
+                f"RDDL syntax error: illegal character '{m.group(1)}'",
+                src.where(int(m.group(2)), segs),
+                "remove it (RDDL names are letters, digits, '_' and '-')",
+            )
+
+
+def _syntax_hint(reason: str, names: list[str]) -> str:
+    """A hint for pyRDDLGym's one-line reason: did-you-mean for the word it stumbled on."""
+    m = re.search(r"(?:keyword|symbol or keyword): (.+?)\.?$", reason)
+    word = m.group(1) if m else ""
+    if "reserved keyword" in reason:
+        return f"'{word}' is an RDDL keyword and cannot stand here; check the line above too"
+    close = did_you_mean(word, [w for w in (*RDDL_WORDS, *names) if w != word]) if word else None
+    if close:
+        return close
+    if "parenthesis" in reason:
+        return "check that every (, [ and { on and before this line is closed"
+    return "check this line and the one before (a missing ';' or brace is common)"
+
+
+def parse_sources(src: Sources, limits: Limits | None = None) -> Any:
     """pyRDDLGym's ``RDDLLiftedModel`` of the sources; its errors become ``ModelError``."""
     from pyRDDLGym.core.compiler.model import RDDLLiftedModel
     from pyRDDLGym.core.debug.exception import RDDLParseError
@@ -233,31 +384,79 @@ def parse_sources(src: Sources) -> Any:
                 SourceRef(b.file.path, b.file.line_of(at), b.file.line_text(b.file.line_of(at))),
             )
     text, segs = src.joined()
-    text = strip_dollar_objects(text)
+    text = strip_dollar_objects(text) + _implicit_nonfluents(src)
     parser = _parser()
     out = io.StringIO()
+    names = _declared_names(src)
+    caught: list[warnings.WarningMessage] = []
     try:
-        with contextlib.redirect_stdout(out):
+        with contextlib.redirect_stdout(out), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
             parser.lexer._lexer.lineno = 1
             ast = parser.parse(text)
     except RDDLParseError as e:
+        _refuse_illegal_characters(caught, src, segs)
         msg = str(e)
         m = re.search(r"line (\d+)", msg)
         where = src.where(int(m.group(1)), segs) if m else src.domain.ref()
         reason = msg.strip().splitlines()[-1] if msg.strip() else "syntax error"
-        raise ModelError(f"RDDL syntax error: {reason}", where) from None
+        raise ModelError(
+            f"RDDL syntax error: {reason}", where, _syntax_hint(reason, names)
+        ) from None
+    except Exception as e:  # pyRDDLGym's grammar actions fail in their own ways (EOF, KeyError)
+        _refuse_illegal_characters(caught, src, segs)
+        raise ModelError(
+            f"RDDL syntax error: pyRDDLGym cannot parse this ({type(e).__name__}: {e})",
+            src.instance.ref(),
+            "each file needs complete domain, instance (and non-fluents) blocks; "
+            "docs/rddl.md has a minimal model to compare with",
+        ) from None
+    _refuse_illegal_characters(caught, src, segs)
+    _check_ast_sizes(ast, src, resolve(limits))
+    _check_ast_depth(ast, src, resolve(limits))
     try:
         with contextlib.redirect_stdout(out):
             model = RDDLLiftedModel(ast)
-    except (SyntaxError, ValueError, TypeError, KeyError, NotImplementedError) as e:
+    except (RecursionError, MemoryError):
+        raise
+    except Exception as e:  # pyRDDLGym's checks raise SyntaxError, ValueError, KeyError, ...
         msg = " ".join(str(e).split())
-        names = re.findall(r"<([^<>]+)>", msg)
+        # pyRDDLGym names constructs as <name> and unknown values as ['value', ...]
+        listed = [
+            v
+            for group in re.findall(r"\[([^\[\]]*)\]", msg)
+            for v in re.findall(r"'([^']+)'", group)
+        ]
+        named = re.findall(r"<([^<>]+)>", msg)
+        quoted = [*listed, *named]
         ref: SourceRef | None = None
-        for n in names:
-            ref = find(src.files, r"\b" + re.escape(n.rstrip("'")) + r"\b", src.blocks())
+        # a bad value is most likely in the instance; a construct in the domain
+        for n, blocks in [(n, src.blocks()[::-1]) for n in listed] + [
+            (n, src.blocks()) for n in named
+        ]:
+            ref = find(src.files, r"\b" + re.escape(n.rstrip("'")) + r"\b", blocks)
             if ref:
                 break
-        raise ModelError(f"pyRDDLGym rejects the model: {msg}", ref or src.domain.ref()) from None
+        objects = [
+            o
+            for block in (ast.non_fluents, ast.instance)
+            for _, objs in getattr(block, "objects", None) or ()
+            for o in objs
+        ]
+        words = [*names, *objects, *RDDL_WORDS]
+        hint = next(
+            (
+                h
+                for n in (q.rstrip("'") for q in quoted)
+                if n not in words and (h := did_you_mean(n, words))
+            ),
+            None,
+        )
+        raise ModelError(
+            f"pyRDDLGym rejects the model: {msg}",
+            ref or src.domain.ref(),
+            hint or "docs/rddl.md lists what each block may hold",
+        ) from None
     if out.getvalue().strip():
         log.info("pyRDDLGym: %s", out.getvalue().strip())
     return model
@@ -494,6 +693,14 @@ class _Reader:
                 msg,
             )
             return self.declared_levels()
+        except (RecursionError, MemoryError):
+            raise
+        except Exception as e:  # anything else from pyRDDLGym is its failure on this model
+            raise ModelError(
+                f"pyRDDLGym's level analysis fails on this model: {type(e).__name__}: {e}",
+                self.src.domain.ref(),
+                "check the cpfs block: every interm and next-state fluent needs one CPF",
+            ) from None
         return {
             n: k + 1
             for k, names in lv.items()
@@ -640,9 +847,7 @@ class _Reader:
 
 def _primed(r: Any, e: Expr) -> Expr:
     """``e`` with its state fluents primed (a condition on s' as RDDL writes it)."""
-    if isinstance(e, Fluent) and not e.primed and r.variable_types.get(e.name) == "state-fluent":
-        return Fluent(e.name, tuple(_primed(r, a) for a in e.args), True)
-    return rebuild(e, lambda c: _primed(r, c))
+    return prime(e, lambda x: r.variable_types.get(x.name) == "state-fluent")
 
 
 def _canon(e: Expr) -> Expr:
@@ -687,9 +892,12 @@ def _rename_values(model: Model, values: dict[str, tuple[str, ...]], stmts: list
         types[t] = replace(td, objects=names)
 
     def sub(e: Expr) -> Expr:
-        if isinstance(e, Obj) and e.type in maps:
-            return Obj(e.type, maps[e.type].get(e.name, e.name), e.src)
-        return rebuild(e, sub)
+        return transform(e, lambda x: rename(x) if isinstance(x, Obj) else None)
+
+    def rename(x: Obj) -> Expr | None:
+        if x.type in maps:
+            return Obj(x.type, maps[x.type].get(x.name, x.name), x.src)
+        return None
 
     fluents = {
         n: (replace(f, cpf=replace(f.cpf, expr=sub(f.cpf.expr))) if f.cpf else f)
@@ -719,10 +927,13 @@ def _drop_copies(model: Model, copies: dict[str, str]) -> Model:
                 f"pragma copy {c} = {sf}: needs an interm and a state fluent", model.src
             )
 
+    def copy(x: Expr) -> Expr | None:
+        if isinstance(x, Fluent) and x.name in copies:
+            return Fluent(copies[x.name], tuple(sub(a) for a in x.args), False, x.src)
+        return None
+
     def sub(e: Expr) -> Expr:
-        if isinstance(e, Fluent) and e.name in copies:
-            return Fluent(copies[e.name], tuple(sub(a) for a in e.args), False, e.src)
-        return rebuild(e, sub)
+        return transform(e, copy)
 
     fluents = {}
     for n, f in model.fluents.items():
@@ -748,6 +959,7 @@ def read_rddl(
     initial_state: str | Path | bool | None = None,
     concurrency: str = "one",
     invalid_penalty: float | None = None,
+    limits: Limits | None = None,
 ) -> Model:
     """Read an RDDL domain + instance into a ``Model``.
 
@@ -757,12 +969,14 @@ def read_rddl(
     step samples the start state (found automatically in an ``*init*`` sub-folder of the
     model's folder; False: do not look);
     ``concurrency``: 'one' plans one action per step even if max-nondef-actions > 1 (a
-    logged warning), 'refuse' raises; ``invalid_penalty`` overrides the pragma/default.
+    logged warning), 'refuse' raises; ``invalid_penalty`` overrides the pragma/default;
+    ``limits`` bound nesting and grounded sizes (default ``Limits.from_env()``).
     """
+    limits = resolve(limits)
     if concurrency not in CONCURRENCY:
         raise ModelError(f"concurrency must be one of {CONCURRENCY}, got {concurrency!r}")
     src = find_sources(path, instance)
-    rddl = parse_sources(src)
+    rddl = parse_sources(src, limits)
     model = _Reader(src, rddl, concurrency=concurrency, invalid_penalty=invalid_penalty).read()
     if initial_state is False:
         init_path = None
@@ -771,9 +985,9 @@ def read_rddl(
     else:
         init_path = Path(initial_state)
     if init_path is not None:
-        from rospomdp.io.rddl.initstate import lower_initial_state
-
-        model = lower_initial_state(model, init_path)
+        init = read_rddl(init_path, initial_state=False, limits=limits)
+        model = lower_initial_state(model, init, init_path)
+    check_limits(model, limits)
     return model
 
 
