@@ -27,7 +27,7 @@ fi
 
 # Debian's ROS modules live in /usr/lib/python3/dist-packages (built for CPython 3.11, like the
 # venv). Expose exactly the ones rospy needs through a symlink folder, so Debian's other
-# packages do not shadow the venv's (shared/notes/ros.md §3).
+# packages do not shadow the venv's.
 DIST=/usr/lib/python3/dist-packages
 if [ -d "$DIST/rospy" ]; then
   LINKS=.venv/ros-modules

@@ -23,7 +23,6 @@ from rospomdp.cli_common import (
     note,
     plural,
     probability,
-    timed_phase,
 )
 from rospomdp.cli_learn import add_learn_every_args, add_world_model_arg, world_arg
 from rospomdp.cli_report import (
@@ -207,18 +206,11 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 
 def _compile(args: argparse.Namespace, path: str) -> Any:
-    """Load, check and compile the model, saying so when that takes a while: the compiler's
-    own progress records (``rospomdp.compile.progress``: what compiles, for how long) when it
-    has them, else one timed line for the whole phase."""
+    """Load, check and compile the model, showing the compiler's own progress records
+    (``rospomdp.compile.progress``: what compiles, for how long)."""
+    from rospomdp.compile.progress import show_compile_progress
     from rospomdp.execution.session import compile_path
 
-    try:
-        from rospomdp.compile.progress import (  # type: ignore[import-not-found,unused-ignore]
-            show_compile_progress,
-        )
-    except ImportError:
-        with timed_phase(f"loaded and compiled {path}"):
-            return compile_path(path, args.invalid_penalty, args.cache_dir)
     if not _PROGRESS_SHOWN:
         _PROGRESS_SHOWN.append(show_compile_progress(sys.stderr))
     return compile_path(path, args.invalid_penalty, args.cache_dir)

@@ -2,7 +2,7 @@
 the pytest process (init_node runs once per process), and test services served by that node.
 
 The dispatcher under test always runs as a child process under /usr/bin/python3 with only
-``src`` on PYTHONPATH, as on a robot (shared/notes/ros.md).
+``src`` on PYTHONPATH, as on a robot.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 A compiled model is three numba functions with fixed signatures, handed to solvers and belief
 updaters as first-class function values (``types.FunctionType``), so one cached search kernel
-serves every model (shared/notes/numba.md §2, pattern B):
+serves every model (numba's disk cache keeps such a kernel across processes; a dispatcher
+passed as a plain argument or closed over recompiles in every process):
 
 * ``step(s, a, out, rng) -> (obs, reward, done)``: writes the next state of ``s`` under ground
   action ``a`` into ``out`` (never aliasing ``s``); ``obs`` is the observation id (``-1`` =

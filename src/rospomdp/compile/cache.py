@@ -1,4 +1,4 @@
-"""Disk cache of generated model modules (shared/notes/numba.md §1, the pattern that works).
+"""Disk cache of generated model modules, in the one form numba's cache hits across processes.
 
 A module is a content-named ``.py`` file, written once and atomically, imported under its own
 name registered in ``sys.modules`` before numba compiles it (pitfall b), so numba's

@@ -2,7 +2,7 @@
 
 rospy's ``ServiceProxy.__call__`` has no timeout, so each call runs in its own daemon thread and
 the caller waits on a future with ``result(timeout=...)``; a hung handler leaves that thread
-blocked but never the dispatcher (shared/notes/ros.md §2).
+blocked but never the dispatcher.
 """
 
 from __future__ import annotations

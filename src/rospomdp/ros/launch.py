@@ -1,7 +1,7 @@
 """Start the ROS side for a demo or a test: a rosmaster on a free loopback port, the simulated
 robot node and the dispatcher, each a child process with a handle to stop it.
 
-Planner-side only (the dispatcher never imports this). Follows shared/notes/ros.md: a fresh
+Planner-side only (the dispatcher never imports this). It keeps to what rospy needs here: a fresh
 free port per master (a master on a busy port stays alive talking to nobody), ``ROS_IP`` =
 127.0.0.1 and no ``ROS_HOSTNAME``, a temporary ``ROS_HOME``, and a readiness wait with a
 deadline and a liveness check for every child.

@@ -1,5 +1,5 @@
 """Service classes for a mapping: std/installed types by import, custom ``.srv`` files generated
-at run time with Debian's genpy (no catkin), as shared/notes/ros.md §2 describes.
+at run time with Debian's genpy generators (no catkin needed).
 """
 
 from __future__ import annotations

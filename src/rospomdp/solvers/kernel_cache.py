@@ -1,6 +1,6 @@
 """The disk cache of the planners' numba kernels, keyed by every source they are built from.
 
-numba stamps a cached function with its own file only (shared/notes/numba.md, pitfall g): a
+numba stamps a cached function with its own file only: a
 kernel that inlines helpers from another file would load stale machine code after that file
 changed. ``kernel(sig)`` compiles like ``njit(sig, cache=True)`` but stamps the cache entry with
 a digest of every file in ``KERNEL_SOURCES`` as well, so editing any of them recompiles every

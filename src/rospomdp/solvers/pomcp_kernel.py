@@ -1,7 +1,7 @@
 """The POMCP search kernel: one cached numba function shared by every compiled model.
 
-The model's ``step``/``legal`` arrive as first-class functions (``types.FunctionType``,
-shared/notes/numba.md pattern B), so the kernel compiles once and loads from the disk cache in
+The model's ``step``/``legal`` arrive as first-class functions (``types.FunctionType``
+with an explicit signature, the one form numba's disk cache keeps across processes), so the kernel compiles once and loads from the disk cache in
 milliseconds for any model (``kernel_cache``: the cache key covers every source file). The tree
 is a named tuple of flat arrays (``TreeArrays``; ``pomcp.Tree`` allocates it):
 
