@@ -24,12 +24,30 @@ def test_every_package_file_is_hashed() -> None:
 def test_editing_any_package_file_changes_the_generator_hash(
     name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A copy of compile/ whose ``name`` gets one more comment line hashes differently."""
-    shutil.copytree(PACKAGE.parent, tmp_path / "compile", ignore=shutil.ignore_patterns("*.pyc"))
+    """A copy of compile/ (and model/) whose ``name`` gets one more comment line hashes
+    differently."""
+    ignore = shutil.ignore_patterns("*.pyc", "__pycache__")
+    shutil.copytree(PACKAGE.parent, tmp_path / "compile", ignore=ignore)
+    shutil.copytree(PACKAGE.parent.parent / "model", tmp_path / "model", ignore=ignore)
     copy = tmp_path / "compile" / "codegen"
     monkeypatch.setattr(version, "_PACKAGE", copy)
     before = version.generator_hash.__wrapped__()
     with (copy / name).open("a") as f:
+        f.write("# edited\n")
+    assert version.generator_hash.__wrapped__() != before
+
+
+@pytest.mark.parametrize("name", version._MODEL_SOURCES)
+def test_editing_the_model_expression_sources_changes_the_generator_hash(
+    name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The compiler folds and rewrites with model/'s toolkit, so those files are in the key."""
+    ignore = shutil.ignore_patterns("*.pyc", "__pycache__")
+    shutil.copytree(PACKAGE.parent, tmp_path / "compile", ignore=ignore)
+    shutil.copytree(PACKAGE.parent.parent / "model", tmp_path / "model", ignore=ignore)
+    monkeypatch.setattr(version, "_PACKAGE", tmp_path / "compile" / "codegen")
+    before = version.generator_hash.__wrapped__()
+    with (tmp_path / "model" / name).open("a") as f:
         f.write("# edited\n")
     assert version.generator_hash.__wrapped__() != before
 
