@@ -5,7 +5,7 @@
 # those) importable from the venv. Safe to run again; it skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-ROS_PKGS="python3-rospy python3-rosmaster python3-std-srvs python3-genpy"
+ROS_PKGS="python3-rospy python3-rosmaster python3-std-srvs python3-genpy python3-actionlib python3-actionlib-msgs"
 DEB_PKGS="$ROS_PKGS chromium"
 
 if ! dpkg -s $DEB_PKGS >/dev/null 2>&1; then
@@ -33,7 +33,7 @@ if [ -d "$DIST/rospy" ]; then
   LINKS=.venv/ros-modules
   mkdir -p "$LINKS"
   for m in catkin catkin_pkg genmsg genpy roscpp rosgraph rosgraph_msgs roslib rospkg rospy \
-           std_msgs std_srvs rosmaster; do
+           std_msgs std_srvs rosmaster actionlib actionlib_msgs; do
     [ -e "$DIST/$m" ] && ln -sfn "$DIST/$m" "$LINKS/$m"
   done
   SITE=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')

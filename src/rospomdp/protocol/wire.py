@@ -235,6 +235,11 @@ def _check_result(msg: dict[str, Any]) -> None:
         raise ProtocolError("malformed", "result 'retry_after' must be seconds")
     if "raw" in msg and not isinstance(msg["raw"], str):
         raise ProtocolError("malformed", "result 'raw' must be a string")
+    fb = msg.get("feedback", 0)
+    if isinstance(fb, bool) or not isinstance(fb, int) or fb < 0:
+        raise ProtocolError("malformed", "result 'feedback' must be a count (integer >= 0)")
+    if "progress" in msg and not isinstance(msg["progress"], str):
+        raise ProtocolError("malformed", "result 'progress' must be a string")
 
 
 _CHECKS = {

@@ -1,8 +1,11 @@
-"""Calls the ROS service of one mapped action, with a hard deadline, and maps the response.
+"""Calls the ROS service or action of one mapped action, with a hard deadline, and maps the
+response (or action result) to an observation symbol.
 
 rospy's ``ServiceProxy.__call__`` has no timeout, so each call runs in its own daemon thread and
 the caller waits on a future with ``result(timeout=...)``; a hung handler leaves that thread
-blocked but never the dispatcher (shared/notes/ros.md §2).
+blocked but never the dispatcher (shared/notes/ros.md §2). An actionlib goal can be stopped:
+past its deadline, or when the planner cancels, the caller cancels it (the server preempts it)
+and reports ``timeout`` / ``cancelled``. Feedback is logged and counted in the result.
 """
 
 from __future__ import annotations
@@ -16,12 +19,20 @@ from dataclasses import dataclass
 from typing import Any
 
 from rospomdp.ros.mapping import ActionSpec, Mapping, raw_key
-from rospomdp.ros.srvgen import ServiceTypeError, generate_srv_modules, service_class
+from rospomdp.ros.srvgen import (
+    ServiceTypeError,
+    action_parts,
+    generate_action_modules,
+    generate_srv_modules,
+    service_class,
+)
 
 log = logging.getLogger(__name__)
 
 #: At most this many calls may be stuck in hung handlers before new calls are refused.
 MAX_STUCK = 16
+#: seconds to wait for an action server to confirm a cancelled goal's end
+CANCEL_WAIT = 2.0
 
 
 @dataclass(frozen=True)
@@ -33,6 +44,9 @@ class CallResult:
     duration: float
     detail: str = ""
     raw: str | None = None
+    #: action calls: feedback messages received, and the last one (its feedback field) as text
+    feedback: int = 0
+    progress: str | None = None
 
 
 class RosCaller:
@@ -43,19 +57,37 @@ class RosCaller:
 
         self._rospy = rospy
         self.mapping = mapping
+        root = srv_root
         if mapping.srv_files:
-            generate_srv_modules(mapping.srv_files, srv_root)
+            root = str(generate_srv_modules(mapping.srv_files, srv_root))
+        if mapping.action_files:
+            generate_action_modules(mapping.action_files, root)
         self._classes: dict[str, Any] = {}
         for spec in mapping.actions.values():  # fail at start-up, not at the first call
-            self._classes[spec.srv_type] = service_class(spec.srv_type)
+            if spec.kind == "action":
+                self._classes[spec.srv_type] = action_parts(spec.srv_type)
+            else:
+                self._classes[spec.srv_type] = service_class(spec.srv_type)
             self._check_fields(spec)
         self._stuck = 0
         self._lock = threading.Lock()
+        #: idle actionlib clients per server name (a SimpleActionClient tracks one goal)
+        self._clients: dict[str, list[Any]] = {}
 
     def _check_fields(self, spec: ActionSpec) -> None:
         cls = self._classes[spec.srv_type]
-        req_slots = list(cls._request_class.__slots__)
-        resp_slots = list(cls._response_class.__slots__)
+        if spec.kind == "action":
+            req_slots = list(cls[1].__slots__)
+            resp_slots = list(cls[2].__slots__)
+            fb_slots = list(cls[3].__slots__)
+            if spec.feedback_field is not None and spec.feedback_field not in fb_slots:
+                raise ServiceTypeError(
+                    f"mapping action '{spec.name}': feedback field '{spec.feedback_field}' is "
+                    f"not in {spec.srv_type} (fields: {', '.join(fb_slots) or 'none'})"
+                )
+        else:
+            req_slots = list(cls._request_class.__slots__)
+            resp_slots = list(cls._response_class.__slots__)
         for f, _ in spec.request:
             if f not in req_slots:
                 raise ServiceTypeError(
@@ -68,9 +100,17 @@ class RosCaller:
                 f"{spec.srv_type} (fields: {', '.join(resp_slots) or 'none'})"
             )
 
-    def call(self, spec: ActionSpec, binding: dict[str, str], timeout: float) -> CallResult:
+    def call(
+        self,
+        spec: ActionSpec,
+        binding: dict[str, str],
+        timeout: float,
+        cancel: threading.Event | None = None,
+    ) -> CallResult:
         """Wait for the service (``spec.wait``), call it, map the response; never blocks past
-        ``timeout`` (plus the wait)."""
+        ``timeout`` (plus the wait). ``cancel`` stops an action goal (services cannot stop)."""
+        if spec.kind == "action":
+            return self._call_action(spec, binding, timeout, cancel or threading.Event())
         rospy = self._rospy
         t0 = time.monotonic()
         name = spec.service_name(binding)
@@ -127,6 +167,90 @@ class RosCaller:
                 spec, "error", t0, f"service {name} call raised {type(e).__name__}: {e}"
             )
         return self.map_response(spec, resp, time.monotonic() - t0, name)
+
+    def _call_action(
+        self, spec: ActionSpec, binding: dict[str, str], timeout: float, cancel: threading.Event
+    ) -> CallResult:
+        """Send the goal, log its feedback, wait for the result until ``timeout`` or ``cancel``;
+        a goal not finished by then is cancelled (preempted) and reported so."""
+        import actionlib
+        from actionlib_msgs.msg import GoalStatus
+
+        rospy = self._rospy
+        t0 = time.monotonic()
+        name = spec.service_name(binding)
+        action_cls, goal_cls, _, _ = self._classes[spec.srv_type]
+        with self._lock:
+            idle = self._clients.setdefault(name, [])
+            client = idle.pop() if idle else None
+        if client is None:
+            client = actionlib.SimpleActionClient(name, action_cls)
+        wait = min(spec.wait, timeout)
+        try:
+            if not client.wait_for_server(rospy.Duration.from_sec(wait)):
+                return self._fault(
+                    spec,
+                    "unavailable",
+                    t0,
+                    f"action server {name} is not available (waited {wait:g} s)",
+                )
+        except rospy.ROSInterruptException:
+            return CallResult(
+                "stopped", None, time.monotonic() - t0, "the ROS node is shutting down"
+            )
+        try:
+            goal = goal_cls(**spec.request_fields(binding))
+        except (TypeError, ValueError, AttributeError) as e:
+            return self._fault(spec, "error", t0, f"goal for {name} could not be built: {e}")
+        seen = {"n": 0, "last": None}
+        done = threading.Event()
+
+        def on_feedback(fb: Any) -> None:
+            v = getattr(fb, spec.feedback_field) if spec.feedback_field else fb
+            seen["n"] += 1
+            seen["last"] = raw_key(v).replace("\n", " ")[:200]
+            log.info("%s %s: feedback %d: %s", spec.name, name, seen["n"], seen["last"])
+
+        try:
+            client.send_goal(goal, done_cb=lambda *_: done.set(), feedback_cb=on_feedback)
+        except Exception as e:  # noqa: BLE001 - e.g. a genpy serialisation error
+            return self._fault(spec, "error", t0, f"goal for {name} could not be sent: {e}")
+        deadline = t0 + timeout
+        while not done.is_set() and not cancel.is_set() and time.monotonic() < deadline:
+            done.wait(min(0.05, max(0.0, deadline - time.monotonic())))
+        fb = {"feedback": int(seen["n"]), "progress": seen["last"]}
+        if not done.is_set():
+            why = (
+                "cancelled by the planner" if cancel.is_set() else f"not done within {timeout:g} s"
+            )
+            client.cancel_goal()
+            ended = done.wait(CANCEL_WAIT)
+            state = client.get_state()
+            preempted = ended and state in (GoalStatus.PREEMPTED, GoalStatus.RECALLED)
+            detail = f"action {name} {why}: goal cancelled" + (
+                " (preempted)" if preempted else f" (server state {state} after cancel)"
+            )
+            if ended:
+                with self._lock:
+                    self._clients[name].append(client)
+            if cancel.is_set():
+                log.warning("%s: %s", spec.name, detail)
+                return CallResult("cancelled", None, time.monotonic() - t0, detail, None, **fb)
+            r = self._fault(spec, "timeout", t0, detail)
+            return CallResult(r.status, r.observation, r.duration, r.detail, r.raw, **fb)
+        with self._lock:
+            self._clients[name].append(client)
+        state = client.get_state()
+        res = client.get_result()
+        duration = time.monotonic() - t0
+        if state not in (GoalStatus.SUCCEEDED, GoalStatus.ABORTED) or res is None:
+            text = client.get_goal_status_text()
+            r = self._fault(
+                spec, "error", t0, f"action {name} ended in state {state} without a result: {text}"
+            )
+        else:  # an aborted goal with a result is the skill's own failure report
+            r = self.map_response(spec, res, duration, name)
+        return CallResult(r.status, r.observation, r.duration, r.detail, r.raw, **fb)
 
     def map_response(self, spec: ActionSpec, resp: Any, duration: float, name: str) -> CallResult:
         if spec.response_field is None:

@@ -55,6 +55,8 @@ def _result_dict(r: CallResult) -> dict[str, Any]:
         "duration": r.duration,
         "detail": r.detail,
         "raw": r.raw,
+        "feedback": r.feedback,
+        "progress": r.progress,
     }
 
 
@@ -65,6 +67,8 @@ def _from_dict(d: dict[str, Any]) -> CallResult:
         float(d.get("duration", 0.0)),
         str(d.get("detail", "")),
         d.get("raw"),
+        int(d.get("feedback") or 0),
+        d.get("progress"),
     )
 
 
@@ -237,6 +241,17 @@ class KeeperClient:
         except KeeperError as e:
             return CallResult("error", None, time.monotonic() - t0, str(e))
 
+    def cancel(self, rid: str) -> None:
+        """Ask the keeper to stop ``rid``'s action goal (a service call cannot be stopped); its
+        outcome is still recorded."""
+        try:
+            with self._wlock:
+                assert self.proc.stdin is not None
+                self.proc.stdin.write(json.dumps({"cancel": rid}).encode() + b"\n")
+                self.proc.stdin.flush()
+        except (BrokenPipeError, OSError, ValueError) as e:
+            log.warning("cannot pass the cancel of %s to the call keeper: %s", rid, e)
+
     def close(self, timeout: float = 10.0) -> None:
         """Close its input: it finishes the calls in progress, then exits."""
         try:
@@ -256,6 +271,7 @@ def _serve(caller: Any, mapping: Any, outcomes: Path) -> None:
     out = sys.stdout.buffer
     fh = open(outcomes, "a", encoding="utf-8")  # noqa: SIM115 - the process's lifetime
     threads: list[threading.Thread] = []
+    cancels: dict[str, threading.Event] = {}
 
     def record(rec: dict[str, Any]) -> None:
         with wlock:
@@ -275,17 +291,24 @@ def _serve(caller: Any, mapping: Any, outcomes: Path) -> None:
 
     def run(rid: str, spec: ActionSpec, binding: dict[str, str], timeout: float) -> None:
         try:
-            r = caller.call(spec, binding, timeout)
+            r = caller.call(spec, binding, timeout, cancels[rid])
         except Exception as e:  # noqa: BLE001 - a caller bug must still be recorded
             log.exception("call %s failed", rid)
             r = CallResult("error", None, 0.0, f"keeper error: {type(e).__name__}: {e}")
         rec = {"event": "outcome", "id": rid, "result": _result_dict(r), "t": time.time()}
         record(rec)
         answer(rec)
+        cancels.pop(rid, None)
 
     for line in sys.stdin.buffer:
         try:
             req = json.loads(line)
+            if "cancel" in req:
+                ev = cancels.get(str(req["cancel"]))
+                if ev is not None:
+                    log.info("cancelling %s", req["cancel"])
+                    ev.set()
+                continue
             rid = str(req["id"])
             spec = mapping.actions[str(req["action"])]
             binding = {str(k): str(v) for k, v in dict(req["binding"]).items()}
@@ -294,6 +317,7 @@ def _serve(caller: Any, mapping: Any, outcomes: Path) -> None:
             log.error("unreadable request from the dispatcher: %s", e)
             continue
         record({"event": "accepted", "id": rid, "pid": os.getpid(), "t": time.time()})
+        cancels[rid] = threading.Event()
         t = threading.Thread(target=run, args=(rid, spec, binding, timeout), daemon=True)
         t.start()
         threads.append(t)

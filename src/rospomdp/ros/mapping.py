@@ -1,4 +1,5 @@
-"""The skill-mapping file: which ROS service each action schema calls and how (stdlib only).
+"""The skill-mapping file: which ROS service or action each action schema calls and how
+(stdlib only).
 
 Format (docs/skill-mapping.md): YAML (``.yaml``/``.yml``, read with PyYAML's ``safe_load``;
 PyYAML is a dependency of rospy, so it is present wherever rospy is) or JSON (``.json``,
@@ -51,6 +52,11 @@ class ActionSpec:
     on_interrupt: str = "report"
     #: what ``Empty`` responses (no field) are reported as
     constant: str | None = None
+    #: "service" (``service`` is a service name) or "action" (an actionlib server name: the
+    #: goal is built like a request, the result read like a response)
+    kind: str = "service"
+    #: the feedback field logged as progress (None: the whole feedback message)
+    feedback_field: str | None = None
 
     def bind(self, args: list[str]) -> dict[str, str]:
         """Parameter -> argument, after checking the count (objects are checked by Mapping)."""
@@ -104,6 +110,7 @@ class Mapping:
     srv_files: dict[str, str] = field(default_factory=dict)  # 'pkg/Name' -> absolute .srv path
     model: str | None = None
     model_hash: str | None = None
+    action_files: dict[str, str] = field(default_factory=dict)  # 'pkg/Name' -> .action path
 
     def check_call(
         self, action: str, args: list[str], extra_objects: dict[str, list[str]] | None = None
@@ -182,7 +189,11 @@ def parse_mapping(doc: Any, path: Path) -> Mapping:
     """Check a parsed mapping document; relative ``.srv`` paths are resolved from ``path``'s folder."""
     ctx = _Ctx(str(path))
     root = ctx.mapping_of(doc, "")
-    ctx.keys(root, "", {"version", "model", "model_hash", "defaults", "objects", "srv", "actions"})
+    ctx.keys(
+        root,
+        "",
+        {"version", "model", "model_hash", "defaults", "objects", "srv", "action_files", "actions"},
+    )
     version = root.get("version", MAPPING_VERSION)
     if version != MAPPING_VERSION:
         ctx.fail(
@@ -201,16 +212,8 @@ def parse_mapping(doc: Any, path: Path) -> Mapping:
                 ctx.fail(f"objects.{t}[{i}]", f"object {o!r} is not a plain name")
         objects[str(t)] = tuple(lst)
 
-    srv_files: dict[str, str] = {}
-    for t, f in ctx.mapping_of(root.get("srv", {}), "srv").items():
-        if not _SRV_TYPE.match(str(t)):
-            ctx.fail(f"srv.{t}", "a service type is written 'package/Name'")
-        if not isinstance(f, str):
-            ctx.fail(f"srv.{t}", "expected the path of a .srv file")
-        fp = (path.parent / f).resolve()
-        if not fp.is_file():
-            ctx.fail(f"srv.{t}", f"no .srv file at {fp}")
-        srv_files[str(t)] = str(fp)
+    srv_files = _type_files(ctx, root, "srv", ".srv", path)
+    action_files = _type_files(ctx, root, "action_files", ".action", path)
 
     actions: dict[str, ActionSpec] = {}
     for name, body in ctx.mapping_of(root.get("actions"), "actions").items():
@@ -222,12 +225,27 @@ def parse_mapping(doc: Any, path: Path) -> Mapping:
     for key, v in (("model", model), ("model_hash", model_hash)):
         if v is not None and not isinstance(v, str):
             ctx.fail(key, "expected a string")
-    return Mapping(str(path), actions, objects, srv_files, model, model_hash)
+    return Mapping(str(path), actions, objects, srv_files, model, model_hash, action_files)
+
+
+def _type_files(ctx: _Ctx, root: dict[Any, Any], key: str, ext: str, path: Path) -> dict[str, str]:
+    """``{'pkg/Name': absolute path}`` of the ``srv`` or ``action_files`` section."""
+    out: dict[str, str] = {}
+    for t, f in ctx.mapping_of(root.get(key, {}), key).items():
+        if not _SRV_TYPE.match(str(t)):
+            ctx.fail(f"{key}.{t}", "a type is written 'package/Name'")
+        if not isinstance(f, str):
+            ctx.fail(f"{key}.{t}", f"expected the path of a {ext} file")
+        fp = (path.parent / f).resolve()
+        if not fp.is_file():
+            ctx.fail(f"{key}.{t}", f"no {ext} file at {fp}")
+        out[str(t)] = str(fp)
+    return out
 
 
 _ACTION_KEYS = {
-    "params", "service", "type", "request", "response", "timeout", "wait",
-    "on_error", "on_timeout", "on_unavailable", "on_interrupt",
+    "params", "service", "action_server", "type", "request", "response", "feedback", "timeout",
+    "wait", "on_error", "on_timeout", "on_unavailable", "on_interrupt",
 }  # fmt: skip
 
 
@@ -267,10 +285,23 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
                 )
         return s
 
-    service = template(b.get("service", f"/{name}"), f"{at}.service")
+    if "service" in b and "action_server" in b:
+        ctx.fail(f"{at}.action_server", "give either 'service' or 'action_server', not both")
+    kind = "action" if "action_server" in b else "service"
+    if kind == "action":
+        service = template(b["action_server"], f"{at}.action_server")
+    else:
+        service = template(b.get("service", f"/{name}"), f"{at}.service")
     srv_type = b.get("type")
     if not isinstance(srv_type, str) or not _SRV_TYPE.match(srv_type):
-        ctx.fail(f"{at}.type", "expected a service type 'package/Name', e.g. std_srvs/Trigger")
+        ctx.fail(
+            f"{at}.type",
+            f"expected {'an action' if kind == 'action' else 'a service'} type 'package/Name'"
+            + (", e.g. std_srvs/Trigger" if kind == "service" else ""),
+        )
+    feedback = b.get("feedback")
+    if feedback is not None and (kind != "action" or not isinstance(feedback, str)):
+        ctx.fail(f"{at}.feedback", "expected the feedback field of an action_server entry")
     request = []
     for f, v in ctx.mapping_of(b.get("request", {}), f"{at}.request").items():
         if isinstance(v, str):
@@ -323,6 +354,8 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
         on_unavailable=symbol("on_unavailable"),
         on_interrupt=on_interrupt,
         constant=constant,
+        kind=kind,
+        feedback_field=feedback,
     )
 
 

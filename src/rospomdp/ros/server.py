@@ -625,7 +625,11 @@ class DispatcherServer:
             if self.crash_at == "after_answer":
                 _crash("after_answer", entry.rid)
             log.info("%s -> %s %s %s", entry.rid, r.status, r.observation, r.detail)
-            extra = {"raw": r.raw} if r.raw is not None else {}
+            extra: dict[str, Any] = {"raw": r.raw} if r.raw is not None else {}
+            if r.feedback:
+                extra["feedback"] = r.feedback
+                if r.progress is not None:
+                    extra["progress"] = r.progress
             self.journal.finish(
                 entry,
                 result_msg(entry.rid, r.status, r.observation, r.duration, r.detail, **extra),
@@ -655,13 +659,15 @@ class DispatcherServer:
                 rid,
                 "cancelled",
                 detail=(
-                    "cancelled by the planner; a ROS service call cannot be aborted, so a late result "
-                    "is journaled but not reported"
+                    "cancelled by the planner; an action goal is cancelled, a ROS service call "
+                    "cannot be aborted; a late result is journaled but not reported"
                 ),
             ),
         )
         if not stored:  # already finished: the execute's own reply carries the result
             log.info("cancel of %s after it finished", rid)
+        elif self.keeper is not None:  # an action goal stops (is preempted); a service runs on
+            self.keeper.cancel(rid)
 
 
 def _drop(sock: socket.socket) -> None:
