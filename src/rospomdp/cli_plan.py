@@ -527,6 +527,12 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         help=f"model folder (default: the repository's {EXAMPLE}, wherever demo runs from)",
     )
     p.add_argument("--ros", action="store_true", help="act through real ROS services")
+    p.add_argument(
+        "--ros-actions",
+        action="store_true",
+        help="with --ros: navigation is an actionlib action server (ros/mapping_action.yaml) "
+        "whose runs take the PLP runtime x 0.05, with feedback",
+    )
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     g = p.add_argument_group("episode")
@@ -569,7 +575,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     # its temporary folders; the children also die with this process (PR_SET_PDEATHSIG)
     with (
         terminate_on_signals(),
-        launch_armadillo(args.model, world=args.world, seed=args.seed) as stack,
+        launch_armadillo(
+            args.model,
+            world=args.world,
+            seed=args.seed,
+            **(
+                {"mapping": Path(args.model) / "ros" / "mapping_action.yaml", "time_scale": 0.05}
+                if args.ros_actions
+                else {}
+            ),
+        ) as stack,
     ):
         print(f"dispatcher at {stack.url}", file=sys.stderr)
         executor = DispatcherExecutor.for_model(stack.url, compiled.model)

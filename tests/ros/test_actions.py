@@ -196,3 +196,78 @@ def test_generated_action_types_match_catkins(tmp_path):
     for k in ("Goal", "Result", "Feedback", "Action", "ActionGoal", "ActionResult",
               "ActionFeedback"):  # fmt: skip
         assert getattr(gen, f"Test{k}")._md5sum == getattr(actionlib.msg, f"Test{k}")._md5sum, k
+
+
+def test_armadillo_episode_with_navigation_as_an_action(ros_master, tmp_path):
+    """POMCP plans the paper's task; navigation goes TCP -> dispatcher -> actionlib goal ->
+    the robot's action server (PLP runtime 20 s x 0.02, with feedback); the true world reaches
+    the goal and every navigation result carries its feedback count."""
+    from rospomdp.execution.loop import EpisodeConfig
+    from rospomdp.execution.session import compile_path, run_one
+    from rospomdp.ros.launch import start_robot
+    from rospomdp.solvers.base import SolverConfig
+
+    mapping = ARMADILLO / "ros" / "mapping_action.yaml"
+    trace = tmp_path / "trace.jsonl"
+    robot = start_robot(ros_master, ARMADILLO, world=1, seed=1, logdir=tmp_path,
+                        extra_args=["--trace", str(trace), "--mapping", str(mapping),
+                                    "--time-scale", "0.02"])  # fmt: skip
+    journal = tmp_path / "j.jsonl"
+    disp = start_dispatcher(ros_master, mapping, logdir=tmp_path, journal=journal)
+    compiled = compile_path(ARMADILLO)
+    try:
+        with DispatcherExecutor.for_model(disp.info["url"], compiled.model) as ex:
+            scfg = SolverConfig(sims_per_move=5000, time_per_move=None, seed=1,
+                                candidates="state")  # fmt: skip
+            r = run_one(compiled, "pomcp", scfg, EpisodeConfig(seed=1, max_steps=25),
+                        executor=ex, log_path=tmp_path / "episode.jsonl")  # fmt: skip
+        assert r.reached_goal, r.reason
+        steps = [json.loads(x) for x in trace.read_text().splitlines()]
+        assert steps[-1]["done"] is True and not any(s["done"] for s in steps[:-1])
+        logged = [
+            s for s in map(json.loads, (tmp_path / "episode.jsonl").read_text().splitlines())
+            if s["type"] == "step"
+        ]  # fmt: skip
+        assert [(s["action"], s["observation"]) for s in logged] == [
+            (s["action"], s["observation"]) for s in steps
+        ]  # each goal ran once: nothing lost or doubled
+        done = [json.loads(x)["response"] for x in journal.read_text().splitlines()
+                if json.loads(x).get("event") == "done"]  # fmt: skip
+        navs = [d for d, s in zip(done, logged, strict=True)
+                if s["action"].startswith("robot_navigation") and s["observation"] != "invalid"]  # fmt: skip
+        assert navs and all(d["feedback"] >= 2 for d in navs), navs
+        assert all(d.get("progress") == "1.0" for d in navs)
+    finally:
+        disp.stop()
+        robot.stop()
+
+
+def test_robot_navigation_goal_preempted_at_its_deadline_leaves_the_world(ros_master, tmp_path):
+    """The robot's navigation takes its 20 s PLP runtime (time scale 1); a 1 s deadline cancels
+    it: reported as timeout, preempted by the robot, the true state unchanged (no trace step),
+    and the next navigation (time scale irrelevant for an invalid one) still answers."""
+    from rospomdp.execution.dispatcher import model_observations
+    from rospomdp.io.plp import read_plp_folder
+    from rospomdp.ros.launch import start_robot
+
+    model = read_plp_folder(ARMADILLO)
+    mapping = ARMADILLO / "ros" / "mapping_action.yaml"
+    trace = tmp_path / "trace.jsonl"
+    robot = start_robot(ros_master, ARMADILLO, world=1, seed=2, logdir=tmp_path,
+                        extra_args=["--trace", str(trace), "--mapping", str(mapping)])  # fmt: skip
+    disp = start_dispatcher(ros_master, mapping, logdir=tmp_path)
+    try:
+        with DispatcherExecutor(disp.info["url"], model_name=model.name,
+                                observations=model_observations(model)) as ex:  # fmt: skip
+            nav = ActionCall("robot_navigation", ("armadillo", "near_elevator1", "corridor"))
+            o = ex.execute(nav, timeout=1)
+            assert o.status == "timeout" and "goal cancelled (preempted)" in o.detail, o
+            bad = ActionCall("robot_navigation", ("armadillo", "lab211", "elevator1"))
+            o = ex.execute(bad, timeout=5)  # pruned, never legal: invalid at once
+            assert (o.status, o.observation) == ("ok", "invalid"), o
+        assert wait_for(lambda: "preempted after" in robot.log_path.read_text())
+        steps = [json.loads(x) for x in trace.read_text().splitlines()]
+        assert [s["action"] for s in steps] == ["robot_navigation(armadillo,lab211,elevator1)"]
+    finally:
+        disp.stop()
+        robot.stop()

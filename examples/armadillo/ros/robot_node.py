@@ -1,10 +1,16 @@
 #!/usr/bin/env python3
-"""A simulated ARMadillo as real ROS services: every skill of the mapping, with outcomes sampled
-from a true world of the model by the reference interpreter.
+"""A simulated ARMadillo as real ROS services and actions: every skill of the mapping, with
+outcomes sampled from a true world of the model by the reference interpreter.
 
     python examples/armadillo/ros/robot_node.py --model examples/armadillo --world 1 --seed 3
+    python examples/armadillo/ros/robot_node.py --mapping examples/armadillo/ros/mapping_action.yaml \
+        --time-scale 0.05      # navigation as an actionlib server, 20 s runs take 1 s
 
 It serves exactly the services ``mapping.yaml`` names (one per destination for navigation),
+and an actionlib server for each ``action_server`` entry: such a skill takes the simulated time
+its PLP's runtime distribution gives (``runtime_given_success``/``failure``, times
+``--time-scale``), publishing its progress (0..1) as feedback every 50 ms; a goal cancelled
+before it ends is preempted and leaves the true state as it was.
 decodes each request back into the ground action, steps the hidden true state, and answers with
 the raw response value the mapping maps to the sampled observation. It prints ``robot ready``
 once every service is advertised and ``goal reached`` when the true state reaches the goal.
@@ -43,6 +49,7 @@ class SimRobot:
         trace: Path | None,
         delay: float,
         faults: dict[int, str] | None = None,
+        time_scale: float = 1.0,
     ):
         from rospomdp.execution.world import world_model
         from rospomdp.model.interpreter import sample_initial_state
@@ -60,6 +67,11 @@ class SimRobot:
         self.total_reward = 0.0
         self.calls = 0
         self.faults = faults or {}
+        self.time_scale = time_scale
+        self.preempted = 0
+        from rospomdp.ros.scaffold import plp_runtimes
+
+        self.runtimes = {a: plp_runtimes(model, a) for a in model.actions}
 
     def symbol(self, schema: str, obs) -> str:
         from rospomdp.model.pomdp import INVALID
@@ -77,9 +89,6 @@ class SimRobot:
 
     def act(self, schema: str, args: tuple[str, ...]) -> str:
         """Execute one ground action on the true state; the observation symbol."""
-        from rospomdp.model.interpreter import step
-        from rospomdp.model.pomdp import INVALID
-
         name = f"{schema}({','.join(args)})" if args else schema
         with self.lock:
             self.calls += 1
@@ -89,20 +98,65 @@ class SimRobot:
         if self.delay:
             time.sleep(self.delay)
         with self.lock:
-            ga = self.ground.get(name)
-            if ga is None:  # pruned at build time: false on constants, so never legal
-                sym, reward, done = INVALID, float(self.model.invalid_penalty), False
-            else:
-                self.state, obs, reward, done = step(self.model, self.state, ga, self.rng)
-                sym = self.symbol(schema, obs)
-            self.steps += 1
-            self.total_reward += reward
-            self.done = self.done or done
-            rec = {"step": self.steps, "action": name, "observation": sym, "reward": reward,
-                   "done": bool(done), "t": time.time()}  # fmt: skip
-            if self.trace is not None:
-                with open(self.trace, "a") as f:
-                    f.write(json.dumps(rec) + "\n")
+            state, sym, reward, done = self._step(schema, name)
+            return self._commit(name, state, sym, reward, done)
+
+    def _step(self, schema: str, name: str):
+        """(next state, symbol, reward, done) of one ground action, not yet applied."""
+        from rospomdp.model.interpreter import step
+        from rospomdp.model.pomdp import INVALID
+
+        ga = self.ground.get(name)
+        if ga is None:  # pruned at build time: false on constants, so never legal
+            return self.state, INVALID, float(self.model.invalid_penalty), False
+        state, obs, reward, done = step(self.model, self.state, ga, self.rng)
+        return state, self.symbol(schema, obs), reward, done
+
+    def runtime(self, schema: str, sym: str) -> float:
+        """Seconds the skill takes: a draw from its PLP runtime distribution for the outcome
+        (success, else failure), times ``time_scale``; 0 for an invalid action or none given."""
+        given = "success" if sym in ("success", "observed_true", "observed_false") else "failure"
+        dists = [d for d in self.runtimes.get(schema, ()) if d[0] == given]
+        if sym == "invalid" or not dists:
+            return 0.0
+        _, kind, a, b = dists[0]
+        t = self.rng.uniform(a, b) if kind == "uniform" else self.rng.normal(a, np.sqrt(b))
+        return max(0.0, float(t)) * self.time_scale
+
+    def act_goal(self, schema: str, args: tuple[str, ...], server, progress) -> str | None:
+        """Run one goal of an action server: its runtime with feedback, then the outcome; None
+        if it was preempted (the true state then stays as it was)."""
+        name = f"{schema}({','.join(args)})" if args else schema
+        with self.lock:  # the robot does one skill at a time
+            self.calls += 1
+            fault = self.faults.get(self.calls)
+            if fault is not None:
+                return self._fault(fault, name)
+            state, sym, reward, done = self._step(schema, name)
+            duration = self.runtime(schema, sym)
+            t0 = time.monotonic()
+            while (left := duration - (time.monotonic() - t0)) > 0:
+                if server.is_preempt_requested():
+                    self.preempted += 1
+                    print(f"{name} preempted after {duration - left:.2f} s of {duration:.2f} s",
+                          file=sys.stderr, flush=True)  # fmt: skip
+                    return None
+                progress(1.0 - left / duration)
+                time.sleep(min(0.05, left))
+            progress(1.0)
+            return self._commit(name, state, sym, reward, done)
+
+    def _commit(self, name: str, state, sym: str, reward: float, done: bool) -> str:
+        """Apply a step to the true state and trace it (the caller holds ``lock``)."""
+        self.state = state
+        self.steps += 1
+        self.total_reward += reward
+        self.done = self.done or done
+        rec = {"step": self.steps, "action": name, "observation": sym, "reward": reward,
+               "done": bool(done), "t": time.time()}  # fmt: skip
+        if self.trace is not None:
+            with open(self.trace, "a") as f:
+                f.write(json.dumps(rec) + "\n")
         log.info("%s -> %s (reward %g)%s", name, sym, reward, " GOAL" if done else "")
         if done:
             print("goal reached", flush=True)
@@ -121,13 +175,17 @@ class SimRobot:
 
 
 def serve(robot: SimRobot, mapping, rospy) -> list:
-    """Advertise one rospy service per concrete service name of every mapped action."""
-    from rospomdp.ros.srvgen import service_class
+    """Advertise one rospy service (or actionlib server) per concrete name of every mapped
+    action."""
+    from rospomdp.ros.srvgen import action_parts, service_class
 
     services = []
     for spec in mapping.actions.values():
-        cls = service_class(spec.srv_type)
-        resp_cls = cls._response_class
+        if spec.kind == "action":
+            cls, _, resp_cls, fb_cls = action_parts(spec.srv_type)
+        else:
+            cls = service_class(spec.srv_type)
+            resp_cls = cls._response_class
         inverse = {sym: raw for raw, sym in (spec.values or ())}
         from_field = {}
         for f, tmpl in spec.request:
@@ -146,18 +204,47 @@ def serve(robot: SimRobot, mapping, rospy) -> list:
         for combo in itertools.product(*choices):
             fixed = dict(zip(in_name, combo, strict=True))
 
-            def handler(req, spec=spec, fixed=fixed, from_field=from_field, inverse=inverse,
-                        resp_cls=resp_cls):  # fmt: skip
-                args = tuple(
+            def args_of(req, spec=spec, fixed=fixed, from_field=from_field):
+                return tuple(
                     fixed[p] if p in fixed else str(getattr(req, from_field[p]))
                     for p, _ in spec.params
                 )
-                sym = robot.act(spec.name, args)
+
+            def handler(req, spec=spec, args_of=args_of, inverse=inverse, resp_cls=resp_cls):
+                sym = robot.act(spec.name, args_of(req))
                 return resp_cls(**{spec.response_field: inverse.get(sym, sym)})
 
+            handler.args_of = args_of  # type: ignore[attr-defined]
+
             name = spec.service_name(fixed) if in_name else spec.service_name({})
-            services.append(rospy.Service(name, cls, handler))
+            if spec.kind == "action":
+                services.append(action_server(robot, spec, name, cls, resp_cls, fb_cls, handler))
+            else:
+                services.append(rospy.Service(name, cls, handler))
     return services
+
+
+def action_server(robot: SimRobot, spec, name: str, cls, resp_cls, fb_cls, handler):
+    """A SimpleActionServer running each goal for its PLP runtime (``SimRobot.act_goal``)."""
+    import actionlib
+
+    fb_field = spec.feedback_field or next(iter(fb_cls.__slots__), None)
+    inverse = {sym: raw for raw, sym in (spec.values or ())}
+
+    def execute(goal):
+        args = handler.args_of(goal)
+        progress = (lambda x: server.publish_feedback(fb_cls(**{fb_field: x}))) if fb_field else (
+            lambda x: None
+        )
+        sym = robot.act_goal(spec.name, args, server, progress)
+        if sym is None:
+            server.set_preempted()
+        else:
+            server.set_succeeded(resp_cls(**{spec.response_field: inverse.get(sym, sym)}))
+
+    server = actionlib.SimpleActionServer(name, cls, execute, auto_start=False)
+    server.start()
+    return server
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -169,7 +256,9 @@ def main(argv: list[str] | None = None) -> int:
                         "corridor, 2: outside lab 211); default: sampled")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--trace", default=None, help="append each step as a JSON line to this file")
-    p.add_argument("--delay", type=float, default=0.0, help="seconds each skill takes")
+    p.add_argument("--delay", type=float, default=0.0, help="seconds each service skill takes")
+    p.add_argument("--time-scale", type=float, default=1.0,
+                   help="action skills take their PLP runtime times this (default 1)")  # fmt: skip
     p.add_argument("--node-name", default="armadillo_sim")
     p.add_argument("--fault", action="append", default=[], metavar="N:KIND",
                    help="misbehave on the N-th service call: raise, hang, crash (exit at once) "
@@ -183,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from rospomdp.io.loader import load_model
     from rospomdp.ros.mapping import load_mapping
-    from rospomdp.ros.srvgen import generate_srv_modules
+    from rospomdp.ros.srvgen import generate_action_modules, generate_srv_modules
 
     faults = {}
     for f in args.fault:
@@ -197,8 +286,11 @@ def main(argv: list[str] | None = None) -> int:
 
     srv_tmp = tempfile.TemporaryDirectory(prefix="rospomdp_srv_")  # removed at exit
     generate_srv_modules(mapping.srv_files, srv_tmp.name)
+    generate_action_modules(mapping.action_files, srv_tmp.name)
     trace = Path(args.trace) if args.trace else None
-    robot = SimRobot(model, args.world, args.seed, trace, args.delay, faults)
+    if not args.time_scale >= 0:
+        p.error("--time-scale must be >= 0")
+    robot = SimRobot(model, args.world, args.seed, trace, args.delay, faults, args.time_scale)
     deadline = time.monotonic() + 15
     while not rosgraph.is_master_online():
         if time.monotonic() > deadline:

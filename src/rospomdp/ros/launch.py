@@ -359,14 +359,20 @@ def launch_armadillo(
     mapping: str | Path | None = None,
     journal: str | Path | None = None,
     dispatcher_python: str = SYSTEM_PYTHON,
+    time_scale: float | None = None,
 ) -> RosStack:
     """Start rosmaster, the simulated robot (true world ``world``: 1 = can in the corridor,
-    2 = outside lab 211, None = sampled) and the dispatcher on the example's mapping."""
+    2 = outside lab 211, None = sampled) and the dispatcher on the example's mapping (or
+    ``mapping``, which the robot then serves too, e.g. ``ros/mapping_action.yaml``: navigation
+    as an action server whose runs take the PLP runtime times ``time_scale``)."""
     model_dir = Path(model_dir)
     master = RosMaster.start()
     robot = dispatcher = None
+    extra = ["--mapping", str(mapping)] if mapping is not None else []
+    if time_scale is not None:
+        extra += ["--time-scale", str(time_scale)]
     try:
-        robot = start_robot(master, model_dir, world=world, seed=seed)
+        robot = start_robot(master, model_dir, world=world, seed=seed, extra_args=extra)
         dispatcher = start_dispatcher(
             master,
             mapping or model_dir / "ros" / "mapping.yaml",

@@ -67,6 +67,16 @@ def _parse_dist_text(text: str) -> float | None:
 
 
 def _runtime_from_plp(model: Any, name: str) -> list[float]:
+    out = []
+    for _, kind, a, b in plp_runtimes(model, name):
+        out.append(b if kind == "uniform" else a + 3 * math.sqrt(max(b, 0.0)))
+    return out
+
+
+def plp_runtimes(model: Any, name: str) -> list[tuple[str, str, float, float]]:
+    """The runtime distributions of action ``name``'s PLP file: ``(given, kind, a, b)`` with
+    ``given`` ``success``/``failure``, ``kind`` ``uniform`` (a, b = bounds) or ``normal``
+    (a, b = mean, variance); empty if the PLP gives none."""
     src = next((s for s in model.sources if Path(s).stem == name and s.endswith(".xml")), None)
     if src is None or not Path(src).is_file():
         return []
@@ -80,14 +90,15 @@ def _runtime_from_plp(model: Any, name: str) -> list[float]:
     for el in root.iter():
         if not el.tag.endswith(("runtime_given_success", "runtime_given_failure")):
             continue
+        given = "success" if el.tag.endswith("success") else "failure"
         for d in el.iter():
             tag = d.tag.rsplit("}", 1)[-1]
             vals = {c.tag.rsplit("}", 1)[-1]: c.get("value") for c in d}
             try:
                 if tag == "uniform":
-                    out.append(float(vals["upper_bound"]))
+                    out.append((given, tag, float(vals["lower_bound"]), float(vals["upper_bound"])))
                 elif tag == "normal":
-                    out.append(float(vals["mean"]) + 3 * math.sqrt(max(float(vals["variance"]), 0)))
+                    out.append((given, tag, float(vals["mean"]), float(vals["variance"])))
             except (KeyError, TypeError, ValueError):
                 continue
     return out

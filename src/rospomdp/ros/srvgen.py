@@ -135,6 +135,8 @@ def generate_action_modules(
     import genpy.generator
 
     root = Path(outroot) if outroot else Path(tempfile.mkdtemp(prefix="rospomdp_action_"))
+    if not action_files:
+        return root
     by_pkg: dict[str, list[tuple[str, str]]] = defaultdict(list)
     for t, f in action_files.items():
         pkg, name = t.split("/", 1)
