@@ -608,6 +608,13 @@ def add_ros(sub: argparse._SubParsersAction) -> None:
         default="rospomdp_skills",
         help="ROS package name of the .srv files (default rospomdp_skills)",
     )
+    s.add_argument(
+        "--actions",
+        default="",
+        metavar="A,B",
+        help="comma-separated action schemas to serve as actionlib action servers "
+        "(an .action file and an action_server entry each) instead of services",
+    )
     s.set_defaults(func=cmd_ros_scaffold)
 
 
@@ -615,6 +622,7 @@ def cmd_ros_scaffold(args: argparse.Namespace) -> int:
     from rospomdp.io.loader import load_model
     from rospomdp.ros.scaffold import scaffold
 
-    for path in scaffold(load_model(args.path), args.outdir, package=args.package):
+    actions = [a.strip() for a in args.actions.split(",") if a.strip()]
+    for path in scaffold(load_model(args.path), args.outdir, package=args.package, actions=actions):
         print(f"wrote {path}")
     return EXIT_OK

@@ -271,3 +271,39 @@ def test_robot_navigation_goal_preempted_at_its_deadline_leaves_the_world(ros_ma
     finally:
         disp.stop()
         robot.stop()
+
+
+def test_scaffolded_action_mapping_runs_unchanged(ros_master, tmp_path):
+    """``scaffold(..., actions=[robot_navigation])`` output works as is: the robot serves the
+    navigation action server, the dispatcher sends it goals."""
+    from rospomdp.errors import ModelError
+    from rospomdp.execution.dispatcher import model_observations
+    from rospomdp.io.plp import read_plp_folder
+    from rospomdp.ros.launch import start_robot
+    from rospomdp.ros.scaffold import scaffold
+
+    model = read_plp_folder(ARMADILLO)
+    with pytest.raises(ModelError, match="did you mean 'robot_navigation'"):
+        scaffold(model, tmp_path / "bad", actions=["robot_navigaton"])
+    files = scaffold(model, tmp_path / "gen", actions=["robot_navigation"])
+    mapping = tmp_path / "gen" / "mapping.yaml"
+    assert tmp_path / "gen" / "action" / "robot_navigation.action" in files
+    assert not (tmp_path / "gen" / "srv" / "robot_navigation.srv").exists()
+    m = load_mapping(mapping)
+    assert m.actions["robot_navigation"].kind == "action"
+    assert m.actions["sense_object"].kind == "service"
+    robot = start_robot(ros_master, ARMADILLO, world=1, seed=2, logdir=tmp_path,
+                        extra_args=["--mapping", str(mapping), "--time-scale", "0.01"])  # fmt: skip
+    disp = start_dispatcher(ros_master, mapping, logdir=tmp_path)
+    try:
+        with DispatcherExecutor(disp.info["url"], model_name=model.name,
+                                observations=model_observations(model)) as ex:  # fmt: skip
+            o = ex.execute(ActionCall("robot_navigation", ("armadillo", "near_elevator1",
+                                                           "corridor")), 10)  # fmt: skip
+            assert o.status == "ok" and o.observation in ("success", "failure"), o
+            o = ex.execute(ActionCall("sense_object", ("armadillo", "can", "corridor")), 10)
+            assert o.status == "ok", o
+        assert "/robot_navigation: feedback 1:" in disp.log_path.read_text()
+    finally:
+        disp.stop()
+        robot.stop()

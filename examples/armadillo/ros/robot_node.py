@@ -233,9 +233,11 @@ def action_server(robot: SimRobot, spec, name: str, cls, resp_cls, fb_cls, handl
 
     def execute(goal):
         args = handler.args_of(goal)
-        progress = (lambda x: server.publish_feedback(fb_cls(**{fb_field: x}))) if fb_field else (
-            lambda x: None
-        )
+
+        def progress(x: float) -> None:
+            if fb_field:
+                server.publish_feedback(fb_cls(**{fb_field: x}))
+
         sym = robot.act_goal(spec.name, args, server, progress)
         if sym is None:
             server.set_preempted()

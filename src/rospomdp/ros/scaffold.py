@@ -1,4 +1,5 @@
-"""``rospomdp ros scaffold MODEL OUTDIR``: a skill mapping and matching ``.srv`` files from a model.
+"""``rospomdp ros scaffold MODEL OUTDIR``: a skill mapping and matching ``.srv`` (and, with
+``--actions``, ``.action``) files from a model.
 
 For each action schema: ``srv/<action>.srv`` with one ``string`` request field per execution
 parameter (in order) and ``string result``; a mapping entry calling ``/<action>`` with those
@@ -116,19 +117,44 @@ def srv_text(action: Any) -> str:
     return f"{fields}---\nstring result\n"
 
 
+def action_text(action: Any) -> str:
+    """An ``.action`` file: the goal like the ``.srv`` request, ``string result``, and a
+    ``float32 progress`` feedback (0..1)."""
+    return f"{srv_text(action)}---\nfloat32 progress\n"
+
+
 def _y(v: Any) -> str:
     """A YAML scalar (JSON strings are valid YAML)."""
     return json.dumps(v)
 
 
-def scaffold(model: Any, outdir: str | Path, package: str = "rospomdp_skills") -> list[Path]:
-    """Write ``OUTDIR/mapping.yaml`` and ``OUTDIR/srv/<action>.srv``; returns the files written.
+def scaffold(
+    model: Any,
+    outdir: str | Path,
+    package: str = "rospomdp_skills",
+    actions: tuple[str, ...] | list[str] = (),
+) -> list[Path]:
+    """Write ``OUTDIR/mapping.yaml`` and ``OUTDIR/srv/<action>.srv`` (``OUTDIR/action/
+    <action>.action`` and an ``action_server`` entry for the schemas named in ``actions``);
+    returns the files written.
 
     Edit the result to match your robot: service names (they may use ``{param}``), request
     field names, and the raw response values your skills return.
     """
+    unknown = [a for a in actions if a not in model.actions]
+    if unknown:
+        from rospomdp.errors import ModelError, did_you_mean
+
+        raise ModelError(
+            f"scaffold --actions: '{unknown[0]}' is not an action of model {model.name} "
+            f"(actions: {', '.join(model.actions)})",
+            None,
+            did_you_mean(unknown[0], model.actions),
+        )
     out = Path(outdir)
     (out / "srv").mkdir(parents=True, exist_ok=True)
+    if actions:
+        (out / "action").mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     used_types: dict[str, None] = {}
     lines = [
@@ -142,12 +168,21 @@ def scaffold(model: Any, outdir: str | Path, package: str = "rospomdp_skills") -
         "srv:",
     ]
     for a in model.actions.values():
+        for _, t in a.params:
+            used_types[t] = None
+        if a.name in actions:
+            continue
         path = out / "srv" / f"{a.name}.srv"
         path.write_text(srv_text(a))
         written.append(path)
         lines.append(f"  {package}/{a.name}: {_y('srv/' + path.name)}")
-        for _, t in a.params:
-            used_types[t] = None
+    if actions:
+        lines.append("action_files:")
+    for name in actions:
+        path = out / "action" / f"{name}.action"
+        path.write_text(action_text(model.actions[name]))
+        written.append(path)
+        lines.append(f"  {package}/{name}: {_y('action/' + path.name)}")
     lines.append("objects:")
     for t in used_types:
         lines.append(f"  {t}: [{', '.join(_y(o) for o in model.types[t].objects)}]")
@@ -158,13 +193,16 @@ def scaffold(model: Any, outdir: str | Path, package: str = "rospomdp_skills") -
         runtime = runtime_bound(model, a)
         lines.append(f"  {a.name}:")
         lines.append(f"    params: {{{', '.join(f'{p}: {t}' for p, t in params)}}}")
-        lines.append(f"    service: {_y('/' + a.name)}")
+        key = "action_server" if a.name in actions else "service"
+        lines.append(f"    {key}: {_y('/' + a.name)}")
         lines.append(f"    type: {package}/{a.name}")
         if params:
             fields = ", ".join(f"{p}: {_y('{' + p + '}')}" for p, _ in params)
             lines.append(f"    request: {{{fields}}}")
         values = ", ".join(f"{_y(s)}: {_y(s)}" for s in (*symbols, "invalid"))
         lines.append(f"    response: {{field: result, values: {{{values}}}}}")
+        if a.name in actions:
+            lines.append("    feedback: progress")
         note = f"  # 2 x runtime bound {runtime:g} s" if runtime is not None else "  # no runtime"
         lines.append(f"    timeout: {timeout_for(model, a):g}{note}")
     path = out / "mapping.yaml"
