@@ -579,11 +579,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
             args.model,
             world=args.world,
             seed=args.seed,
-            **(
-                {"mapping": Path(args.model) / "ros" / "mapping_action.yaml", "time_scale": 0.05}
-                if args.ros_actions
-                else {}
-            ),
+            mapping=Path(args.model) / "ros" / "mapping_action.yaml" if args.ros_actions else None,
+            time_scale=0.05 if args.ros_actions else None,
         ) as stack,
     ):
         print(f"dispatcher at {stack.url}", file=sys.stderr)

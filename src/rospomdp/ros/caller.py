@@ -15,7 +15,7 @@ import threading
 import time
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from rospomdp.ros.mapping import ActionSpec, Mapping, raw_key
@@ -202,14 +202,17 @@ class RosCaller:
             goal = goal_cls(**spec.request_fields(binding))
         except (TypeError, ValueError, AttributeError) as e:
             return self._fault(spec, "error", t0, f"goal for {name} could not be built: {e}")
-        seen = {"n": 0, "last": None}
+        seen = CallResult("ok", None, 0.0)  # feedback count and last progress, as they arrive
         done = threading.Event()
 
         def on_feedback(fb: Any) -> None:
+            nonlocal seen
             v = getattr(fb, spec.feedback_field) if spec.feedback_field else fb
-            seen["n"] += 1
-            seen["last"] = raw_key(v).replace("\n", " ")[:200]
-            log.info("%s %s: feedback %d: %s", spec.name, name, seen["n"], seen["last"])
+            seen = replace(seen, feedback=seen.feedback + 1, progress=raw_key(v)[:200])
+            log.info(
+                "%s %s: feedback %d: %s", spec.name, name, seen.feedback,
+                (seen.progress or "").replace("\n", " "),
+            )  # fmt: skip
 
         try:
             client.send_goal(goal, done_cb=lambda *_: done.set(), feedback_cb=on_feedback)
@@ -218,7 +221,10 @@ class RosCaller:
         deadline = t0 + timeout
         while not done.is_set() and not cancel.is_set() and time.monotonic() < deadline:
             done.wait(min(0.05, max(0.0, deadline - time.monotonic())))
-        fb = {"feedback": int(seen["n"]), "progress": seen["last"]}
+
+        def with_feedback(r: CallResult) -> CallResult:
+            return replace(r, feedback=seen.feedback, progress=seen.progress)
+
         if not done.is_set():
             why = (
                 "cancelled by the planner" if cancel.is_set() else f"not done within {timeout:g} s"
@@ -235,9 +241,8 @@ class RosCaller:
                     self._clients[name].append(client)
             if cancel.is_set():
                 log.warning("%s: %s", spec.name, detail)
-                return CallResult("cancelled", None, time.monotonic() - t0, detail, None, **fb)
-            r = self._fault(spec, "timeout", t0, detail)
-            return CallResult(r.status, r.observation, r.duration, r.detail, r.raw, **fb)
+                return with_feedback(CallResult("cancelled", None, time.monotonic() - t0, detail))
+            return with_feedback(self._fault(spec, "timeout", t0, detail))
         with self._lock:
             self._clients[name].append(client)
         state = client.get_state()
@@ -250,7 +255,7 @@ class RosCaller:
             )
         else:  # an aborted goal with a result is the skill's own failure report
             r = self.map_response(spec, res, duration, name)
-        return CallResult(r.status, r.observation, r.duration, r.detail, r.raw, **fb)
+        return with_feedback(r)
 
     def map_response(self, spec: ActionSpec, resp: Any, duration: float, name: str) -> CallResult:
         if spec.response_field is None:
