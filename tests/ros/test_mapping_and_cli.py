@@ -105,6 +105,46 @@ def test_cli_wrong_response_field_fails_at_start(ros_master, tmp_path):
     assert "success, message" in r.stderr
 
 
+def test_cli_wrong_action_feedback_field_fails_at_start(ros_master, tmp_path):
+    """Action entries are checked at start too: goal, result and feedback fields."""
+    doc = {
+        "version": 1,
+        "action_files": {"rospomdp_acttest/Move": str(DATA / "Move.action")},
+        "actions": {
+            "move": {
+                "action_server": "/t/move",
+                "type": "rospomdp_acttest/Move",
+                "request": {"target": "x"},
+                "response": {"field": "result"},
+                "feedback": "progres",
+            }
+        },
+    }
+    r = _run_cli(ros_master, "--mapping", str(_write(tmp_path, doc)), "--port", str(free_port()))
+    assert r.returncode == 2, r.stderr
+    assert "feedback field 'progres' is not in rospomdp_acttest/Move" in r.stderr
+    assert "(fields: progress)" in r.stderr
+
+
+def test_cli_scaffold_actions(tmp_path):
+    from pathlib import Path
+
+    from rospomdp.cli import main
+
+    model = str(Path(__file__).resolve().parents[2] / "examples" / "armadillo")
+    out = tmp_path / "s"
+    assert main(["ros", "scaffold", model, str(out), "--actions",
+                 "robot_navigation,push_button"]) == 0  # fmt: skip
+    m = load_mapping(out / "mapping.yaml")
+    kinds = {a: s.kind for a, s in m.actions.items()}
+    assert kinds["robot_navigation"] == kinds["push_button"] == "action"
+    assert kinds["sense_object"] == "service"
+    assert sorted(p.name for p in (out / "action").iterdir()) == [
+        "push_button.action", "robot_navigation.action"
+    ]  # fmt: skip
+    assert main(["ros", "scaffold", model, str(out), "--actions", "nope"]) != 0
+
+
 def test_cli_without_master_exits_3(ros_master, tmp_path):
     dead = f"http://127.0.0.1:{free_port()}"
     t0 = time.monotonic()
