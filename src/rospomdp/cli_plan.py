@@ -565,6 +565,12 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         help=f"model folder (default: the repository's {EXAMPLE}, wherever demo runs from)",
     )
     p.add_argument("--ros", action="store_true", help="act through real ROS services")
+    p.add_argument(
+        "--ros-actions",
+        action="store_true",
+        help="with --ros: navigation is an actionlib action server (ros/mapping_action.yaml) "
+        "whose runs take the PLP runtime x 0.05, with feedback",
+    )
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     g = p.add_argument_group("episode")
@@ -607,7 +613,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     # its temporary folders; the children also die with this process (PR_SET_PDEATHSIG)
     with (
         terminate_on_signals(),
-        launch_armadillo(args.model, world=args.world, seed=args.seed) as stack,
+        launch_armadillo(
+            args.model,
+            world=args.world,
+            seed=args.seed,
+            mapping=Path(args.model) / "ros" / "mapping_action.yaml" if args.ros_actions else None,
+            time_scale=0.05 if args.ros_actions else None,
+        ) as stack,
     ):
         print(f"dispatcher at {stack.url}", file=sys.stderr)
         executor = DispatcherExecutor.for_model(stack.url, compiled.model)
@@ -631,6 +643,13 @@ def add_ros(sub: argparse._SubParsersAction) -> None:
         default="rospomdp_skills",
         help="ROS package name of the .srv files (default rospomdp_skills)",
     )
+    s.add_argument(
+        "--actions",
+        default="",
+        metavar="A,B",
+        help="comma-separated action schemas to serve as actionlib action servers "
+        "(an .action file and an action_server entry each) instead of services",
+    )
     s.set_defaults(func=cmd_ros_scaffold)
 
 
@@ -638,6 +657,7 @@ def cmd_ros_scaffold(args: argparse.Namespace) -> int:
     from rospomdp.io.loader import load_model
     from rospomdp.ros.scaffold import scaffold
 
-    for path in scaffold(load_model(args.path), args.outdir, package=args.package):
+    actions = [a.strip() for a in args.actions.split(",") if a.strip()]
+    for path in scaffold(load_model(args.path), args.outdir, package=args.package, actions=actions):
         print(f"wrote {path}")
     return EXIT_OK
