@@ -391,7 +391,15 @@ class DispatcherExecutor:
         detail = msg.get("detail", "")
         extra: dict[str, Any] = {
             k: msg[k]
-            for k in ("replayed", "raw", "refused", "interrupted", "recovered")
+            for k in (
+                "replayed",
+                "raw",
+                "refused",
+                "interrupted",
+                "recovered",
+                "feedback",
+                "progress",
+            )
             if k in msg
         }
         if status == "ok":
