@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import quality as Q  # noqa: E402  (the benchmark domains and their published values)
+import quality as Q
 
 #: best known values (SARSOP, as commonly quoted; see the issue's table)
 BEST = {"rocksample_7_8": 21.39, "rocksample_11_11": 21.56, "tag": -6.03}

@@ -20,7 +20,7 @@ import pytest
 from rospomdp.cli import main
 
 pytest.importorskip("websockets")
-from tests.report.cdp import CHART_PROBE, CHROMIUM, Chromium  # noqa: E402
+from tests.report.cdp import CHART_PROBE, CHROMIUM, Chromium
 
 pytestmark = [
     pytest.mark.slow,

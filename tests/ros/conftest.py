@@ -21,7 +21,7 @@ pytest.importorskip("std_srvs.srv")
 if shutil.which("rosmaster") is None:
     pytest.skip("rosmaster not installed", allow_module_level=True)
 
-from rospomdp.ros.launch import RosMaster, start_dispatcher  # noqa: E402
+from rospomdp.ros.launch import RosMaster, start_dispatcher
 
 DATA = Path(__file__).parent / "data"
 FAULTS = DATA / "faults.yaml"

@@ -37,7 +37,7 @@ class EpisodeLog:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             if append:
                 self._truncate_torn_tail()
-            self._fh = open(self.path, "a" if append else "w", encoding="utf-8")  # noqa: SIM115
+            self._fh = open(self.path, "a" if append else "w", encoding="utf-8")
 
     def _truncate_torn_tail(self) -> None:
         """Drop a last line that was cut off mid-write (the planner died while writing)."""

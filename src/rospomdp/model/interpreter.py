@@ -88,7 +88,7 @@ class _Step:
         return value
 
     # -- expressions -------------------------------------------------------------------------
-    def eval(self, e: Expr, env: dict[str, int]) -> Any:
+    def eval(self, e: Expr, env: dict[str, int]) -> Any:  # noqa: C901 (one arm per IR node)
         if isinstance(e, Const):
             return e.value
         if isinstance(e, Var):

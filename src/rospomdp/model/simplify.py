@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from rospomdp.model.pomdp import Model
 
 
-def apply_op(op: str, vals: list) -> bool | int | float:
+def apply_op(op: str, vals: list) -> bool | int | float:  # noqa: C901 (one arm per operator)
     """The value of ``Op(op, vals)`` on plain values (shared by every evaluator)."""
     if op == "and":
         return all(vals)
@@ -201,14 +201,14 @@ def _is_neg_binding(c: Expr, var: str) -> Expr | None:
     return None
 
 
-def simplify(e: Expr, model: Model, tenv: TypeEnv, *, partial: bool = False) -> Expr:
+def simplify(e: Expr, model: Model, tenv: TypeEnv, *, partial: bool = False) -> Expr:  # noqa: C901 (one arm per IR node)
     """Fold constants and non-fluents, flatten logic, apply the one-point rule.
 
     ``partial`` (for ``partial_eval``, before the model is checked): undefined fluents and
     action fluents are kept as they are, and an exists/forall whose every instance folds to a
     constant is expanded to that constant (grounding prunes on constants alone)."""
 
-    def s(x: Expr, te: TypeEnv) -> Expr:
+    def s(x: Expr, te: TypeEnv) -> Expr:  # noqa: C901
         if isinstance(x, Const | Var):
             return x
         if isinstance(x, Obj):

@@ -144,7 +144,7 @@ class RosCaller:
             try:
                 proxy = rospy.ServiceProxy(name, cls)
                 fut.set_result(proxy(**fields))
-            except BaseException as e:  # noqa: BLE001 - everything goes back to the caller
+            except BaseException as e:
                 fut.set_exception(e)
             finally:
                 with self._lock:
@@ -162,7 +162,7 @@ class RosCaller:
             return self._fault(spec, "error", t0, f"service {name} failed: {e}")
         except (TypeError, ValueError, AttributeError) as e:
             return self._fault(spec, "error", t0, f"request for {name} could not be built: {e}")
-        except Exception as e:  # noqa: BLE001 - e.g. a genpy serialisation error
+        except Exception as e:
             return self._fault(
                 spec, "error", t0, f"service {name} call raised {type(e).__name__}: {e}"
             )
@@ -216,7 +216,7 @@ class RosCaller:
 
         try:
             client.send_goal(goal, done_cb=lambda *_: done.set(), feedback_cb=on_feedback)
-        except Exception as e:  # noqa: BLE001 - e.g. a genpy serialisation error
+        except Exception as e:
             return self._fault(spec, "error", t0, f"goal for {name} could not be sent: {e}")
         deadline = t0 + timeout
         while not done.is_set() and not cancel.is_set() and time.monotonic() < deadline:

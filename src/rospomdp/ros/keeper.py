@@ -269,7 +269,7 @@ class KeeperClient:
 def _serve(caller: Any, mapping: Any, outcomes: Path) -> None:
     wlock = threading.Lock()
     out = sys.stdout.buffer
-    fh = open(outcomes, "a", encoding="utf-8")  # noqa: SIM115 - the process's lifetime
+    fh = open(outcomes, "a", encoding="utf-8")
     threads: list[threading.Thread] = []
     cancels: dict[str, threading.Event] = {}
 
@@ -292,7 +292,7 @@ def _serve(caller: Any, mapping: Any, outcomes: Path) -> None:
     def run(rid: str, spec: ActionSpec, binding: dict[str, str], timeout: float) -> None:
         try:
             r = caller.call(spec, binding, timeout, cancels[rid])
-        except Exception as e:  # noqa: BLE001 - a caller bug must still be recorded
+        except Exception as e:
             log.exception("call %s failed", rid)
             r = CallResult("error", None, 0.0, f"keeper error: {type(e).__name__}: {e}")
         rec = {"event": "outcome", "id": rid, "result": _result_dict(r), "t": time.time()}

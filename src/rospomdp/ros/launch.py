@@ -149,7 +149,7 @@ def ros_env(
 def _spawn(name: str, cmd: list[str], env: dict[str, str], logdir: Path) -> Child:
     logdir.mkdir(parents=True, exist_ok=True)
     log_path = logdir / f"{name}.log"
-    out = open(log_path, "ab")  # noqa: SIM115 - owned by the child
+    out = open(log_path, "ab")
     try:
         proc = subprocess.Popen(
             cmd,

@@ -82,7 +82,7 @@ class LegacyServer:
     def _serve_slot(self, conn: socket.socket, peer: object) -> None:
         try:
             self._serve(conn, peer)
-        except Exception:  # noqa: BLE001 - never a dead thread holding a slot
+        except Exception:
             log.exception("legacy %s: internal error", peer)
         finally:
             self._slots.release()
@@ -124,7 +124,7 @@ class LegacyServer:
         t0 = time.monotonic()
         try:
             r: CallResult = self.caller(spec, binding, spec.timeout)
-        except Exception as e:  # noqa: BLE001 - a caller bug must still answer the client
+        except Exception as e:
             log.exception("legacy %s failed", name)
             r = CallResult("error", None, time.monotonic() - t0, str(e))
         log.info("legacy %s%s -> %s %s %s", name, tuple(args), r.status, r.raw, r.detail)

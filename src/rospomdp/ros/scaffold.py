@@ -85,7 +85,7 @@ def plp_runtimes(model: Any, name: str) -> list[tuple[str, str, float, float]]:
 
     try:
         root = ElementTree.parse(src).getroot()
-    except Exception:  # noqa: BLE001 - a documentation-only block must not stop the scaffold
+    except Exception:
         return []
     out = []
     for el in root.iter():

@@ -98,7 +98,7 @@ class Journal:
         self._file = None
         if self.path is not None:
             self._load()
-            self._file = open(self.path, "a", encoding="utf-8")  # noqa: SIM115 - kept open
+            self._file = open(self.path, "a", encoding="utf-8")
 
     def _load(self) -> None:
         assert self.path is not None
@@ -368,7 +368,7 @@ class DispatcherServer:
             send(error_msg(e.code, e.detail))
         except ConnectionClosed as e:
             log.info("%s: %s", peer, e)
-        except Exception as e:  # noqa: BLE001 - a bug here must answer and close, not die mute
+        except Exception as e:
             log.exception("%s: internal error; closing the connection", peer)
             send(error_msg("internal", f"dispatcher error: {type(e).__name__}: {e}"))
         finally:
@@ -619,7 +619,7 @@ class DispatcherServer:
                     r = self.keeper.call(entry.rid, spec, binding, timeout)
                 else:
                     r = self.caller(spec, binding, timeout)
-            except Exception as e:  # noqa: BLE001 - a caller bug must still answer the planner
+            except Exception as e:
                 log.exception("caller failed on %s", entry.rid)
                 r = CallResult("error", None, 0.0, f"dispatcher error: {type(e).__name__}: {e}")
             if self.crash_at == "after_answer":

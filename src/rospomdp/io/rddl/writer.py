@@ -303,7 +303,7 @@ def _check_kinds(model: Model, e: Expr, allowed: set[str], what: str) -> None:
                 )
 
 
-def render(model: Model) -> tuple[str, str]:
+def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the RDDL text after another)
     """The domain text and the instance text (non-fluents block included)."""
     m = model
     r = _Renderer(m)
