@@ -125,3 +125,21 @@ def timed_phase(what: str, after: float = 1.0, stream: IO[str] | None = None) ->
 
 
 MODEL_HELP = "a PLP folder (with an environment*.xml), an RDDL file, or a folder of RDDL files"
+
+
+def counting_bar(label: str, total: int | None, quiet: bool) -> tuple[Any, Any] | None:
+    """A transient rich progress bar (description, bar, done/total, time left) on a terminal's
+    stderr, as ``(progress, task)``; None when ``quiet`` or stderr is not a terminal."""
+    if quiet or not sys.stderr.isatty():
+        return None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+    prog = Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        transient=True,
+    )
+    prog.start()
+    return prog, prog.add_task(label, total=total)

@@ -11,7 +11,7 @@ import argparse
 import json
 from typing import Any
 
-EXIT_OK = 0
+from rospomdp.cli_common import EXIT_OK
 
 
 def add_learn(sub: argparse._SubParsersAction) -> None:

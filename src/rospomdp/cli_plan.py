@@ -18,6 +18,7 @@ from rospomdp.cli_common import (
     EXIT_NOT_REACHED,
     EXIT_OK,
     MODEL_HELP,
+    counting_bar,
     int_at_least,
     model_path,
     note,
@@ -484,19 +485,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _progress(total: int, quiet: bool) -> tuple[Any, Any]:
-    if quiet or not sys.stderr.isatty():
+    bar = counting_bar("episodes", total, quiet)
+    if bar is None:
         return None, lambda: None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-    prog = Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        transient=True,
-    )
-    prog.start()
-    task = prog.add_task("episodes", total=total)
+    prog, task = bar
     ok = [0]
 
     def cb(done: int, n: int, res: dict[str, Any]) -> None:

@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-EXIT_OK = 0
+from rospomdp.cli_common import EXIT_OK, counting_bar
 
 
 # ---- flags shared with run / eval -----------------------------------------------------------
@@ -229,19 +229,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _sweep_progress(quiet: bool) -> tuple[Any, Any]:
-    if quiet or not sys.stderr.isatty():
+    bar = counting_bar("sweep", None, quiet)
+    if bar is None:
         return None, lambda: None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-    prog = Progress(
-        "[progress.description]{task.description}",
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        transient=True,
-    )
-    prog.start()
-    task = prog.add_task("sweep", total=None)
+    prog, task = bar
 
     def cb(done: int, total: int, row: dict[str, Any] | None) -> None:
         what = f"sweep: {row['label']} seed {row['seed']}" if row else "sweep"
