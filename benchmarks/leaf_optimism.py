@@ -19,7 +19,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import quality as Q
 
-#: best known values (SARSOP, as commonly quoted; see the issue's table)
+#: best known values (SARSOP, as commonly quoted; see ``quality.PUBLISHED``)
 BEST = {"rocksample_7_8": 21.39, "rocksample_11_11": 21.56, "tag": -6.03}
 #: table sizes that hold the whole reachable state space
 MAX_STATES = {"rocksample_11_11": 262144}

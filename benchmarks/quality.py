@@ -73,7 +73,7 @@ POMDP_PY_DOMAIN = "rocksample_7_8"
 POMDP_PY_VENV = HERE / ".venv-pomdp-py"
 POMDP_PY_SCRIPT = HERE / "pomdp_py_rocksample.py"
 
-#: Published figures (issue 6): mean discounted return at 1 s per move, discount 0.95.
+#: Published figures: mean discounted return at 1 s per move, discount 0.95.
 PUBLISHED = {
     "rocksample_7_8": "POMCP ≈ 20.71 ± 0.21, SARSOP ≈ 21.39; goal ≥ 21.0",
     "rocksample_11_11": "POMCP ≈ 20.01 ± 0.23, AR-DESPOT ≈ 21.75, SARSOP ≈ 21.56; goal ≥ 21.5",

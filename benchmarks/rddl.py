@@ -1,4 +1,4 @@
-"""Steps per second: our compiled simulator vs pyRDDLGym's, side by side (issue 4 item 4).
+"""Steps per second: our compiled simulator vs pyRDDLGym's, side by side.
 
 On sysadmin_pomdp, elevators_pomdp, traffic_pomdp and crossing_traffic_pomdp, instances 1 and
 10. Both sides step the same (state, legal action) pairs, taken from random legal walks:
@@ -9,7 +9,7 @@ On sysadmin_pomdp, elevators_pomdp, traffic_pomdp and crossing_traffic_pomdp, in
 Target: compiled >= 1,000 x pyRDDLGym on every instance.
 
 ``--cold-compile`` instead times ``compile_model`` from an empty model cache, each case in a
-fresh process (best of ``--repeats``; issue 18's target: <= 5 s for every IPPC POMDP instance).
+fresh process (best of ``--repeats``; target: <= 5 s for every IPPC POMDP instance).
 
     .venv/bin/python benchmarks/rddl.py [--samples 1000000] [--pyrddl-steps 300] \
         [--only sysadmin:10 traffic:1]

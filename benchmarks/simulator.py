@@ -1,4 +1,4 @@
-"""Generative-model speed on ARMadillo, side by side in one run (issue 3, item 6).
+"""Generative-model speed on ARMadillo, side by side in one run.
 
 Variants, each timed on the same (state, legal action) pairs from random legal walks:
 * compiled, called from a numba loop through a ``types.FunctionType`` pointer (as the solver
