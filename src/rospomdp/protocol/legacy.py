@@ -3,7 +3,7 @@
 One TCP connection per action. The client sends ``name,arg1,arg2,...\\0`` (ASCII); the server
 answers ``name:value`` (several ``name:value`` pairs may be joined by ``,``), then closes the
 connection. There is no version, no id, no timeout and no size field: this module adds a
-deadline and a size cap on the client side only (NOTES.md §5.3).
+deadline and a size cap on the client side only, as the original ROS-POMDP dispatcher frames it.
 """
 
 from __future__ import annotations

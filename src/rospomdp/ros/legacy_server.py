@@ -32,7 +32,7 @@ READ_TIMEOUT = 10.0
 MAX_LEGACY = 8
 NO_OBSERVATION = "-1"
 #: observation symbol -> the word the original ROS-POMDP Solver parses into ``obsrv_<name>``
-#: (NOTES.md §5.3: ``true`` 1, ``false`` 0, ``success_false`` 1, ``success_true`` 2). Any other
+#: (its observation parser: ``true`` 1, ``false`` 0, ``success_false`` 1, ``success_true`` 2). Any other
 #: symbol (an RDDL observation value) is sent as it is.
 VOCABULARY = {
     "success": "true",

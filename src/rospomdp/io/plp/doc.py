@@ -1,7 +1,7 @@
 """Typed documents for PLP files (Achieve, Observe, Maintain, Detect), glue files and the
 Environment file, built from the safe XML tree and validated with file:line errors.
 
-This layer knows the file formats (NOTES.md §2) but no planning semantics: it checks what a
+This layer knows the file formats (the PLP and Environment XML dialect of ROS-POMDP) but no planning semantics: it checks what a
 single file can check on its own (element and attribute names, numbers, probabilities in
 [0, 1], choice weights, the file name matching ``name``). Names of state variables and objects
 are resolved later, when a folder is lowered to the model (``lower.py``).

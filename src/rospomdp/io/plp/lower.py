@@ -1,6 +1,6 @@
 """Lower a folder of PLP documents + its Environment file into the one model.
 
-Semantics (NOTES.md §3.5, upstream bugs fixed per §6; see ``io/plp/README.md``):
+Semantics (those of the original ROS-POMDP translator, with its bugs fixed; see ``io/plp/README.md``):
 
 * each Achieve/Observe/Maintain/Detect PLP is an action schema; its precondition is the AND of its
   preconditions; every execution costs ``action_cost``;
