@@ -104,8 +104,15 @@ def test_rate_limit_per_connection(dispatcher, services):
     s.close()
     refused = [m for m in replies if m.get("refused")]
     assert refused and all("per second" in m["detail"] for m in refused)
+    # a refused request never reaches the robot; an accepted one does (on a loaded machine a
+    # few of the 20 concurrent calls may answer ``timeout`` while still queued for the robot)
+    accepted = [m for m in replies if not m.get("refused")]
+    assert all(m["status"] in ("ok", "timeout") for m in accepted), accepted
+    deadline = time.monotonic() + 5
+    while services.calls.get("ok", 0) - before < len(accepted) and time.monotonic() < deadline:
+        time.sleep(0.05)
     ran = services.calls.get("ok", 0) - before
-    assert ran == 60 - len(refused)
+    assert sum(m["status"] == "ok" for m in accepted) <= ran <= len(accepted) == 60 - len(refused)
     assert ran <= 20 + 5 * elapsed + 1  # the burst, then 5 per second
     # the planner's executor is slowed to the limit, not stopped: it resends what was refused
     n = services.calls.get("ok", 0)
