@@ -17,30 +17,9 @@ import pytest
 
 from rospomdp import cli, cli_common
 from rospomdp.cli import main
+from tests.io.rddl.helpers import GOAL_LESS
 
 ARM = "examples/armadillo"
-GOAL_LESS = """
-domain coin {
-  pvariables {
-    heads : { state-fluent, bool, default = false };
-    flip : { action-fluent, bool, default = false };
-    seen : { observ-fluent, bool };
-  };
-  cpfs {
-    heads' = if (flip) then Bernoulli(0.5) else heads;
-    seen = heads';
-  };
-  reward = if (heads) then 1 else 0;
-}
-non-fluents nf_coin { domain = coin; }
-instance coin1 {
-  domain = coin;
-  non-fluents = nf_coin;
-  max-nondef-actions = 1;
-  horizon = 3;
-  discount = 1.0;
-}
-"""
 
 
 def without_kernel_note(err: str) -> list[str]:

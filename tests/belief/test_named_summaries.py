@@ -9,6 +9,7 @@ from rospomdp.belief import ParticleBelief
 from rospomdp.compile import compile_model
 from rospomdp.errors import ModelError, RospomdpError
 from rospomdp.io.loader import load_model
+from tests.io.rddl.helpers import GOAL_LESS
 
 CAN_CORRIDOR = "object_at(can,corridor)"
 CAN_OUTSIDE = "object_at(can,outside_lab211)"
@@ -83,27 +84,3 @@ def test_goal_less_model_says_so(tmp_path):
     with pytest.raises(RospomdpError, match="has no goal"):
         ParticleBelief.from_initial(c, 10, 0).goal_probability()
     assert "P(goal)" not in repr(ParticleBelief.from_initial(c, 10, 0))
-
-
-GOAL_LESS = """
-domain coin {
-  pvariables {
-    heads : { state-fluent, bool, default = false };
-    flip : { action-fluent, bool, default = false };
-    seen : { observ-fluent, bool };
-  };
-  cpfs {
-    heads' = if (flip) then Bernoulli(0.5) else heads;
-    seen = heads';
-  };
-  reward = if (heads) then 1 else 0;
-}
-non-fluents nf_coin { domain = coin; }
-instance coin1 {
-  domain = coin;
-  non-fluents = nf_coin;
-  max-nondef-actions = 1;
-  horizon = 3;
-  discount = 1.0;
-}
-"""

@@ -196,17 +196,9 @@ def legal_entry(legal, s, n_act, lc):  # pragma: no cover - compiled
 # ---- the MDP table --------------------------------------------------------------------------
 @njit(inline="always")
 def state_index(s, skey, sidx):  # pragma: no cover - compiled
-    """Index of ``s`` in an enumerated state table, or -1."""
-    h = hash_state(s)
-    m = skey.shape[0] - 1
-    i = h & m
-    while True:
-        k = sidx[i]
-        if k == -1:
-            return -1
-        if skey[i] == h:
-            return k
-        i = (i + 1) & m
+    """Index of ``s`` in an enumerated state table, or -1 (the table is hashed like the
+    legal-action cache, so the probe is the same)."""
+    return legal_probe(s, skey, sidx)
 
 
 @njit(inline="always")

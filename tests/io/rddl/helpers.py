@@ -104,3 +104,28 @@ def compare_steps(
                 f"{name}: p={p:.2g} ({Counter(xa).most_common(3)} vs {Counter(xb).most_common(3)})"
             )
     return bad
+
+
+#: a goal-less RDDL POMDP (one file, domain and instance) that ends at its horizon of 3
+GOAL_LESS = """
+domain coin {
+  pvariables {
+    heads : { state-fluent, bool, default = false };
+    flip : { action-fluent, bool, default = false };
+    seen : { observ-fluent, bool };
+  };
+  cpfs {
+    heads' = if (flip) then Bernoulli(0.5) else heads;
+    seen = heads';
+  };
+  reward = if (heads) then 1 else 0;
+}
+non-fluents nf_coin { domain = coin; }
+instance coin1 {
+  domain = coin;
+  non-fluents = nf_coin;
+  max-nondef-actions = 1;
+  horizon = 3;
+  discount = 1.0;
+}
+"""
