@@ -6,6 +6,17 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+#: the result columns of one episode, as the sweep table and the report show them
+EPISODE_KEYS = (
+    "seed",
+    "reached_goal",
+    "discounted_return",
+    "total_reward",
+    "steps",
+    "reason",
+    "mean_planning_time",
+)
+
 
 @dataclass(frozen=True)
 class Summary:

@@ -45,19 +45,12 @@ from rospomdp.errors import RospomdpError, did_you_mean
 from rospomdp.execution.backends import BACKENDS, EpisodeJob, ModelSpec, make_backend
 from rospomdp.execution.log import EpisodeLog, read_log
 from rospomdp.execution.loop import EpisodeConfig
+from rospomdp.execution.stats import EPISODE_KEYS
 
 log = logging.getLogger(__name__)
 
 #: per-episode result columns, after the settings columns
-RESULT_KEYS = (
-    "seed",
-    "reached_goal",
-    "discounted_return",
-    "total_reward",
-    "steps",
-    "reason",
-    "mean_planning_time",
-)
+RESULT_KEYS = EPISODE_KEYS
 #: result columns that measure time, so differ between runs of the same seeds
 TIMING_KEYS = ("mean_planning_time",)
 #: the columns that name an episode's configuration, before its settings

@@ -17,18 +17,10 @@ from typing import Any
 
 from rospomdp.errors import RospomdpError
 from rospomdp.execution.log import read_log
-from rospomdp.execution.stats import Summary, summarize, wilson
+from rospomdp.execution.stats import EPISODE_KEYS, Summary, summarize, wilson
 
 #: the columns of one episode's row, in every input kind and in the sweep table
-ROW_KEYS = (
-    "seed",
-    "reached_goal",
-    "discounted_return",
-    "total_reward",
-    "steps",
-    "reason",
-    "mean_planning_time",
-)
+ROW_KEYS = EPISODE_KEYS
 
 
 class ReportInputError(RospomdpError):
