@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from rospomdp import cli, cli_common
+from rospomdp.cli import app as cli
+from rospomdp.cli import common as cli_common
 from rospomdp.cli import main
 from tests.io.rddl.helpers import GOAL_LESS
 

@@ -1,7 +1,7 @@
 """Typed errors shared by every layer.
 
 Every fault a user can cause names where it is (file, line, construct), what was expected and,
-where we can guess, what to write instead. Library code raises these; only ``cli.py`` decides how
+where we can guess, what to write instead. Library code raises these; only the ``cli`` package decides how
 they are shown (one line, no traceback, non-zero exit).
 """
 

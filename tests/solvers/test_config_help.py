@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from rospomdp.cli_plan import add_solver_args, solver_config
+from rospomdp.cli.plan import add_solver_args, solver_config
 from rospomdp.solvers import DespotConfig, SolverConfig
 
 

@@ -143,7 +143,7 @@ class DespotConfig:
 
 def _opt(default: Any, help: str, choices: Any = None) -> Any:
     """A config field with its CLI help (and choices) as metadata: the one place the flag's
-    text lives (``cli_plan.add_solver_args`` reads it)."""
+    text lives (``cli.plan.add_solver_args`` reads it)."""
     meta: dict[str, Any] = {"help": help}
     if choices is not None:
         meta["choices"] = tuple(choices)

@@ -1,7 +1,7 @@
 """``rospomdp learn``: estimate a model's probabilities and runtimes from episode logs; and the
 ``--world-model`` / ``--learn-every`` options of ``run`` and ``eval``.
 
-Like ``cli.py`` this module only parses arguments and shows results; the work is in
+Like ``app`` this module only parses arguments and shows results; the work is in
 ``rospomdp.learn``.
 """
 
@@ -11,7 +11,7 @@ import argparse
 import json
 from typing import Any
 
-from rospomdp.cli_common import EXIT_OK
+from rospomdp.cli.common import EXIT_OK
 
 
 def add_learn(sub: argparse._SubParsersAction) -> None:
@@ -177,7 +177,7 @@ def world_arg(args: argparse.Namespace) -> Any:
 
 def cmd_eval_learning(args: argparse.Namespace) -> int:
     """``rospomdp eval --learn-every K``."""
-    from rospomdp.cli_plan import episode_config, solver_config
+    from rospomdp.cli.plan import episode_config, solver_config
     from rospomdp.errors import RospomdpError
     from rospomdp.learn.online import learn_while_acting
 

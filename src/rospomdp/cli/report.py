@@ -1,5 +1,5 @@
 """The ``report`` and ``sweep`` subcommands, and the ``--report`` / ``--backend`` flags that
-``run`` and ``eval`` share. Like ``cli.py``: arguments, progress bars and what the user sees;
+``run`` and ``eval`` share. Like ``app``: arguments, progress bars and what the user sees;
 the work is in ``rospomdp.report`` and ``rospomdp.execution.sweep``.
 """
 
@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from rospomdp.cli_common import EXIT_OK, counting_bar
+from rospomdp.cli.common import EXIT_OK, counting_bar
 
 
 # ---- flags shared with run / eval -----------------------------------------------------------
@@ -91,7 +91,7 @@ def write_eval_report(args: argparse.Namespace, result: dict[str, Any]) -> None:
     if args.log_dir:
         out = write_report([args.log_dir], args.report, labels=[label], title=title)
     else:
-        from rospomdp.cli_plan import solver_config
+        from rospomdp.cli.plan import solver_config
 
         ev = evaluation_from_eval_json(result, label, args.path)
         ev.settings = {"model": label, "world": args.world, "planner": args.solver}

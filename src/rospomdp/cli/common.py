@@ -1,6 +1,6 @@
 """What every ``rospomdp`` subcommand shares: exit codes, the argument parser class and value
-types, and how status lines reach the user. A module of its own so that ``cli`` and its
-subcommand modules (``cli_plan``, ...) import it without importing each other.
+types, and how status lines reach the user. A module of its own so that
+``app`` and the subcommand modules (``plan``, ...) import it without importing each other.
 """
 
 from __future__ import annotations

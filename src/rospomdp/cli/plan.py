@@ -1,6 +1,6 @@
 """The planning subcommands of ``rospomdp``: ``run`` (one episode) and ``eval`` (many).
 
-Split from ``cli.py`` only to keep each file short; like it, this module parses arguments and
+Split from ``app`` only to keep each file short; like it, this module parses arguments and
 shows results, and leaves the work to ``rospomdp.execution.session``. Solver flags are made
 from ``SolverConfig``'s fields, one flag per field, so the CLI and the config cannot drift.
 """
@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from rospomdp.cli_common import (
+from rospomdp.cli.common import (
     EXIT_NOT_REACHED,
     EXIT_OK,
     MODEL_HELP,
@@ -25,8 +25,8 @@ from rospomdp.cli_common import (
     plural,
     probability,
 )
-from rospomdp.cli_learn import add_learn_every_args, add_world_model_arg, world_arg
-from rospomdp.cli_report import (
+from rospomdp.cli.learn import add_learn_every_args, add_world_model_arg, world_arg
+from rospomdp.cli.report import (
     add_backend_flags,
     add_report_flag,
     prepare_run_report,
@@ -433,7 +433,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import evaluate
 
     if args.learn_every is not None:
-        from rospomdp.cli_learn import cmd_eval_learning
+        from rospomdp.cli.learn import cmd_eval_learning
 
         return cmd_eval_learning(args)
     _announce(args, "eval", args.path)

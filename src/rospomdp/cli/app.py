@@ -23,7 +23,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
-from rospomdp.cli_common import (
+from rospomdp.cli.common import (
     EXIT_ERROR,
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
@@ -99,14 +99,14 @@ def cmd_check(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------------- main
 #: Subcommands in the order ``--help`` lists them; add new ones here.
 def _plan_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
-    from rospomdp.cli_plan import add_convert, add_demo, add_eval, add_ros, add_run
-    from rospomdp.cli_report import add_report, add_sweep
+    from rospomdp.cli.plan import add_convert, add_demo, add_eval, add_ros, add_run
+    from rospomdp.cli.report import add_report, add_sweep
 
     return [add_run, add_eval, add_convert, add_demo, add_ros, add_report, add_sweep]
 
 
 def _learn_command(sub: argparse._SubParsersAction) -> None:
-    from rospomdp.cli_learn import add_learn
+    from rospomdp.cli.learn import add_learn
 
     add_learn(sub)
 
@@ -253,7 +253,3 @@ def console() -> NoReturn:
         pass
     logging.shutdown()
     os._exit(code)
-
-
-if __name__ == "__main__":
-    console()
