@@ -25,6 +25,16 @@
       <predicate_effect name="near"><field value="?robot"/><field value="?from"/></predicate_effect>
     </not_effect>
   </side_effects>
+  <!-- the rover gets closer to ?to: checked twice a second (the ROS mapping names the topic) -->
+  <progress_measures>
+    <progress_measure frequency="2">
+      <formula_condition key_description="closer_to_target">
+        <expression value="distance_to_target"/>
+        <operator type="less"/>
+        <expression value="distance_to_target@pre"/>
+      </formula_condition>
+    </progress_measure>
+  </progress_measures>
   <achievement_goal>
     <predicate_condition name="near"><field value="?robot"/><field value="?to"/></predicate_condition>
   </achievement_goal>

@@ -29,6 +29,9 @@ actions:
     response: {field: result, values: {success: success, failure: failure, invalid: invalid}}
     feedback: progress
     timeout: 40          # 2 x the PLP's runtime (uniform 20..20 s); the goal is preempted then
+    monitor:             # a goal still running past its PLP runtime's 0.99 quantile (20 s,
+      runtime_limit: 20  # + 25 %) is preempted and reported as the PLP's failure
+      on_overrun: failure
   sense_object:
     params: {robot: robot, obj: obj, location: discrete_location}
     service: /armadillo/sense_object

@@ -9,8 +9,16 @@ outcomes sampled from a true world of the model by the reference interpreter.
 It serves exactly the services ``mapping.yaml`` names (one per destination for navigation),
 and an actionlib server for each ``action_server`` entry: such a skill takes the simulated time
 its PLP's runtime distribution gives (``runtime_given_success``/``failure``, times
-``--time-scale``), publishing its progress (0..1) as feedback every 50 ms; a goal cancelled
-before it ends is preempted and leaves the true state as it was.
+``--time-scale``), publishing its progress (0..1) as feedback every 50 ms (and on the
+mapping's ``monitor.progress`` topic, if it names one); a goal cancelled before it ends is
+preempted and leaves the true state as it was. A ``topic`` entry (a Detect skill) is a
+detector: each new subscriber to one of its topics (the dispatcher subscribes once per Detect
+call) gets one reading, the Detect action sampled on the true state, as ``std_msgs/Bool``
+(true: detected; an invalid Detect reads false).
+
+Misbehaviour on purpose (environment variables, for the monitoring tests):
+``ROSPOMDP_SIM_OVERRUN=SCHEMA:N:F[,...]`` makes the N-th goal of SCHEMA take F times its
+runtime; ``ROSPOMDP_SIM_STALL=SCHEMA:N[,...]`` freezes the N-th goal's progress at 0.
 decodes each request back into the ground action, steps the hidden true state, and answers with
 the raw response value the mapping maps to the sampled observation. It prints ``robot ready``
 once every service is advertised and ``goal reached`` when the true state reaches the goal.
@@ -72,6 +80,9 @@ class SimRobot:
         from rospomdp.ros.scaffold import plp_runtimes
 
         self.runtimes = {a: plp_runtimes(model, a) for a in model.actions}
+        self.goals: dict[str, int] = {}  # goals started per schema
+        self.overrun = _env_faults("ROSPOMDP_SIM_OVERRUN", 3)
+        self.stall = _env_faults("ROSPOMDP_SIM_STALL", 2)
 
     def symbol(self, schema: str, obs) -> str:
         from rospomdp.model.pomdp import INVALID
@@ -120,7 +131,14 @@ class SimRobot:
         if sym == "invalid" or not dists:
             return 0.0
         _, kind, a, b = dists[0]
-        t = self.rng.uniform(a, b) if kind == "uniform" else self.rng.normal(a, np.sqrt(b))
+        if kind == "uniform":
+            t = self.rng.uniform(a, b)
+        elif kind == "normal":
+            t = self.rng.normal(a, np.sqrt(b))
+        elif kind == "gamma":
+            t = self.rng.gamma(a, b)
+        else:  # exp(rate)
+            t = self.rng.exponential(1.0 / a)
         return max(0.0, float(t)) * self.time_scale
 
     def act_goal(self, schema: str, args: tuple[str, ...], server, progress) -> str | None:
@@ -134,6 +152,11 @@ class SimRobot:
                 return self._fault(fault, name)
             state, sym, reward, done = self._step(schema, name)
             duration = self.runtime(schema, sym)
+            n = self.goals[schema] = self.goals.get(schema, 0) + 1
+            if (schema, n) in self.overrun:
+                duration *= float(self.overrun[schema, n])
+                print(f"{name}: told to overrun: {duration:.2f} s", file=sys.stderr, flush=True)
+            stalled = (schema, n) in self.stall
             t0 = time.monotonic()
             while (left := duration - (time.monotonic() - t0)) > 0:
                 if server.is_preempt_requested():
@@ -141,7 +164,7 @@ class SimRobot:
                     print(f"{name} preempted after {duration - left:.2f} s of {duration:.2f} s",
                           file=sys.stderr, flush=True)  # fmt: skip
                     return None
-                progress(1.0 - left / duration)
+                progress(0.0 if stalled else 1.0 - left / duration)
                 time.sleep(min(0.05, left))
             progress(1.0)
             return self._commit(name, state, sym, reward, done)
@@ -174,6 +197,19 @@ class SimRobot:
         return "banana"  # 'garbage': a value the mapping does not know
 
 
+def _env_faults(var: str, parts: int) -> dict[tuple[str, int], str]:
+    """``SCHEMA:N[:X],...`` from the environment -> {(schema, n): x}."""
+    out = {}
+    for item in filter(None, os.environ.get(var, "").split(",")):
+        f = item.split(":")
+        if len(f) != parts or not f[1].isdigit():
+            raise SystemExit(
+                f"{var}={item!r}: expected SCHEMA:N" + (":FACTOR" if parts == 3 else "")
+            )
+        out[f[0], int(f[1])] = f[2] if parts == 3 else ""
+    return out
+
+
 def serve(robot: SimRobot, mapping, rospy) -> list:
     """Advertise one rospy service (or actionlib server) per concrete name of every mapped
     action."""
@@ -181,6 +217,9 @@ def serve(robot: SimRobot, mapping, rospy) -> list:
 
     services = []
     for spec in mapping.actions.values():
+        if spec.kind == "topic":
+            services.extend(detector(robot, spec, mapping, rospy))
+            continue
         if spec.kind == "action":
             cls, _, resp_cls, fb_cls = action_parts(spec.srv_type)
         else:
@@ -224,6 +263,32 @@ def serve(robot: SimRobot, mapping, rospy) -> list:
     return services
 
 
+def detector(robot: SimRobot, spec, mapping, rospy) -> list:
+    """One ``std_msgs/Bool`` publisher per concrete topic of a ``topic`` entry (every parameter
+    in the topic name); each new subscriber gets one fresh reading of the Detect action, so
+    every Detect call is one sample of its PLP (true/false positive probabilities)."""
+    from std_msgs.msg import Bool
+
+    ptypes = dict(spec.params)
+    names = [p for p, _ in spec.params]
+    missing = [p for p in names if p not in _ANY.findall(spec.service)]
+    if missing:
+        raise SystemExit(f"{mapping.path}: action {spec.name}: parameter '{missing[0]}' is not "
+                         "in the topic name")  # fmt: skip
+    pubs = []
+    for combo in itertools.product(*(mapping.objects[ptypes[p]] for p in names)):
+        args = tuple(combo)
+
+        class Reading(rospy.SubscribeListener):
+            def peer_subscribe(self, topic, topic_publish, peer_publish, args=args):
+                sym = robot.act(spec.name, args)
+                peer_publish(Bool(data=sym == spec.constant))
+
+        name = spec.service_name(dict(zip(names, combo, strict=True)))
+        pubs.append(rospy.Publisher(name, Bool, queue_size=1, subscriber_listener=Reading()))
+    return pubs
+
+
 def action_server(robot: SimRobot, spec, name: str, cls, resp_cls, fb_cls, handler):
     """A SimpleActionServer running each goal for its PLP runtime (``SimRobot.act_goal``)."""
     import actionlib
@@ -231,12 +296,21 @@ def action_server(robot: SimRobot, spec, name: str, cls, resp_cls, fb_cls, handl
     fb_field = spec.feedback_field or next(iter(fb_cls.__slots__), None)
     inverse = {sym: raw for raw, sym in (spec.values or ())}
 
+    topic = None
+    if spec.progress is not None:  # the PLP's progress measure, on its own topic
+        import rospy
+        from std_msgs.msg import Float32
+
+        topic = rospy.Publisher(spec.progress.topic, Float32, queue_size=10)
+
     def execute(goal):
         args = handler.args_of(goal)
 
         def progress(x: float) -> None:
             if fb_field:
                 server.publish_feedback(fb_cls(**{fb_field: x}))
+            if topic is not None:
+                topic.publish(Float32(data=x))
 
         sym = robot.act_goal(spec.name, args, server, progress)
         if sym is None:

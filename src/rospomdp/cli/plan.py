@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from rospomdp.cli.common import (
+    EXIT_ERROR,
     EXIT_NOT_REACHED,
     EXIT_OK,
     MODEL_HELP,
@@ -642,6 +643,14 @@ def add_ros(sub: argparse._SubParsersAction) -> None:
         help="comma-separated action schemas to serve as actionlib action servers "
         "(an .action file and an action_server entry each) instead of services",
     )
+    s.add_argument(
+        "--runtime-quantile",
+        type=float,
+        default=0.99,
+        metavar="Q",
+        help="the runtime monitor stops a skill still running past this quantile of its PLP "
+        "runtime distribution, reported as the PLP's failure (default 0.99)",
+    )
     s.set_defaults(func=cmd_ros_scaffold)
 
 
@@ -650,6 +659,11 @@ def cmd_ros_scaffold(args: argparse.Namespace) -> int:
     from rospomdp.ros.scaffold import scaffold
 
     actions = [a.strip() for a in args.actions.split(",") if a.strip()]
-    for path in scaffold(load_model(args.path), args.outdir, package=args.package, actions=actions):
+    if not 0.0 < args.runtime_quantile < 1.0:
+        print(f"rospomdp: --runtime-quantile must be in (0, 1), got {args.runtime_quantile}",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_ERROR
+    for path in scaffold(load_model(args.path), args.outdir, package=args.package, actions=actions,
+                         runtime_quantile=args.runtime_quantile):  # fmt: skip
         print(f"wrote {path}")
     return EXIT_OK

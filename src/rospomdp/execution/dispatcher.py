@@ -399,6 +399,7 @@ class DispatcherExecutor:
                 "recovered",
                 "feedback",
                 "progress",
+                "monitor",
             )
             if k in msg
         }

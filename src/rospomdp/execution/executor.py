@@ -35,7 +35,15 @@ class Outcome:
     #: set by simulated worlds only: the reward and whether the goal/terminal was reached
     reward: float | None = None
     done: bool | None = None
+    #: executor details; ``extra["monitor"]``: the skill's monitoring events (``event``
+    #: ``runtime_overrun`` or ``stalled``, ``action``, ``detail``), see ``monitor_events``
     extra: dict = field(default_factory=dict)
+
+
+def monitor_events(outcome: Outcome) -> list[dict]:
+    """The monitoring events the dispatcher reported with this outcome (a skill stopped past
+    its PLP runtime quantile, a stalled progress measure); empty for simulated worlds."""
+    return [e for e in outcome.extra.get("monitor") or () if isinstance(e, dict)]
 
 
 class Executor(Protocol):

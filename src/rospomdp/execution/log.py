@@ -2,7 +2,8 @@
 
 Record types: ``header`` (model hash and path, seed, config, world), ``step`` (action,
 observation, reward, status, planning info, belief summary), ``event`` (re-seeded belief,
-executor fault, retry), ``end`` (reason and totals). Nothing the robot reported is lost if the
+executor fault, retry, and the dispatcher's monitoring events ``runtime_overrun`` /
+``stalled``, see ``monitor_record``), ``end`` (reason and totals). Nothing the robot reported is lost if the
 planner dies: every step is on disk before the next decision starts, and ``read_log`` tolerates
 a torn last line so ``run --resume LOG`` can continue the episode.
 """
@@ -68,6 +69,12 @@ class EpisodeLog:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def monitor_record(t: int, action: str, event: dict[str, Any]) -> dict[str, Any]:
+    """The ``event`` record of one monitoring event of step ``t`` (``event`` is
+    ``runtime_overrun`` or ``stalled``; its other keys as the dispatcher sent them)."""
+    return {**event, "type": "event", "t": t, "monitor": True, "step_action": action}
 
 
 def _jsonable(x: Any) -> Any:

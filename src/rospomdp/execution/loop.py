@@ -25,8 +25,8 @@ import numpy as np
 from rospomdp.belief import BeliefDepletedError, ParticleBelief
 from rospomdp.compile.rng import seed_stream
 from rospomdp.errors import RospomdpError
-from rospomdp.execution.executor import ActionCall, Executor, Outcome
-from rospomdp.execution.log import LOG_VERSION, EpisodeLog, EpisodeLogError
+from rospomdp.execution.executor import ActionCall, Executor, Outcome, monitor_events
+from rospomdp.execution.log import LOG_VERSION, EpisodeLog, EpisodeLogError, monitor_record
 from rospomdp.model.interpreter import array_to_state, holds
 
 log = logging.getLogger(__name__)
@@ -264,6 +264,9 @@ class Episode:
         )
         extra = {k: v for k, v in outcome.extra.items() if k == "world_state"}
         self.log.write({"type": "step", **asdict(rec), **extra})
+        for ev in monitor_events(outcome):  # the dispatcher's runtime/progress monitors
+            log.warning("step %d: %s: %s", self.t, ev["event"], ev.get("detail", ""))
+            self.log.write(monitor_record(self.t, self.names[a], ev))
         self.result_records.append(rec)
         if self.on_step is not None:
             self.on_step(rec)

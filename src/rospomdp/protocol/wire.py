@@ -34,6 +34,10 @@ MAX_INT_DIGITS = 18
 MAX_SECONDS = 86400.0
 
 STATUSES = ("ok", "timeout", "error", "unavailable", "cancelled", "stopped")
+#: monitoring events a result may carry (``monitor``): the skill ran past its PLP runtime
+#: quantile and was stopped; its progress measure stopped changing
+MONITOR_EVENTS = ("runtime_overrun", "stalled")
+MAX_EVENTS = 16
 #: What an action argument or an action name may look like: it can end up in a ROS name.
 NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,127}$")
 ARG_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,127}$")
@@ -240,6 +244,22 @@ def _check_result(msg: dict[str, Any]) -> None:
         raise ProtocolError("malformed", "result 'feedback' must be a count (integer >= 0)")
     if "progress" in msg and not isinstance(msg["progress"], str):
         raise ProtocolError("malformed", "result 'progress' must be a string")
+    mon = msg.get("monitor", [])
+    if not (
+        isinstance(mon, list)
+        and len(mon) <= MAX_EVENTS
+        and all(
+            isinstance(e, dict)
+            and e.get("event") in MONITOR_EVENTS
+            and isinstance(e.get("detail", ""), str)
+            for e in mon
+        )
+    ):
+        raise ProtocolError(
+            "malformed",
+            f"result 'monitor' must be a list of at most {MAX_EVENTS} objects whose 'event' "
+            f"is one of {MONITOR_EVENTS}",
+        )
 
 
 _CHECKS = {

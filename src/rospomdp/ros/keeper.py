@@ -57,6 +57,7 @@ def _result_dict(r: CallResult) -> dict[str, Any]:
         "raw": r.raw,
         "feedback": r.feedback,
         "progress": r.progress,
+        "events": list(r.events),
     }
 
 
@@ -69,6 +70,7 @@ def _from_dict(d: dict[str, Any]) -> CallResult:
         d.get("raw"),
         int(d.get("feedback") or 0),
         d.get("progress"),
+        tuple(e for e in d.get("events") or () if isinstance(e, dict)),
     )
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -25,8 +25,10 @@ DEFAULT_WAIT = 5.0
 MAX_MAPPING_BYTES = 1024 * 1024
 _TEMPLATE = re.compile(r"\{([^{}]*)\}")
 _ROS_NAME = re.compile(r"^/?[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
+_FIELD = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 _SRV_TYPE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*/[A-Za-z][A-Za-z0-9_]*$")
 ON_INTERRUPT = ("report", "retry")
+_TYPE_WORD = {"service": "a service", "action": "an action", "topic": "a message"}
 
 
 class MappingError(ModelError):
@@ -57,6 +59,15 @@ class ActionSpec:
     kind: str = "service"
     #: the feedback field logged as progress (None: the whole feedback message)
     feedback_field: str | None = None
+    #: runtime monitor: a skill still running after this many seconds (the PLP runtime's
+    #: high quantile, written by ``scaffold``) is stopped and reported as ``on_overrun``
+    runtime_limit: float | None = None
+    on_overrun: str | None = None
+    #: progress monitor: the topic carrying the PLP's progress measure (None: not watched)
+    progress: ProgressSpec | None = None
+    #: ``kind == "topic"``: a message satisfying this condition is the ``constant`` symbol
+    #: (detected); none within the timeout is ``on_timeout`` (not detected)
+    condition: TopicCondition | None = None
 
     def bind(self, args: list[str]) -> dict[str, str]:
         """Parameter -> argument, after checking the count (objects are checked by Mapping)."""
@@ -75,6 +86,12 @@ class ActionSpec:
             )
         return name if name.startswith("/") else "/" + name
 
+    def progress_topic(self, binding: dict[str, str]) -> str | None:
+        """The progress-measure topic for these arguments (None: not monitored)."""
+        if self.progress is None:
+            return None
+        return replace(self, service=self.progress.topic).service_name(binding)
+
     def request_fields(self, binding: dict[str, str]) -> dict[str, Any]:
         return {f: fill(v, binding) if isinstance(v, str) else v for f, v in self.request}
 
@@ -84,6 +101,56 @@ class ActionSpec:
         if self.values is None:
             return key
         return dict(self.values).get(key)
+
+
+@dataclass(frozen=True)
+class ProgressSpec:
+    """A progress-measure topic: a message whose ``field`` changed at least every ``period``
+    seconds (the PLP's ``progress_measure @frequency``: period = 1 / frequency) is progress;
+    more than ``STALL_PERIODS`` periods without one flag the skill as stalled."""
+
+    topic: str  # template, like a service name
+    msg_type: str  # 'std_msgs/Float32'
+    field: str | None  # None: the whole message
+    period: float
+
+
+#: a progress topic silent (or unchanged) for more than this many periods is a stall
+STALL_PERIODS = 2.0
+
+
+@dataclass(frozen=True)
+class TopicCondition:
+    """When a message of a topic-backed skill counts: its ``field`` (dotted path; None: the
+    message itself) equals ``equals`` (if given) and lies in [``min``, ``max``] (if given)."""
+
+    field: str | None
+    equals: Any = None
+    min: float | None = None
+    max: float | None = None
+
+    def value(self, msg: Any) -> Any:
+        v = msg
+        for part in (self.field or "").split("."):
+            if part:
+                v = getattr(v, part)
+        return v
+
+    def holds(self, msg: Any) -> bool:
+        try:
+            v = self.value(msg)
+        except AttributeError:
+            return False
+        if self.equals is not None and raw_key(v) != raw_key(self.equals):
+            return False
+        if self.min is not None or self.max is not None:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                return False
+            if self.min is not None and v < self.min:
+                return False
+            if self.max is not None and v > self.max:
+                return False
+        return True
 
 
 def raw_key(raw: Any) -> str:
@@ -245,7 +312,8 @@ def _type_files(ctx: _Ctx, root: dict[Any, Any], key: str, ext: str, path: Path)
 
 _ACTION_KEYS = {
     "params", "service", "action_server", "type", "request", "response", "feedback", "timeout",
-    "wait", "on_error", "on_timeout", "on_unavailable", "on_interrupt",
+    "wait", "on_error", "on_timeout", "on_unavailable", "on_interrupt", "topic", "condition",
+    "monitor",
 }  # fmt: skip
 
 
@@ -285,19 +353,22 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
                 )
         return s
 
-    if "service" in b and "action_server" in b:
-        ctx.fail(f"{at}.action_server", "give either 'service' or 'action_server', not both")
-    kind = "action" if "action_server" in b else "service"
+    given = [k for k in ("service", "action_server", "topic") if k in b]
+    if len(given) > 1:
+        ctx.fail(f"{at}.{given[1]}", "give one of 'service', 'action_server' or 'topic'")
+    kind = {"action_server": "action", "topic": "topic"}.get(given[0] if given else "", "service")
     if kind == "action":
         service = template(b["action_server"], f"{at}.action_server")
+    elif kind == "topic":
+        service = template(b["topic"], f"{at}.topic")
     else:
         service = template(b.get("service", f"/{name}"), f"{at}.service")
     srv_type = b.get("type")
     if not isinstance(srv_type, str) or not _SRV_TYPE.match(srv_type):
         ctx.fail(
             f"{at}.type",
-            f"expected {'an action' if kind == 'action' else 'a service'} type 'package/Name'"
-            + (", e.g. std_srvs/Trigger" if kind == "service" else ""),
+            f"expected {_TYPE_WORD[kind]} type 'package/Name'"
+            + {"service": ", e.g. std_srvs/Trigger", "topic": ", e.g. std_msgs/Bool"}.get(kind, ""),
         )
     feedback = b.get("feedback")
     if feedback is not None and (kind != "action" or not isinstance(feedback, str)):
@@ -339,6 +410,9 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
     on_interrupt = b.get("on_interrupt", "report")
     if on_interrupt not in ON_INTERRUPT:
         ctx.fail(f"{at}.on_interrupt", f"expected one of {', '.join(ON_INTERRUPT)}")
+    condition = _topic_entry(ctx, at, b, kind, bool(request), rfield, constant)
+    runtime_limit, on_overrun, progress = _monitor(ctx, b.get("monitor", {}), f"{at}.monitor",
+                                                   template)  # fmt: skip
     return ActionSpec(
         name=name,
         params=params,
@@ -356,7 +430,87 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
         constant=constant,
         kind=kind,
         feedback_field=feedback,
+        runtime_limit=runtime_limit,
+        on_overrun=on_overrun,
+        progress=progress,
+        condition=condition,
     )
+
+
+def _topic_entry(
+    ctx: _Ctx, at: str, b: dict[Any, Any], kind: str, request: bool, rfield: Any, constant: Any
+) -> TopicCondition | None:
+    """The condition of a ``topic`` entry (None for the other kinds), after its checks."""
+    if kind != "topic":
+        if "condition" in b:
+            ctx.fail(f"{at}.condition", "only a 'topic' entry has a condition")
+        return None
+    if request:
+        ctx.fail(f"{at}.request", "a topic entry sends nothing; it has no request")
+    if constant is None or rfield is not None:
+        ctx.fail(f"{at}.response", "a topic entry gives the symbol of a matching message "
+                 "as 'constant' (e.g. {constant: detected}), and no field")  # fmt: skip
+    if not isinstance(b.get("on_timeout"), str):
+        ctx.fail(f"{at}.on_timeout", "a topic entry names the symbol reported when no "
+                 "message matches in time (e.g. not_detected)")  # fmt: skip
+    return _condition(ctx, b.get("condition", {}), f"{at}.condition")
+
+
+def _condition(ctx: _Ctx, doc: Any, at: str) -> TopicCondition:
+    d = ctx.mapping_of(doc, at)
+    ctx.keys(d, at, {"field", "equals", "min", "max"})
+    field_ = d.get("field")
+    if field_ is not None and (
+        not isinstance(field_, str) or not all(_FIELD.match(x) for x in field_.split("."))
+    ):
+        ctx.fail(f"{at}.field", "expected a message field name (dotted for nested fields)")
+    eq = d.get("equals")
+    if eq is not None and not isinstance(eq, str | bool | int | float):
+        ctx.fail(f"{at}.equals", "expected a string, number or boolean")
+    bounds: list[float | None] = []
+    for k in ("min", "max"):
+        v = d.get(k)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int | float)):
+            ctx.fail(f"{at}.{k}", "expected a number")
+        bounds.append(None if v is None else float(v))
+    if eq is None and bounds == [None, None]:
+        ctx.fail(at, "give 'equals' and/or 'min'/'max': which messages count (as detected)")
+    return TopicCondition(field_, eq, bounds[0], bounds[1])
+
+
+def _monitor(
+    ctx: _Ctx, doc: Any, at: str, template: Any
+) -> tuple[float | None, str | None, ProgressSpec | None]:
+    """The ``monitor`` section: ``runtime_limit`` + ``on_overrun``, and ``progress``."""
+    d = ctx.mapping_of(doc, at)
+    ctx.keys(d, at, {"runtime_limit", "on_overrun", "progress"})
+    limit = d.get("runtime_limit")
+    if limit is not None:
+        limit = ctx.seconds(limit, f"{at}.runtime_limit")
+    over = d.get("on_overrun")
+    if (limit is None) != (over is None) or (over is not None and not isinstance(over, str)):
+        ctx.fail(
+            f"{at}.on_overrun" if limit is not None else f"{at}.runtime_limit",
+            "give 'runtime_limit' (seconds: the PLP runtime's high quantile) together with "
+            "'on_overrun' (the observation symbol of the PLP's failure, e.g. failure)",
+        )
+    progress = None
+    if "progress" in d:
+        pat = f"{at}.progress"
+        p = ctx.mapping_of(d["progress"], pat)
+        ctx.keys(p, pat, {"topic", "type", "field", "period"})
+        topic = template(p.get("topic"), f"{pat}.topic")
+        mtype = p.get("type")
+        if not isinstance(mtype, str) or not _SRV_TYPE.match(mtype):
+            ctx.fail(f"{pat}.type", "expected a message type 'package/Name', e.g. std_msgs/Float32")
+        f = p.get("field")
+        if f is not None and (not isinstance(f, str) or not _FIELD.match(f)):
+            ctx.fail(f"{pat}.field", "expected a message field name")
+        if "period" not in p:
+            ctx.fail(f"{pat}.period", "give the period (s) of the PLP's progress measure "
+                     "(1 / its frequency)")  # fmt: skip
+        progress = ProgressSpec(topic, mtype, f, ctx.seconds(p["period"], f"{pat}.period"))
+    return limit, over, progress
 
 
 class _Ctx:

@@ -13,6 +13,7 @@ import json
 import math
 import re
 from pathlib import Path
+from statistics import NormalDist
 from typing import Any
 
 from rospomdp.ros.mapping import DEFAULT_TIMEOUT
@@ -20,6 +21,8 @@ from rospomdp.ros.mapping import DEFAULT_TIMEOUT
 #: timeout = max(MIN_TIMEOUT, FACTOR x the slowest plausible runtime), see runtime_bound()
 MIN_TIMEOUT = 5.0
 FACTOR = 2.0
+#: the runtime monitor stops a skill still running past this quantile of its PLP runtime
+RUNTIME_QUANTILE = 0.99
 
 
 def _clean(name: str) -> str:
@@ -70,38 +73,128 @@ def _parse_dist_text(text: str) -> float | None:
 def _runtime_from_plp(model: Any, name: str) -> list[float]:
     out = []
     for _, kind, a, b in plp_runtimes(model, name):
-        out.append(b if kind == "uniform" else a + 3 * math.sqrt(max(b, 0.0)))
+        if kind == "uniform":
+            out.append(b)
+        elif kind == "normal":
+            out.append(a + 3 * math.sqrt(max(b, 0.0)))
+        else:  # gamma, exp: a far quantile
+            out.append(quantile(kind, a, b, 0.999))
     return out
+
+
+def _plp_root(model: Any, name: str) -> Any:
+    """The parsed XML root of action ``name``'s PLP file among ``model.sources`` (or None)."""
+    src = next((s for s in model.sources if Path(s).stem == name and s.endswith(".xml")), None)
+    if src is None or not Path(src).is_file():
+        return None
+    from defusedxml import ElementTree
+
+    try:
+        return ElementTree.parse(src).getroot()
+    except Exception:
+        return None
+
+
+def _tag(el: Any) -> str:
+    return str(el.tag).rsplit("}", 1)[-1]
 
 
 def plp_runtimes(model: Any, name: str) -> list[tuple[str, str, float, float]]:
     """The runtime distributions of action ``name``'s PLP file: ``(given, kind, a, b)`` with
-    ``given`` ``success``/``failure``, ``kind`` ``uniform`` (a, b = bounds) or ``normal``
-    (a, b = mean, variance); empty if the PLP gives none."""
-    src = next((s for s in model.sources if Path(s).stem == name and s.endswith(".xml")), None)
-    if src is None or not Path(src).is_file():
-        return []
-    from defusedxml import ElementTree
-
-    try:
-        root = ElementTree.parse(src).getroot()
-    except Exception:
+    ``given`` ``success``/``failure`` and ``kind`` ``uniform`` (a, b = bounds), ``normal``
+    (mean, variance), ``gamma`` (shape, scale; a second parameter named ``...rate`` is turned
+    into its scale) or ``exp`` (rate, 0); empty if the PLP gives none. Parameters that are
+    formulas, not numbers, and ``other_dist`` are skipped (they cannot be sampled)."""
+    root = _plp_root(model, name)
+    if root is None:
         return []
     out = []
     for el in root.iter():
-        if not el.tag.endswith(("runtime_given_success", "runtime_given_failure")):
+        if _tag(el) not in ("runtime_given_success", "runtime_given_failure"):
             continue
-        given = "success" if el.tag.endswith("success") else "failure"
+        given = "success" if _tag(el).endswith("success") else "failure"
         for d in el.iter():
-            tag = d.tag.rsplit("}", 1)[-1]
-            vals = {c.tag.rsplit("}", 1)[-1]: c.get("value") for c in d}
+            tag = _tag(d)
+            vals = [(_tag(c), c.get("value")) for c in d]
             try:
+                nums = [float(v) for _, v in vals]
                 if tag == "uniform":
-                    out.append((given, tag, float(vals["lower_bound"]), float(vals["upper_bound"])))
+                    kv = dict(zip((k for k, _ in vals), nums, strict=True))
+                    out.append((given, tag, kv["lower_bound"], kv["upper_bound"]))
                 elif tag == "normal":
-                    out.append((given, tag, float(vals["mean"]), float(vals["variance"])))
-            except (KeyError, TypeError, ValueError):
+                    kv = dict(zip((k for k, _ in vals), nums, strict=True))
+                    out.append((given, tag, kv["mean"], kv["variance"]))
+                elif tag == "gamma" and len(nums) == 2:
+                    scale = 1.0 / nums[1] if "rate" in vals[1][0] else nums[1]
+                    out.append((given, tag, nums[0], scale))
+                elif tag == "exp" and len(nums) == 1:
+                    out.append((given, tag, nums[0], 0.0))
+            except (KeyError, TypeError, ValueError, ZeroDivisionError):
                 continue
+    return out
+
+
+def quantile(kind: str, a: float, b: float, q: float) -> float:
+    """The ``q``-quantile of one runtime distribution of ``plp_runtimes`` (seconds)."""
+    if not 0.0 < q < 1.0:
+        raise ValueError(f"a runtime quantile is in (0, 1), got {q}")
+    if kind == "uniform":
+        return a + q * (b - a)
+    if kind == "normal":
+        return NormalDist(a, math.sqrt(b)).inv_cdf(q) if b > 0 else a
+    if kind == "exp":
+        return -math.log1p(-q) / a
+    if kind == "gamma":
+        lo, hi = 0.0, max(1.0, a)
+        while _gamma_cdf(a, hi) < q:
+            lo, hi = hi, 2 * hi
+        for _ in range(100):  # bisection to double precision
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if _gamma_cdf(a, mid) < q else (lo, mid)
+        return b * hi
+    raise ValueError(f"no quantile for a {kind!r} runtime distribution")
+
+
+def _gamma_cdf(k: float, x: float) -> float:
+    """The regularised lower incomplete gamma function P(k, x) (series expansion)."""
+    if x <= 0:
+        return 0.0
+    term = total = 1.0 / k
+    n = 0
+    while term > total * 1e-16 and n < 100000:
+        n += 1
+        term *= x / (k + n)
+        total += term
+    return min(1.0, total * math.exp(-x + k * math.log(x) - math.lgamma(k)))
+
+
+def runtime_limit(model: Any, action: Any, q: float = RUNTIME_QUANTILE) -> float | None:
+    """The ``q``-quantile of the action's PLP runtime (the largest over its success and failure
+    distributions, conditional ones included): a skill still running then is overrunning.
+    None if the PLP gives no runtime."""
+    qs = [quantile(kind, a, b, q) for _, kind, a, b in plp_runtimes(model, action.name)]
+    return max(qs) if qs else None
+
+
+def failure_symbol(model: Any, action: Any) -> str | None:
+    """The observation the model reads as the PLP's failure: ``failure`` (Achieve, Observe,
+    Maintain) or ``not_detected`` (Detect); None if the action observes neither."""
+    symbols = action_symbols(model, action)
+    return next((s for s in ("failure", "not_detected") if s in symbols), None)
+
+
+def progress_periods(model: Any, name: str) -> list[float]:
+    """The periods (s, 1 / ``@frequency``) of the PLP's ``progress_measure`` entries."""
+    root = _plp_root(model, name)
+    out = []
+    for el in root.iter() if root is not None else ():
+        if _tag(el) == "progress_measure":
+            try:
+                f = float(el.get("frequency", ""))
+            except ValueError:
+                continue
+            if f > 0:
+                out.append(1.0 / f)
     return out
 
 
@@ -133,10 +226,13 @@ def scaffold(
     outdir: str | Path,
     package: str = "rospomdp_skills",
     actions: tuple[str, ...] | list[str] = (),
+    runtime_quantile: float = RUNTIME_QUANTILE,
 ) -> list[Path]:
     """Write ``OUTDIR/mapping.yaml`` and ``OUTDIR/srv/<action>.srv`` (``OUTDIR/action/
     <action>.action`` and an ``action_server`` entry for the schemas named in ``actions``);
-    returns the files written.
+    returns the files written. An action whose PLP gives a runtime gets a runtime monitor
+    (``runtime_limit``: the ``runtime_quantile`` of it; ``on_overrun``: its failure symbol);
+    one with progress measures gets a progress topic ``/<action>/progress`` to publish.
 
     Edit the result to match your robot: service names (they may use ``{param}``), request
     field names, and the raw response values your skills return.
@@ -205,6 +301,20 @@ def scaffold(
             lines.append("    feedback: progress")
         note = f"  # 2 x runtime bound {runtime:g} s" if runtime is not None else "  # no runtime"
         lines.append(f"    timeout: {timeout_for(model, a):g}{note}")
+        limit, fail = runtime_limit(model, a, runtime_quantile), failure_symbol(model, a)
+        periods = progress_periods(model, a.name)
+        monitor = []
+        if limit is not None and fail is not None:
+            monitor.append(f"runtime_limit: {math.ceil(limit * 1000) / 1000:g}, "
+                           f"on_overrun: {_y(fail)}")  # fmt: skip
+        if periods:
+            monitor.append(f"progress: {{topic: {_y('/' + a.name + '/progress')}, type: "
+                           f"std_msgs/Float32, field: data, period: {min(periods):g}}}")  # fmt: skip
+        if monitor:  # a service call cannot be stopped: its monitor is left to the user
+            lead = "    " if a.name in actions else "    # (a service cannot be stopped) "
+            lines.append(f"{lead}monitor: {{{', '.join(monitor)}}}"
+                         + (f"  # {runtime_quantile:g} quantile of the PLP runtime" if limit
+                            is not None and fail is not None else ""))  # fmt: skip
     path = out / "mapping.yaml"
     path.write_text("\n".join(lines) + "\n")
     written.append(path)

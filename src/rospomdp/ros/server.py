@@ -567,6 +567,8 @@ class DispatcherServer:
         if state == "done" and result is not None:
             log.info("%s: outcome recovered from the call keeper's record", entry.rid)
             extra = {"raw": result["raw"]} if result.get("raw") is not None else {}
+            if result.get("events"):
+                extra["monitor"] = list(result["events"])
             self.journal.finish(
                 entry,
                 result_msg(
@@ -630,6 +632,8 @@ class DispatcherServer:
                 extra["feedback"] = r.feedback
                 if r.progress is not None:
                     extra["progress"] = r.progress
+            if r.events:  # monitoring: runtime overrun, stalled progress
+                extra["monitor"] = list(r.events)
             self.journal.finish(
                 entry,
                 result_msg(entry.rid, r.status, r.observation, r.duration, r.detail, **extra),

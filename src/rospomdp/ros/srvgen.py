@@ -71,6 +71,21 @@ def service_class(srv_type: str) -> Any:
     return cls
 
 
+def message_class(msg_type: str) -> Any:
+    """The rospy message class for 'pkg/Name' (``std_msgs/Bool`` -> std_msgs.msg.Bool)."""
+    pkg, name = msg_type.split("/", 1)
+    try:
+        mod = importlib.import_module(f"{pkg}.msg")
+    except ImportError as e:
+        raise ServiceTypeError(
+            f"message type '{msg_type}': cannot import {pkg}.msg ({e}); install the package"
+        ) from None
+    cls = getattr(mod, name, None)
+    if cls is None or not hasattr(cls, "_slot_types"):
+        raise ServiceTypeError(f"message type '{msg_type}': {pkg}.msg has no message '{name}'")
+    return cls
+
+
 # ---- actionlib ---------------------------------------------------------------------------
 #: the message texts actionlib's genaction writes around an action's three parts
 _ACTION_WRAPPERS = {
