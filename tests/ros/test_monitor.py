@@ -104,7 +104,7 @@ def test_scaffold_writes_the_monitors_with_the_asked_quantile(tmp_path, capsys):
     assert guard.runtime_limit == 120.0 and guard.progress is None  # max(90, 120)
     assert m.actions["localize"].runtime_limit is None
     text = (tmp_path / "g" / "mapping.yaml").read_text()
-    assert "# (a service cannot be stopped) monitor: {runtime_limit: 4.97" in text
+    assert "# (a service cannot be stopped) monitor: {runtime_limit: 5, on_overrun: \"failure\"}" in text
     assert main(["ros", "scaffold", str(PATROL), str(tmp_path / "h"),
                  "--runtime-quantile", "1"]) == 2  # fmt: skip
     assert "--runtime-quantile must be in (0, 1)" in capsys.readouterr().err

@@ -5,7 +5,7 @@
 # Serve it with the simulated rover (a true world of the model behind every skill):
 #   python examples/patrol/ros/robot_node.py --time-scale 0.01
 version: 1
-model: patrol
+model: environment_patrol
 defaults: {timeout: 60, wait: 5}
 action_files:
   patrol_skills/Navigate: action/Navigate.action
