@@ -104,7 +104,9 @@ def test_scaffold_writes_the_monitors_with_the_asked_quantile(tmp_path, capsys):
     assert guard.runtime_limit == 120.0 and guard.progress is None  # max(90, 120)
     assert m.actions["localize"].runtime_limit is None
     text = (tmp_path / "g" / "mapping.yaml").read_text()
-    assert "# (a service cannot be stopped) monitor: {runtime_limit: 5, on_overrun: \"failure\"}" in text
+    assert (
+        '# (a service cannot be stopped) monitor: {runtime_limit: 5, on_overrun: "failure"}' in text
+    )
     assert main(["ros", "scaffold", str(PATROL), str(tmp_path / "h"),
                  "--runtime-quantile", "1"]) == 2  # fmt: skip
     assert "--runtime-quantile must be in (0, 1)" in capsys.readouterr().err
@@ -210,6 +212,42 @@ def test_overrunning_navigation_is_stopped_at_its_quantile_read_as_failure(
     finally:
         disp.stop()
         robot.stop()
+
+
+def test_overrunning_service_is_abandoned_at_its_limit_and_read_as_failure(
+    ros_master, services, tmp_path
+):
+    """A service skill (``/t/slow`` answers after 1.5 s) with a 0.4 s runtime limit: the call
+    keeper stops waiting at 0.5 s (a service call cannot be stopped; the robot's handler runs
+    on) and the outcome is the PLP's failure with a ``runtime_overrun`` event. A limit later
+    than the request's own timeout leaves that a plain ``timeout``."""
+    from .conftest import DATA
+
+    entry = {"params": {"x": "thing"}, "service": "/t/slow", "type": "rospomdp_test/Skill",
+             "request": {"a": "{x}"}, "response": {"field": "result"}}  # fmt: skip
+    doc = {
+        "version": 1,
+        "srv": {"rospomdp_test/Skill": str(DATA / "Skill.srv")},
+        "actions": {
+            "slow": {**entry, "monitor": {"runtime_limit": 0.4, "on_overrun": "failure"}},
+            "slow_late": {**entry, "monitor": {"runtime_limit": 10, "on_overrun": "failure"}},
+        },
+    }
+    path = tmp_path / "slow.json"
+    path.write_text(json.dumps(doc))
+    disp = start_dispatcher(ros_master, path, logdir=tmp_path)
+    syms = {"slow": ("failure", "success"), "slow_late": ("failure", "success")}
+    try:
+        with DispatcherExecutor(disp.info["url"], observations=syms) as ex:
+            o = ex.execute(ActionCall("slow", ("a",)))
+            assert (o.status, o.observation) == ("ok", "failure"), o
+            assert "the call is abandoned" in o.detail and o.duration < 1.5
+            (ev,) = monitor_events(o)
+            assert (ev["event"], ev["limit"], ev["runtime_limit"]) == ("runtime_overrun", 0.5, 0.4)
+            o = ex.execute(ActionCall("slow_late", ("a",)), timeout=0.5)
+            assert (o.status, monitor_events(o)) == ("timeout", []), o
+    finally:
+        disp.stop()
 
 
 def wait_until(cond, timeout: float = 10.0) -> bool:
