@@ -355,7 +355,9 @@ def _parse_action(ctx: _Ctx, name: str, body: Any, d_timeout: float, d_wait: flo
 
     given = [k for k in ("service", "action_server", "topic") if k in b]
     if len(given) > 1:
-        ctx.fail(f"{at}.{given[1]}", "give one of 'service', 'action_server' or 'topic'")
+        ctx.fail(
+            f"{at}.{given[1]}", "give either 'service' or 'action_server' (or 'topic'), not several"
+        )
     kind = {"action_server": "action", "topic": "topic"}.get(given[0] if given else "", "service")
     if kind == "action":
         service = template(b["action_server"], f"{at}.action_server")
