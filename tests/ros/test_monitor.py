@@ -382,3 +382,26 @@ def test_detect_topic_detected_and_timed_out(ros_node, detector_dispatcher):
     finally:
         for p in (pub, quiet, lvl):
             p.close()
+
+
+@pytest.mark.parametrize(
+    "monitor,ok",
+    [
+        ([{"event": "runtime_overrun", "action": "a", "detail": "d", "limit": 2.5}], True),
+        ([{"event": "stalled", "topic": "/p", "at": 1.2}], True),
+        ([{"event": "exploded"}], False),
+        ([{"detail": "no event"}], False),
+        ({"event": "stalled"}, False),
+        ([{"event": "stalled", "detail": 3}], False),
+        ([{"event": "stalled"}] * 17, False),
+    ],
+)
+def test_result_frames_check_their_monitor_events(monitor, ok):
+    from rospomdp.protocol import wire
+
+    frame = wire.encode(wire.result_msg("r1", "ok", "failure", 2.5, monitor=monitor))
+    if ok:
+        assert wire.decode(frame.rstrip(b"\n"))["monitor"] == monitor
+    else:
+        with pytest.raises(wire.ProtocolError, match="result 'monitor' must be a list"):
+            wire.decode(frame.rstrip(b"\n"))
