@@ -166,7 +166,8 @@ class SimRobot:
                     return None
                 progress(0.0 if stalled else 1.0 - left / duration)
                 time.sleep(min(0.05, left))
-            progress(1.0)
+            progress(0.0 if stalled else 1.0)
+            time.sleep(0.05)  # feedback and result travel apart: let the last feedback go first
             return self._commit(name, state, sym, reward, done)
 
     def _commit(self, name: str, state, sym: str, reward: float, done: bool) -> str:
