@@ -249,6 +249,31 @@ def action_server(robot: SimRobot, spec, name: str, cls, resp_cls, fb_cls, handl
     return server
 
 
+def _wait_master(rosgraph, timeout: float = 15.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not rosgraph.is_master_online():
+        if time.monotonic() > deadline:
+            print(f"no ROS master at {rosgraph.get_master_uri()}", file=sys.stderr)
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def _read_params(parser, args, flags, rospy) -> None:
+    """Fold the node's private parameters into ``args`` (a flag given wins); a bad one ends
+    the node with the parameter's name."""
+    from rospomdp.ros.params import ParamError, apply_params, given_on_command_line, private_params
+
+    try:
+        unknown = apply_params(parser, args, private_params(rospy),
+                               given_on_command_line(parser, flags))  # fmt: skip
+    except ParamError as e:
+        rospy.signal_shutdown("bad parameter")
+        parser.error(str(e))
+    for name in unknown:
+        log.warning("ignoring the private parameter ~%s: the robot has no such setting", name)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--model", default=str(HERE.parent), help="model folder (PLP)")
@@ -268,12 +293,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fault", action="append", default=[], metavar="N:KIND",
                    help="misbehave on the N-th service call: raise, hang, crash (exit at once) "
                         "or garbage (answer a value the mapping does not know); repeatable")  # fmt: skip
-    args = p.parse_args(argv)
+    p.add_argument("--rosparam", action="store_true",
+                   help="also read every setting from the node's private parameters (~world, "
+                        "~seed, ~mapping ...; a flag given here wins), as launch/armadillo.launch "
+                        "starts it")  # fmt: skip
+    from rospomdp.ros.params import split_ros_args
+
+    flags, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    args = p.parse_args(flags)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(name)s: %(message)s")  # fmt: skip
 
     import rosgraph
     import rospy
+
+    if args.rosparam:  # the node first: its private parameters are settings like the flags
+        if not _wait_master(rosgraph):
+            return 3
+        rospy.init_node(args.node_name, argv=[sys.argv[0], *ros_args], disable_signals=True)
+        _read_params(p, args, flags, rospy)
+    if args.world == 0:  # a launch file's "sampled"
+        args.world = None
 
     from rospomdp.io.loader import load_model
     from rospomdp.ros.mapping import load_mapping
@@ -302,13 +342,10 @@ def main(argv: list[str] | None = None) -> int:
     if not args.time_scale >= 0:
         p.error("--time-scale must be >= 0")
     robot = SimRobot(model, args.world, args.seed, trace, args.delay, faults, args.time_scale)
-    deadline = time.monotonic() + 15
-    while not rosgraph.is_master_online():
-        if time.monotonic() > deadline:
-            print(f"no ROS master at {rosgraph.get_master_uri()}", file=sys.stderr)
+    if not args.rosparam:
+        if not _wait_master(rosgraph):
             return 3
-        time.sleep(0.05)
-    rospy.init_node(args.node_name, disable_signals=True)
+        rospy.init_node(args.node_name, argv=[sys.argv[0], *ros_args], disable_signals=True)
     services = serve(robot, mapping, rospy)
     print(f"robot ready: {len(services)} services, world {args.world or 'sampled'}", flush=True)
     stop = threading.Event()

@@ -1,6 +1,9 @@
 """``rospomdp-dispatcher`` / ``python3 -m rospomdp.ros``: the ROS dispatcher node.
 
 Runs under the robot's system Python with rospy and nothing else (standard library + rospy).
+With ``--rosparam`` (what ``rosrun rospomdp dispatcher`` and ``dispatcher.launch`` of the ROS
+package in ``ros/rospomdp`` pass) it also takes every setting from its private parameters:
+flag ``--foo-bar`` is ``~foo_bar``, and a flag on the command line wins (``params.py``).
 Exit codes: 0 stopped by a signal, 2 bad arguments or mapping, 3 no ROS master, 4 cannot listen,
 5 the ROS node was shut down under it (e.g. another node took its name).
 """
@@ -21,7 +24,7 @@ from rospomdp.protocol.wire import DEFAULT_PORT
 if TYPE_CHECKING:
     from rospomdp.ros.caller import CallResult
     from rospomdp.ros.keeper import KeeperClient
-    from rospomdp.ros.mapping import ActionSpec
+    from rospomdp.ros.mapping import ActionSpec, Mapping
 
 log = logging.getLogger("rospomdp.ros")
 
@@ -31,7 +34,9 @@ def _parser() -> argparse.ArgumentParser:
         prog="rospomdp-dispatcher",
         description="Serve a skill mapping: execute planner actions as ROS service calls.",
     )
-    p.add_argument("--mapping", required=True, help="skill-mapping file (.yaml/.yml/.json)")
+    p.add_argument(
+        "--mapping", default=None, help="skill-mapping file (.yaml/.yml/.json); required"
+    )
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
     p.add_argument(
         "--port",
@@ -68,7 +73,22 @@ def _parser() -> argparse.ArgumentParser:
         help="also serve the original ROS-POMDP protocol on this loopback port (the original "
         "Solver used 1770); off by default",
     )
+    p.add_argument(
+        "--timeout",
+        action="append",
+        default=[],
+        dest="timeouts",
+        metavar="ACTION=SECONDS",
+        help="deadline of one action schema, overriding the mapping's 'timeout'; repeatable "
+        "(parameter ~timeouts: a dict, e.g. {robot_navigation: 40})",
+    )
     p.add_argument("--node-name", default="rospomdp_dispatcher", help="ROS node name")
+    p.add_argument(
+        "--rosparam",
+        action="store_true",
+        help="also read every setting from the node's private parameters (~mapping, ~port, "
+        "~token, ~timeouts ...; a flag given here wins), as a roslaunch'ed node does",
+    )
     p.add_argument(
         "--master-wait",
         type=float,
@@ -91,46 +111,143 @@ def default_journal(port: int) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    from rospomdp.ros.params import split_ros_args
+
+    flags, ros_args = split_ros_args(list(sys.argv[1:] if argv is None else argv))
+    parser = _parser()
+    args = parser.parse_args(flags)
     logging.basicConfig(
         level=args.log_level,
         stream=sys.stderr,
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
     )
-    if args.port == 0 and args.journal is None:
-        print(
-            "rospomdp-dispatcher: --port 0 needs --journal FILE (the default journal is named "
-            "after the port, so a restart could not find it)",
-            file=sys.stderr,
+    started = False
+    if args.rosparam:  # the node first: its parameters are settings like the flags
+        code = _start_node(args, ros_args)
+        if code is not None:
+            return code
+        started = True
+        code = _read_params(parser, args, flags)
+        if code is not None:
+            return _refuse(None, code, started)
+    try:
+        mapping, token, crash_at = _prepare(args)
+    except _Refused as e:
+        return _refuse(str(e), 2, started)
+    if not started:
+        code = _start_node(args, ros_args)
+        if code is not None:
+            return code
+    import rosgraph
+
+    return _serve(args, mapping, token, crash_at, rosgraph.get_master_uri())
+
+
+def _refuse(message: str | None, code: int, started: bool) -> int:
+    """Say why the dispatcher cannot start and end its ROS node if it has one."""
+    if message:
+        print(f"rospomdp-dispatcher: {message}", file=sys.stderr)
+    if started:
+        import rospy
+
+        rospy.signal_shutdown("cannot start")
+    return code
+
+
+def _read_params(
+    parser: argparse.ArgumentParser, args: argparse.Namespace, flags: list[str]
+) -> int | None:
+    """Fold the node's private parameters into ``args`` (flags given win); 2 on a bad one."""
+    import rospy
+
+    from rospomdp.ros.params import ParamError, apply_params, given_on_command_line, private_params
+
+    try:
+        unknown = apply_params(
+            parser, args, private_params(rospy), given_on_command_line(parser, flags)
         )
+    except ParamError as e:
+        print(f"rospomdp-dispatcher: {e}", file=sys.stderr)
         return 2
+    for name in unknown:
+        log.warning("ignoring the private parameter ~%s: the dispatcher has no such setting", name)
+    logging.getLogger().setLevel(args.log_level)
+    return None
+
+
+class _Refused(Exception):
+    """Bad settings (exit code 2); the message says which and what to do."""
+
+
+def _prepare(args: argparse.Namespace) -> tuple[Mapping, str | None, str | None]:
+    """(mapping, token, crash point) from the settings; ``_Refused`` says why not."""
+    if args.mapping is None:
+        raise _Refused("--mapping FILE (or the private parameter ~mapping) is required")
+    if args.port == 0 and args.journal is None:
+        raise _Refused(
+            "--port 0 needs --journal FILE (the default journal is named "
+            "after the port, so a restart could not find it)"
+        )
     from rospomdp.ros.mapping import MappingError, load_mapping
     from rospomdp.ros.server import is_loopback
 
     token = args.token or os.environ.get("ROSPOMDP_TOKEN") or None
     if token and args.legacy_port is not None:
-        print(
-            "rospomdp-dispatcher: --legacy-port cannot be used with a token: the original "
+        raise _Refused(
+            "--legacy-port cannot be used with a token: the original "
             "protocol has no field for it, so any process on this machine could drive the robot "
             "without the token. Drop --token/ROSPOMDP_TOKEN (loopback only) to serve the "
-            "original planner, or use protocol v1 (tcp://) with the token",
-            file=sys.stderr,
+            "original planner, or use protocol v1 (tcp://) with the token"
         )
-        return 2
     crash_at = os.environ.get("ROSPOMDP_CRASH_AT") or None
     if not is_loopback(args.host) and not token:
-        print(
-            f"rospomdp-dispatcher: refusing to listen on {args.host} without --token "
-            "(a non-loopback address needs a shared token)",
-            file=sys.stderr,
+        raise _Refused(
+            f"refusing to listen on {args.host} without --token "
+            "(a non-loopback address needs a shared token)"
         )
-        return 2
     try:
         mapping = load_mapping(args.mapping)
+        mapping = _with_timeouts(mapping, args.timeouts)
     except MappingError as e:
-        print(f"rospomdp-dispatcher: {e}", file=sys.stderr)
-        return 2
+        raise _Refused(str(e)) from None
+    return mapping, token, crash_at
 
+
+def _with_timeouts(mapping: Mapping, items: list[str]) -> Mapping:
+    """The mapping with the deadlines of ``--timeout ACTION=SECONDS`` (or ``~timeouts``)."""
+    import dataclasses
+    import math
+
+    from rospomdp.errors import SourceRef, did_you_mean
+    from rospomdp.ros.mapping import MappingError
+
+    actions = dict(mapping.actions)
+    for item in items:
+        name, _, text = item.partition("=")
+        name = name.strip()
+        try:
+            seconds = float(text)
+        except ValueError:
+            seconds = math.nan
+        if name not in actions:
+            hint = did_you_mean(name, actions)
+            raise MappingError(
+                f"--timeout {item}: no action '{name}' in the mapping"
+                + (f" ({hint})" if hint else ""),
+                SourceRef(mapping.path),
+            )
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise MappingError(
+                f"--timeout {item}: expected ACTION=SECONDS with SECONDS > 0",
+                SourceRef(mapping.path),
+            )
+        actions[name] = dataclasses.replace(actions[name], timeout=seconds)
+        log.info("deadline of %s: %g s", name, seconds)
+    return dataclasses.replace(mapping, actions=actions)
+
+
+def _start_node(args: argparse.Namespace, ros_args: list[str]) -> int | None:
+    """Wait for the ROS master and register the node; an exit code if that cannot be done."""
     try:
         import rosgraph
         import rospy
@@ -153,14 +270,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         time.sleep(0.05)
     root = logging.getLogger()
     level, handlers = root.level, list(root.handlers)
-    rospy.init_node(args.node_name, disable_signals=True)
+    rospy.init_node(args.node_name, argv=[sys.argv[0], *ros_args], disable_signals=True)
     # init_node points the root logger at $ROS_HOME/log; the request log stays on stderr
     # (docs/skill-mapping.md)
     root.setLevel(level)
     root.handlers[:] = handlers
     rospy.core.add_preshutdown_hook(_SHUTDOWN_REASONS.append)
-
-    return _serve(args, mapping, token, crash_at, uri)
+    return None
 
 
 def _serve(

@@ -1,5 +1,10 @@
-"""Start the ROS side for a demo or a test: a rosmaster on a free loopback port, the simulated
-robot node and the dispatcher, each a child process with a handle to stop it.
+"""Start the ROS side for a demo or a test.
+
+``launch_armadillo`` runs ``roslaunch rospomdp_armadillo armadillo.launch`` (the ROS packages
+in ``ros/rospomdp`` and ``examples/armadillo/ros``): roslaunch starts a rosmaster on a free
+loopback port, the simulated robot node and the dispatcher with their settings as private
+parameters, exactly as a ROS user would. ``RosMaster``, ``start_robot`` and
+``start_dispatcher`` start one process each, for tests that kill and restart a single node.
 
 Planner-side only (the dispatcher never imports this). It keeps to what rospy needs here: a fresh
 free port per master (a master on a busy port stays alive talking to nobody), ``ROS_IP`` =
@@ -79,6 +84,8 @@ def terminate_on_signals() -> Iterator[None]:
 
 
 SRC = Path(__file__).resolve().parents[2]  # .../src
+#: the folder holding the ``rospomdp`` ROS package (a ROS_PACKAGE_PATH entry)
+ROS_PACKAGES = SRC.parent / "ros"
 SYSTEM_PYTHON = "/usr/bin/python3"
 
 
@@ -167,11 +174,21 @@ def _spawn(name: str, cmd: list[str], env: dict[str, str], logdir: Path) -> Chil
 
 def wait_line(child: Child, prefix: str, timeout: float) -> str:
     """The first stdout line of ``child`` containing ``prefix``; LaunchError on exit or timeout."""
+    return wait_lines(child, [prefix], timeout)[prefix]
+
+
+def wait_lines(
+    child: Child, prefixes: list[str], timeout: float, stop_timeout: float = 2.0
+) -> dict[str, str]:
+    """For each of ``prefixes``, the first stdout line of ``child`` containing it (in any
+    order); LaunchError (after stopping the child, SIGKILL after ``stop_timeout``) on its exit
+    or at the deadline."""
     assert child.proc.stdout is not None
     sel = selectors.DefaultSelector()
     sel.register(child.proc.stdout, selectors.EVENT_READ)
     deadline = time.monotonic() + timeout
     buf = b""
+    found: dict[str, str] = {}
     try:
         while time.monotonic() < deadline:
             if not sel.select(timeout=max(0.0, min(0.2, deadline - time.monotonic()))):
@@ -184,15 +201,35 @@ def wait_line(child: Child, prefix: str, timeout: float) -> str:
                 break
             buf += chunk
             for line in buf.decode(errors="replace").splitlines():
-                if prefix in line:
-                    return line
+                for prefix in prefixes:
+                    if prefix in line and prefix not in found:
+                        found[prefix] = line
+            if len(found) == len(prefixes):
+                return found
     finally:
         sel.close()
-    child.stop(2)
+    child.stop(stop_timeout)
+    missing = "', '".join(p for p in prefixes if p not in found)
     raise LaunchError(
-        f"{child.name} did not report '{prefix}' within {timeout:g} s "
+        f"{child.name} did not report '{missing}' within {timeout:g} s "
         f"(exit code {child.proc.poll()}); its log:\n{child.output()}"
     )
+
+
+def drain(child: Child) -> None:
+    """Copy the rest of ``child``'s stdout into its log file from a daemon thread, so a chatty
+    child never blocks on a full pipe once nobody waits for its lines."""
+    out, path = child.proc.stdout, child.log_path
+    if out is None or path is None:
+        return
+
+    def copy() -> None:
+        with open(path, "ab") as f:
+            for chunk in iter(lambda: os.read(out.fileno(), 4096), b""):
+                f.write(chunk)
+                f.flush()
+
+    threading.Thread(target=copy, name=f"drain-{child.name}", daemon=True).start()
 
 
 @dataclass
@@ -327,28 +364,39 @@ def start_robot(
 
 @dataclass
 class RosStack:
-    """Everything the ROS demo runs: master, robot, dispatcher. ``url`` is the executor URL."""
+    """A running ``roslaunch`` of the ARMadillo example: its master, robot node and dispatcher.
+    ``url`` is the executor URL; ``env()`` the environment a ROS client of it needs."""
 
-    master: RosMaster
-    robot: Child
-    dispatcher: Child
+    launch: Child
+    master_uri: str
+    home: str
+    url: str
 
-    @property
-    def url(self) -> str:
-        return self.dispatcher.info["url"]
+    def env(self) -> dict[str, str]:
+        return ros_env(self.master_uri, self.home)
 
     def stop(self) -> None:
+        """roslaunch's own shutdown (SIGINT to each node, escalating after 15 s), then the
+        temporary ROS_HOME goes."""
         try:
-            for c in (self.dispatcher, self.robot):
-                c.stop()
+            self.launch.stop(timeout=40.0)
         finally:
-            self.master.stop()
+            shutil.rmtree(self.home, ignore_errors=True)
 
     def __enter__(self) -> RosStack:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def package_path(model_dir: str | Path) -> str:
+    """ROS_PACKAGE_PATH for the example's launch: the ``rospomdp`` package's folder and the
+    model folder (whose ``ros/`` is the example's package), before any the caller has."""
+    parts = [str(ROS_PACKAGES), str(Path(model_dir).resolve())]
+    if os.environ.get("ROS_PACKAGE_PATH"):
+        parts.append(os.environ["ROS_PACKAGE_PATH"])
+    return os.pathsep.join(parts)
 
 
 def launch_armadillo(
@@ -360,29 +408,58 @@ def launch_armadillo(
     journal: str | Path | None = None,
     dispatcher_python: str = SYSTEM_PYTHON,
     time_scale: float | None = None,
+    token: str | None = None,
+    timeouts: dict[str, float] | None = None,
+    trace: str | Path | None = None,
+    timeout: float = 90.0,
 ) -> RosStack:
-    """Start rosmaster, the simulated robot (true world ``world``: 1 = can in the corridor,
-    2 = outside lab 211, None = sampled) and the dispatcher on the example's mapping (or
-    ``mapping``, which the robot then serves too, e.g. ``ros/mapping_action.yaml``: navigation
-    as an action server whose runs take the PLP runtime times ``time_scale``)."""
-    model_dir = Path(model_dir)
-    master = RosMaster.start()
-    robot = dispatcher = None
-    extra = ["--mapping", str(mapping)] if mapping is not None else []
+    """``roslaunch rospomdp_armadillo armadillo.launch``: a rosmaster on a free loopback port,
+    the simulated robot (true world ``world``: 1 = can in the corridor, 2 = outside lab 211,
+    None = sampled; this Python) and the dispatcher (``dispatcher_python``) on the example's
+    mapping (or ``mapping``, which the robot then serves too, e.g. ``ros/mapping_action.yaml``:
+    navigation as an action server whose runs take the PLP runtime times ``time_scale``), with
+    ``timeouts`` as per-action deadlines. Every setting reaches the nodes as a launch argument,
+    hence a private parameter."""
+    exe = shutil.which("roslaunch")
+    if exe is None:
+        raise LaunchError("roslaunch is not installed (Debian: apt-get install python3-roslaunch)")
+    model_dir = Path(model_dir).resolve()
+    if not (model_dir / "ros" / "package.xml").is_file():
+        raise LaunchError(f"{model_dir}/ros is not a ROS package (no package.xml)")
+    port, dport = free_port(), free_port()
+    uri = f"http://127.0.0.1:{port}"
+    home = tempfile.mkdtemp(prefix="rospomdp_roshome_")
+    env = ros_env(uri, home)
+    env["ROS_PACKAGE_PATH"] = package_path(model_dir)
+    if dispatcher_python == SYSTEM_PYTHON:  # keep the venv's packages out of the dispatcher
+        env.pop("VIRTUAL_ENV", None)
+    if token is not None:  # the environment, not the command line everyone can read
+        env["ROSPOMDP_TOKEN"] = token
+    settings: dict[str, object] = {
+        "world": world or 0,
+        "seed": seed,
+        "port": dport,
+        "python": sys.executable,
+        "dispatcher_python": dispatcher_python,
+    }
+    if mapping is not None:
+        settings["mapping"] = Path(mapping).resolve()
     if time_scale is not None:
-        extra += ["--time-scale", str(time_scale)]
+        settings["time_scale"] = float(time_scale)
+    if journal is not None:
+        settings["journal"] = Path(journal).resolve()
+    if trace is not None:
+        settings["trace"] = Path(trace).resolve()
+    if timeouts:
+        settings["timeouts"] = "{" + ", ".join(f"{k}: {v:g}" for k, v in timeouts.items()) + "}"
+    cmd = [exe, "-p", str(port), "rospomdp_armadillo", "armadillo.launch"]
+    cmd += [f"{k}:={v}" for k, v in settings.items()]
     try:
-        robot = start_robot(master, model_dir, world=world, seed=seed, extra_args=extra)
-        dispatcher = start_dispatcher(
-            master,
-            mapping or model_dir / "ros" / "mapping.yaml",
-            journal=journal,
-            python=dispatcher_python,
-        )
+        child = _spawn("roslaunch", cmd, env, Path(home))
+        lines = wait_lines(child, ["robot ready", "listening on tcp://"], timeout, 40.0)
     except BaseException:
-        for c in (dispatcher, robot):
-            if c is not None:
-                c.stop()
-        master.stop()
+        shutil.rmtree(home, ignore_errors=True)
         raise
-    return RosStack(master, robot, dispatcher)
+    drain(child)
+    url = lines["listening on tcp://"].split("listening on ", 1)[1].split()[0]
+    return RosStack(child, uri, home, url)
