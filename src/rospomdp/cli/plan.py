@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -265,9 +266,20 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         "dispatcher (tcp://), or an original ROS-POMDP dispatcher (legacy://)",
     )
     p.add_argument("--token", default=None, help="shared token for a non-loopback dispatcher")
+    _add_ros_topics_flag(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_report_flag(p)
     p.set_defaults(func=cmd_run)
+
+
+def _add_ros_topics_flag(p: argparse.ArgumentParser, extra: str = "") -> None:
+    p.add_argument(
+        "--ros-topics",
+        action="store_true",
+        help="publish the belief, each action, observation and event on /rospomdp/{belief,"
+        "action,observation,events} (std_msgs/String, JSON) to the ROS master at "
+        f"ROS_MASTER_URI, for rostopic echo and rosbag record{extra}",
+    )
 
 
 def _executor(args: argparse.Namespace, compiled: Any) -> Any:
@@ -351,7 +363,13 @@ def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> i
         )
         print(line.rstrip(), file=out, flush=True)
 
+    observer = None
     try:
+        if getattr(args, "ros_topics", False):
+            from rospomdp.ros.topics import TOPICS, TopicPublisher
+
+            observer = TopicPublisher().start()
+            note(f"publishing on {observer.topic('{' + ','.join(TOPICS) + '}')}")
         result = run_one(
             compiled,
             args.solver,
@@ -362,10 +380,13 @@ def _run_and_report(args: argparse.Namespace, compiled: Any, executor: Any) -> i
             log_path=getattr(args, "log", None),
             on_step=show,
             resume=getattr(args, "resume", None),
+            observer=observer,
         )
     finally:
         if executor is not None:
             executor.close()
+        if observer is not None:
+            observer.close()
     summary = result.as_dict()
     pt = result.planning_times
     summary["mean_planning_time"] = sum(pt) / len(pt) if pt else 0.0
@@ -537,7 +558,7 @@ EXAMPLE = "examples/armadillo"
 def _example_dir() -> str:
     """The ARMadillo example of this source tree (found from the package, not the current
     directory), else ``examples/armadillo`` relative to where the command runs."""
-    here = Path(__file__).resolve().parents[2] / EXAMPLE
+    here = Path(__file__).resolve().parents[3] / EXAMPLE  # src/rospomdp/cli/plan.py
     return str(here) if here.is_dir() else EXAMPLE
 
 
@@ -546,10 +567,10 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         "demo",
         usage="%(prog)s [--ros] [--world N] [options]",
         help="the ARMadillo task, in simulation or through real ROS",
-        description="Plan the ARMadillo can-fetching task. With --ros: start a "
-        "rosmaster on a free loopback port, the simulated robot node (skills as "
-        "ROS services), the dispatcher, and plan through TCP -> dispatcher -> "
-        "rospy services.",
+        description="Plan the ARMadillo can-fetching task. With --ros: roslaunch the "
+        "example's ROS package (armadillo.launch: a rosmaster on a free loopback port, the "
+        "simulated robot node, the dispatcher), plan through TCP -> dispatcher -> ROS "
+        "services, and publish the episode on /rospomdp/* topics.",
     )
     p.add_argument(
         "--model",
@@ -563,6 +584,7 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         help="with --ros: navigation is an actionlib action server (ros/mapping_action.yaml) "
         "whose runs take the PLP runtime x 0.05, with feedback",
     )
+    _add_ros_topics_flag(p, " (on with --ros, to the launched master)")
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     g = p.add_argument_group("episode")
@@ -598,7 +620,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from rospomdp.ros.launch import launch_armadillo, terminate_on_signals
 
     print(
-        f"starting rosmaster, the simulated robot (world {args.world}) and the dispatcher ...",
+        f"roslaunch rospomdp_armadillo armadillo.launch world:={args.world}: rosmaster, the "
+        "simulated robot and the dispatcher ...",
         file=sys.stderr,
     )
     # SIGTERM/SIGHUP end the demo like Ctrl-C: the stack below stops every child and removes
@@ -613,7 +636,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
             time_scale=0.05 if args.ros_actions else None,
         ) as stack,
     ):
-        print(f"dispatcher at {stack.url}", file=sys.stderr)
+        print(f"dispatcher at {stack.url}, ROS master at {stack.master_uri}", file=sys.stderr)
+        # this process publishes the episode to the launched master (``--ros-topics``)
+        os.environ.update({k: stack.env()[k] for k in ("ROS_MASTER_URI", "ROS_IP", "ROS_HOME")})
+        os.environ.pop("ROS_HOSTNAME", None)
+        args.ros_topics = True
         executor = DispatcherExecutor.for_model(stack.url, compiled.model)
         return _run_and_report(args, compiled, executor)
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,8 @@ class EpisodeLog:
     def __init__(self, path: str | Path | None, append: bool = False):
         self.path = Path(path) if path is not None else None
         self.records: list[dict[str, Any]] = []
+        #: called with each record once it is on disk (an ``EpisodeObserver.on_record``)
+        self.listeners: list[Callable[[dict[str, Any]], None]] = []
         self._fh = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -57,6 +60,8 @@ class EpisodeLog:
             self._fh.write(json.dumps(record, sort_keys=True, default=_jsonable) + "\n")
             self._fh.flush()
             os.fsync(self._fh.fileno())
+        for listener in self.listeners:
+            listener(record)
 
     def close(self) -> None:
         if self._fh is not None:

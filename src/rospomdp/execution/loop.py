@@ -18,7 +18,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -91,6 +91,21 @@ class EpisodeResult:
         return d
 
 
+class EpisodeObserver(Protocol):
+    """Watches an episode as it runs, e.g. ``rospomdp.ros.topics.TopicPublisher`` (ROS topics).
+    Called on the loop's thread; an observer handles its own errors."""
+
+    def on_record(self, record: dict[str, Any]) -> None:
+        """Every episode-log record (header, step, event, end), once it is logged."""
+
+    def on_belief(self, t: int, marginals: dict[str, float], goal: float | None) -> None:
+        """The belief before decision ``t`` (and after the last step): P(true) of every ground
+        state fluent, and P(goal) (None without a goal)."""
+
+    def on_action(self, t: int, action: str) -> None:
+        """The action chosen for step ``t``, before it is executed."""
+
+
 class EpisodeError(RospomdpError):
     """The episode could not start or continue (bad resume log, no compiled model…)."""
 
@@ -115,6 +130,7 @@ class Episode:
         budget: Any = None,
         on_step: Callable[[StepRecord], None] | None = None,
         header_extra: dict[str, Any] | None = None,
+        observer: EpisodeObserver | None = None,
     ):
         self.c = compiled
         self.model = compiled.model
@@ -124,6 +140,9 @@ class Episode:
         self.log = episode_log or EpisodeLog(None)
         self.budget = budget
         self.on_step = on_step
+        self.observer = observer
+        if observer is not None:
+            self.log.listeners.append(observer.on_record)
         self.header_extra = header_extra or {}
         self.names = tuple(compiled.action_names)
         self.index = {n: i for i, n in enumerate(self.names)}
@@ -184,6 +203,11 @@ class Episode:
                 if holds(self.model, goal.condition, array_to_state(self.model, row))
             )
         )
+
+    def _observe_belief(self) -> None:
+        if self.observer is not None:
+            marginals = self.belief.marginal_table(self.state_names)
+            self.observer.on_belief(self.t, marginals, self.goal_probability())
 
     def _condition(self, a: int, obs_id: int | None) -> None:
         """Update the belief on (a, obs); re-seed from the model if nothing explains it."""
@@ -293,6 +317,7 @@ class Episode:
             if hasattr(self.planner, "rng"):
                 self.planner.rng = seed_stream(self.config.seed, 2 * self.t)
             depth = (self.max_steps - self.t) if self.config.depth_to_go else None
+            self._observe_belief()
             rid = None
             if self.pending is not None:  # sent before the interruption: never planned anew
                 (a, rid), info = self.pending, None
@@ -303,6 +328,8 @@ class Episode:
                 t0 = time.perf_counter()
                 a, info = self.planner.plan(self.belief, self.budget, depth=depth)
                 self.planning_times.append(time.perf_counter() - t0)
+            if self.observer is not None:
+                self.observer.on_action(self.t, self.names[a])
             outcome = self._execute(ActionCall(*_split(self.c, a)), rid)
             if outcome.status != "ok":
                 self._record(a, outcome, info, "")
@@ -324,6 +351,7 @@ class Episode:
                     self.reached = True
                     reason = f"goal believed (P={gp:.3f})"
                     break
+        self._observe_belief()
         result = EpisodeResult(
             self.t,
             self.total,

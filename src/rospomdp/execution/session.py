@@ -16,7 +16,13 @@ from typing import Any
 
 from rospomdp.execution.executor import Executor
 from rospomdp.execution.log import EpisodeLog, read_log
-from rospomdp.execution.loop import Episode, EpisodeConfig, EpisodeResult, StepRecord
+from rospomdp.execution.loop import (
+    Episode,
+    EpisodeConfig,
+    EpisodeObserver,
+    EpisodeResult,
+    StepRecord,
+)
 from rospomdp.execution.stats import summarize, wilson
 from rospomdp.execution.world import SimulatedWorld
 
@@ -54,8 +60,10 @@ def run_one(
     on_step: Callable[[StepRecord], None] | None = None,
     resume: str | Path | None = None,
     header_extra: dict[str, Any] | None = None,
+    observer: EpisodeObserver | None = None,
 ) -> EpisodeResult:
-    """One episode on ``executor`` (default: a simulated world of ``world``)."""
+    """One episode on ``executor`` (default: a simulated world of ``world``), watched by
+    ``observer`` if given (e.g. ``rospomdp.ros.topics.TopicPublisher``)."""
     records = read_log(resume) if resume is not None else None
     if records is not None:
         head = records[0]
@@ -83,6 +91,7 @@ def run_one(
             budget=None,
             on_step=on_step,
             header_extra=extra,
+            observer=observer,
         )
         if records is not None:
             ep.replay(records)
