@@ -5,7 +5,10 @@
 # those) importable from the venv. Safe to run again; it skips what is done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-ROS_PKGS="python3-rospy python3-rosmaster python3-std-srvs python3-genpy python3-actionlib python3-actionlib-msgs"
+# python3-roslaunch (roslaunch, roscore, rosout) starts the ROS packages in ros/ and
+# examples/armadillo/ros; python3-rosbag (rosbag record) and the rostopic/rosparam/rosnode CLIs
+# are how a ROS user watches a run
+ROS_PKGS="python3-rospy python3-rosmaster python3-std-srvs python3-genpy python3-actionlib python3-actionlib-msgs python3-roslaunch python3-rosbag python3-rostopic python3-rosparam python3-rosnode"
 DEB_PKGS="$ROS_PKGS chromium"
 
 if ! dpkg -s $DEB_PKGS >/dev/null 2>&1; then
@@ -33,7 +36,8 @@ if [ -d "$DIST/rospy" ]; then
   LINKS=.venv/ros-modules
   mkdir -p "$LINKS"
   for m in catkin catkin_pkg genmsg genpy roscpp rosgraph rosgraph_msgs roslib rospkg rospy \
-           std_msgs std_srvs rosmaster actionlib actionlib_msgs; do
+           std_msgs std_srvs rosmaster actionlib actionlib_msgs roslaunch rosparam rosnode rostopic \
+           rosclean rosbag roslz4 Cryptodome gnupg.py; do
     [ -e "$DIST/$m" ] && ln -sfn "$DIST/$m" "$LINKS/$m"
   done
   SITE=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
