@@ -170,9 +170,9 @@ def test_launch_armadillo_starts_and_stops_everything(model):
     from rospomdp.ros.launch import launch_armadillo
 
     with launch_armadillo(ARMADILLO, world=2, seed=1) as stack:
-        assert stack.master.child.alive() and stack.robot.alive() and stack.dispatcher.alive()
+        assert stack.launch.alive()
         with DispatcherExecutor(stack.url, model_name=model.name,
                                 observations=model_observations(model)) as ex:  # fmt: skip
             o = ex.execute(ActionCall("pick_unknown", (R, "can", "corridor")))
             assert (o.status, o.observation) == ("ok", "invalid")  # not near it, not there
-    assert not (stack.master.child.alive() or stack.robot.alive() or stack.dispatcher.alive())
+    assert not stack.launch.alive()  # every node it started: tests/ros/test_launch.py
