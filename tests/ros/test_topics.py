@@ -123,10 +123,12 @@ def test_episode_on_topics_and_rostopic_echo(ros_node, ros_master):
 
 
 @pytest.mark.skipif(shutil.which("rosbag") is None, reason="rosbag not installed")
-def test_rosbag_record_of_a_run_through_ros(tmp_path):
-    """``rosbag record`` of ``rospomdp run --executor tcp://... --ros-topics`` against the
-    roslaunch'ed example, read back with the rosbag Python API: the bag has the belief and
-    action topics, with exactly the episode log's actions and one belief per decision."""
+@pytest.mark.parametrize("recorder", ["rosbag record", "launch bag:="])
+def test_rosbag_record_of_a_run_through_ros(tmp_path, recorder):
+    """``rosbag record`` (run by hand, or by armadillo.launch's ``bag`` argument) of
+    ``rospomdp run --executor tcp://... --ros-topics`` against the roslaunch'ed example, read
+    back with the rosbag Python API: the bag has the belief and action topics, with exactly
+    the episode log's actions and one belief per decision."""
     import rosbag
     import rosgraph
 
@@ -134,11 +136,15 @@ def test_rosbag_record_of_a_run_through_ros(tmp_path):
 
     bag_path = tmp_path / "run.bag"
     log = tmp_path / "ep.jsonl"
-    with launch_armadillo(ARMADILLO, world=1, seed=1) as stack:
+    by_launch = recorder.startswith("launch")
+    err = ""
+    with launch_armadillo(ARMADILLO, world=1, seed=1, bag=bag_path if by_launch else None) as stack:
         env = stack.env()
-        rec = subprocess.Popen(["rosbag", "record", "-O", str(bag_path), *TOPICS], env=env,
-                               cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                               start_new_session=True, text=True)  # fmt: skip
+        rec = None
+        if not by_launch:
+            rec = subprocess.Popen(["rosbag", "record", "-O", str(bag_path), *TOPICS], env=env,
+                                   cwd=tmp_path, stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.PIPE, start_new_session=True, text=True)  # fmt: skip
         try:
             master = rosgraph.Master("/pytest_bag", master_uri=stack.master_uri)
 
@@ -156,8 +162,9 @@ def test_rosbag_record_of_a_run_through_ros(tmp_path):
             assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
             assert "publishing on /rospomdp/{belief,action,observation,events}" in r.stderr
         finally:
-            os.killpg(rec.pid, signal.SIGINT)  # rosbag closes the bag on SIGINT
-            _, err = rec.communicate(timeout=30)
+            if rec is not None:
+                os.killpg(rec.pid, signal.SIGINT)  # rosbag closes the bag on SIGINT
+                _, err = rec.communicate(timeout=30)
     assert bag_path.exists(), err
     records = [json.loads(x) for x in log.read_text().splitlines()]
     steps = [x for x in records if x["type"] == "step"]

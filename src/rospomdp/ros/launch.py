@@ -411,6 +411,7 @@ def launch_armadillo(
     token: str | None = None,
     timeouts: dict[str, float] | None = None,
     trace: str | Path | None = None,
+    bag: str | Path | None = None,
     timeout: float = 90.0,
 ) -> RosStack:
     """``roslaunch rospomdp_armadillo armadillo.launch``: a rosmaster on a free loopback port,
@@ -418,7 +419,8 @@ def launch_armadillo(
     None = sampled; this Python) and the dispatcher (``dispatcher_python``) on the example's
     mapping (or ``mapping``, which the robot then serves too, e.g. ``ros/mapping_action.yaml``:
     navigation as an action server whose runs take the PLP runtime times ``time_scale``), with
-    ``timeouts`` as per-action deadlines. Every setting reaches the nodes as a launch argument,
+    ``timeouts`` as per-action deadlines; with ``bag``, ``rosbag record`` of the planner's
+    ``/rospomdp/*`` topics into that file until the stack stops. Every setting reaches the nodes as a launch argument,
     hence a private parameter."""
     exe = shutil.which("roslaunch")
     if exe is None:
@@ -450,6 +452,8 @@ def launch_armadillo(
         settings["journal"] = Path(journal).resolve()
     if trace is not None:
         settings["trace"] = Path(trace).resolve()
+    if bag is not None:
+        settings["bag"] = Path(bag).resolve()
     if timeouts:
         settings["timeouts"] = "{" + ", ".join(f"{k}: {v:g}" for k, v in timeouts.items()) + "}"
     cmd = [exe, "-p", str(port), "rospomdp_armadillo", "armadillo.launch"]

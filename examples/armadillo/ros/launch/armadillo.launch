@@ -33,6 +33,12 @@
     <param name="trace" type="str" value="$(arg trace)"/>
   </node>
 
+  <!-- record the planner's topics (rospomdp run/demo with the ros-topics flag) into this bag
+       while the launch runs; empty: no recording -->
+  <arg name="bag" default=""/>
+  <node if="$(eval arg('bag') != '')" pkg="rosbag" type="record" name="rospomdp_record"
+        args="-O $(arg bag) /rospomdp/belief /rospomdp/action /rospomdp/observation /rospomdp/events"/>
+
   <include file="$(find rospomdp)/launch/dispatcher.launch">
     <arg name="mapping" value="$(arg mapping)"/>
     <arg name="host" value="$(arg host)"/>
