@@ -183,3 +183,18 @@ def test_rosbag_record_of_a_run_through_ros(tmp_path, recorder):
     assert msgs["/rospomdp/belief"][-1]["goal_probability"] >= 0.99
     kinds = [m["type"] for m in msgs["/rospomdp/events"]]
     assert kinds[0] == "header" and kinds[-1] == "end" and "event" in kinds  # 'sent' events
+
+
+def test_ros_topics_without_a_master_is_one_error_line(tmp_path):
+    """``--ros-topics`` with no ROS master at ROS_MASTER_URI: an error that says where it
+    looked and what to do, before any action runs (rospy's init_node would block forever)."""
+    from rospomdp.ros.launch import free_port
+
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{free_port()}")
+    r = subprocess.run(
+        [*CLI, "run", str(ARMADILLO), "--ros-topics", "--sims", "50", "--max-steps", "2"],
+        env=env, capture_output=True, text=True, timeout=120, cwd=tmp_path,
+    )  # fmt: skip
+    assert r.returncode != 0 and r.stdout.strip() == ""
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: no ROS master at http://127.0.0.1:") and "roscore" in last
