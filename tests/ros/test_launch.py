@@ -128,16 +128,17 @@ def test_a_bad_rosparam_value_is_named(tmp_path):
 @pytest.mark.slow  # two demos through roslaunch: about 40 s each
 @pytest.mark.parametrize("world", [1, 2])
 def test_demo_ros_reaches_the_goal_with_navigation_as_an_action(tmp_path, world):
-    """``rospomdp demo --ros --ros-actions --world N`` from another directory: roslaunch
-    starts the stack, navigation runs as an actionlib server with PLP durations and feedback,
-    and the episode reaches the goal (exit code 0)."""
+    """``rospomdp demo --ros --ros-actions --world N --bag run.bag`` from another directory:
+    roslaunch starts the stack, navigation runs as an actionlib server with PLP durations and
+    feedback, the episode reaches the goal (exit code 0), and the bag has all of it."""
     env = dict(os.environ)
     for k in ("ROS_MASTER_URI", "ROS_HOME"):
         env.pop(k, None)
     log = tmp_path / "ep.jsonl"
     r = subprocess.run(
         [*CLI, "demo", "--ros", "--ros-actions", "--world", str(world), "--seed", str(world),
-         "--solver", "despot", "--sims", "2500", "--max-steps", "40", "--log", str(log)],
+         "--solver", "despot", "--sims", "2500", "--max-steps", "40", "--log", str(log),
+         "--bag", "run.bag"],
         cwd=tmp_path, env=env, capture_output=True, text=True, timeout=400,
     )  # fmt: skip
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
@@ -146,3 +147,14 @@ def test_demo_ros_reaches_the_goal_with_navigation_as_an_action(tmp_path, world)
     steps = [json.loads(x) for x in log.read_text().splitlines()]
     navs = [s for s in steps if s.get("type") == "step" and s["action"].startswith("robot_nav")]
     assert navs and all(s["duration"] > 0.5 for s in navs if s["observation"] != "invalid")
+    # --bag: armadillo.launch's rosbag record has the whole episode
+    import rosbag
+
+    assert "recorded the episode in run.bag" in r.stderr
+    with rosbag.Bag(str(tmp_path / "run.bag")) as bag:
+        actions = [
+            json.loads(m.data)["action"] for _, m, _ in bag.read_messages("/rospomdp/action")
+        ]
+        beliefs = list(bag.read_messages("/rospomdp/belief"))
+    done = [s["action"] for s in steps if s.get("type") == "step"]
+    assert actions == done and len(beliefs) == len(done) + 1

@@ -585,6 +585,13 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
         "whose runs take the PLP runtime x 0.05, with feedback",
     )
     _add_ros_topics_flag(p, " (on with --ros, to the launched master)")
+    p.add_argument(
+        "--bag",
+        default=None,
+        metavar="FILE",
+        help="with --ros: record the /rospomdp/* topics into this rosbag (armadillo.launch's "
+        "bag argument)",
+    )
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     g = p.add_argument_group("episode")
@@ -611,6 +618,9 @@ def add_demo(sub: argparse._SubParsersAction) -> None:
 def cmd_demo(args: argparse.Namespace) -> int:
     from rospomdp.execution.session import compile_path
 
+    if args.bag is not None and not args.ros:
+        print("error: --bag needs --ros", file=sys.stderr)
+        return 2
     args.model = args.model or _example_dir()
     args.path = args.model
     compiled = compile_path(args.model, args.invalid_penalty, args.cache_dir)
@@ -634,6 +644,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             seed=args.seed,
             mapping=Path(args.model) / "ros" / "mapping_action.yaml" if args.ros_actions else None,
             time_scale=0.05 if args.ros_actions else None,
+            bag=args.bag,
         ) as stack,
     ):
         print(f"dispatcher at {stack.url}, ROS master at {stack.master_uri}", file=sys.stderr)
@@ -642,7 +653,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
         os.environ.pop("ROS_HOSTNAME", None)
         args.ros_topics = True
         executor = DispatcherExecutor.for_model(stack.url, compiled.model)
-        return _run_and_report(args, compiled, executor)
+        code = _run_and_report(args, compiled, executor)
+    if args.bag is not None:  # closed by roslaunch's shutdown of its recorder
+        note(f"recorded the episode in {args.bag}")
+    return code
 
 
 # ---- ros scaffold ---------------------------------------------------------------------------

@@ -466,4 +466,34 @@ def launch_armadillo(
         raise
     drain(child)
     url = lines["listening on tcp://"].split("listening on ", 1)[1].split()[0]
-    return RosStack(child, uri, home, url)
+    stack = RosStack(child, uri, home, url)
+    if bag is not None:
+        try:
+            _wait_recording(stack, timeout)
+        except BaseException:
+            stack.stop()
+            raise
+    return stack
+
+
+#: the planner's topics (``rospomdp.ros.topics``), as ``armadillo.launch`` records them
+RECORDED = ("/rospomdp/belief", "/rospomdp/action", "/rospomdp/observation", "/rospomdp/events")
+
+
+def _wait_recording(stack: RosStack, timeout: float) -> None:
+    """Until the launch's ``rosbag record`` has subscribed to every topic it records, so the
+    bag holds the episode from its first message."""
+    import rosgraph
+
+    master = rosgraph.Master("/rospomdp_launch", master_uri=stack.master_uri)
+    deadline = time.monotonic() + timeout
+    while True:
+        subs = {t: nodes for t, nodes in master.getSystemState()[1]}
+        if all(subs.get(t) for t in RECORDED):
+            return
+        if not stack.launch.alive() or time.monotonic() > deadline:
+            raise LaunchError(
+                f"rosbag record did not subscribe to {', '.join(RECORDED)} within "
+                f"{timeout:g} s; roslaunch's log:\n{stack.launch.output()}"
+            )
+        time.sleep(0.05)
