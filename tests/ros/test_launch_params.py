@@ -25,7 +25,7 @@ def _settings(argv, params):
 
 def test_parameters_fill_what_the_flags_leave_and_flags_win():
     args, ros, unknown = _settings(
-        ["--port=1800", "__name:=disp", "_rate:=3", "--journal", "j.jsonl"],
+        ["--port=1800", "__name:=disp", "_rate:=3", "--jour", "j.jsonl"],  # abbreviated
         {"port": 1900, "mapping": "m.yaml", "rate": 4, "journal": "other", "timeouts":
          {"pick": 12, "nav": 40.5}, "token": "", "colour": "red"},
     )  # fmt: skip

@@ -27,9 +27,16 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
 
 
 def given_on_command_line(parser: argparse.ArgumentParser, flags: Iterable[str]) -> set[str]:
-    """The ``dest`` of every option that appears in ``flags`` (as ``--x v`` or ``--x=v``)."""
-    seen = {f.split("=", 1)[0] for f in flags if f.startswith("-")}
-    return {a.dest for a in parser._actions if seen.intersection(a.option_strings)}
+    """The ``dest`` of every option ``flags`` give (``--x v``, ``--x=v``, an abbreviation):
+    ``flags`` parsed again with every default suppressed, so only what they set is there."""
+    saved = [(a, a.default) for a in parser._actions]
+    try:
+        for a, _ in saved:
+            a.default = argparse.SUPPRESS
+        return set(vars(parser.parse_args(list(flags))))
+    finally:
+        for a, default in saved:
+            a.default = default
 
 
 def apply_params(
