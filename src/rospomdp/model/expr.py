@@ -6,12 +6,28 @@ kept for error messages and never takes part in equality or hashing.
 
 Values: booleans are ``bool``, integers ``int``, reals ``float``; an object or enum value is the
 object's index within its type (``Obj`` evaluates to that index).
+
+One way to walk the node types: a walker (the interpreter, the folder, the RDDL writer, the
+compiler's typing and emission, ``to_text``, ``rewrite.rebuild``) is a table from node class to
+one handler, built by ``by_node``, and looks its handler up by ``type(e)``. ``by_node`` refuses a
+table that misses a class of ``NODES`` (or has a stranger), when the walker's module is imported,
+naming the walker and the class, and ``tests/model/test_walkers.py`` checks that ``NODES`` is every
+node class defined here. So adding a node type is: the class here, its name in ``NODES``, one
+handler in each walker, and every walker that lacks one fails loudly on import. A table is chosen
+over the alternatives because each of them would let a missing handler pass silently or cost
+every node boilerplate: an ``isinstance`` ladder or a ``match`` falls through to a default,
+``functools.singledispatch`` falls back to the ``Expr`` handler and checks nothing, and a visitor
+class with ``accept`` methods needs double dispatch in every node and fits badly the walkers that
+carry their own arguments (an environment, a code block). Where a walker switches on operator
+names it uses an operator table the same way (``simplify.OP_VALUE``, the writer's ``INFIX``).
+Transforms that change a few node types and rebuild the rest use ``rewrite.transform``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 from rospomdp.errors import SourceRef
 
@@ -187,6 +203,39 @@ class Uniform(Expr):
 
 
 DISTRIBUTIONS = (Bernoulli, Discrete, Normal, Uniform)
+#: Every node class: each walker's table (``by_node``) has one handler for each.
+NODES: tuple[type[Expr], ...] = (
+    Const,
+    Var,
+    Obj,
+    Fluent,
+    Action,
+    Op,
+    If,
+    Agg,
+    Bernoulli,
+    Discrete,
+    Normal,
+    Uniform,
+)
+#: walker name -> its handler table (every table ``by_node`` built; read by the tests)
+WALKERS: dict[str, Mapping[type[Expr], object]] = {}
+
+H = TypeVar("H")
+
+
+def by_node(walker: str, handlers: Mapping[type[Expr], H]) -> dict[type[Expr], H]:
+    """A walker's table: ``handlers`` checked to hold one entry for each class of ``NODES``
+    and nothing else (TypeError naming the walker and the classes otherwise)."""
+    missing = [t.__name__ for t in NODES if t not in handlers]
+    extra = [t.__name__ for t in handlers if t not in NODES]
+    faults = [f"no handler for {', '.join(missing)}"] if missing else []
+    faults += [f"handlers for classes that are not nodes: {', '.join(extra)}"] if extra else []
+    if faults:
+        raise TypeError(f"expression walker {walker!r}: {'; '.join(faults)}")
+    table = dict(handlers)
+    WALKERS[walker] = table
+    return table
 
 TRUE = Const(True)
 FALSE = Const(False)
@@ -227,35 +276,52 @@ def is_stochastic(e: Expr) -> bool:
 
 def to_text(e: Expr) -> str:
     """The expression as RDDL-like source text (for error messages and summaries)."""
-    if isinstance(e, Const):
-        return ("true" if e.value else "false") if isinstance(e.value, bool) else repr(e.value)
-    if isinstance(e, Var):
-        return e.name if e.name.startswith("?") else "?" + e.name
-    if isinstance(e, Obj):
-        return e.name if e.name.startswith("@") else "@" + e.name
-    if isinstance(e, Fluent | Action):
-        name = e.name + ("'" if isinstance(e, Fluent) and e.primed else "")
-        return f"{name}({', '.join(to_text(a) for a in e.args)})" if e.args else name
-    if isinstance(e, Op):
-        if e.op == "not":
-            return f"~{to_text(e.args[0])}"
-        if e.op == "neg":
-            return f"-{to_text(e.args[0])}"
-        if OPS[e.op] == 1 or e.op in ("min", "max", "pow", "mod", "div"):
-            return f"{e.op}[{', '.join(to_text(a) for a in e.args)}]"
-        sym = {"and": "^", "or": "|"}.get(e.op, e.op)
-        return "(" + f" {sym} ".join(to_text(a) for a in e.args) + ")"
-    if isinstance(e, If):
-        return f"if ({to_text(e.cond)}) then {to_text(e.then)} else {to_text(e.else_)}"
-    if isinstance(e, Agg):
-        vs = ", ".join(f"{v if v.startswith('?') else '?' + v} : {t}" for v, t in e.vars)
-        return f"{e.op}_{{{vs}}} [{to_text(e.body)}]"
-    if isinstance(e, Bernoulli):
-        return f"Bernoulli({to_text(e.p)})"
-    if isinstance(e, Discrete):
-        return "Discrete(" + ", ".join(f"{to_text(v)} : {to_text(p)}" for v, p in e.outcomes) + ")"
-    if isinstance(e, Normal):
-        return f"Normal({to_text(e.mean)}, {to_text(e.var)})"
-    if isinstance(e, Uniform):
-        return f"Uniform({to_text(e.low)}, {to_text(e.high)})"
-    return repr(e)
+    return _TEXT[type(e)](e)
+
+
+def _var_text(name: str) -> str:
+    return name if name.startswith("?") else "?" + name
+
+
+def _call_text(e: Fluent | Action) -> str:
+    name = e.name + ("'" if isinstance(e, Fluent) and e.primed else "")
+    return f"{name}({', '.join(to_text(a) for a in e.args)})" if e.args else name
+
+
+def _op_text(e: Op) -> str:
+    if e.op == "not":
+        return f"~{to_text(e.args[0])}"
+    if e.op == "neg":
+        return f"-{to_text(e.args[0])}"
+    if OPS[e.op] == 1 or e.op in ("min", "max", "pow", "mod", "div"):
+        return f"{e.op}[{', '.join(to_text(a) for a in e.args)}]"
+    sym = {"and": "^", "or": "|"}.get(e.op, e.op)
+    return "(" + f" {sym} ".join(to_text(a) for a in e.args) + ")"
+
+
+def _agg_text(e: Agg) -> str:
+    vs = ", ".join(f"{_var_text(v)} : {t}" for v, t in e.vars)
+    return f"{e.op}_{{{vs}}} [{to_text(e.body)}]"
+
+
+_TEXT = by_node(
+    "to_text",
+    {
+        Const: lambda e: (
+            ("true" if e.value else "false") if isinstance(e.value, bool) else repr(e.value)
+        ),
+        Var: lambda e: _var_text(e.name),
+        Obj: lambda e: e.name if e.name.startswith("@") else "@" + e.name,
+        Fluent: _call_text,
+        Action: _call_text,
+        Op: _op_text,
+        If: lambda e: f"if ({to_text(e.cond)}) then {to_text(e.then)} else {to_text(e.else_)}",
+        Agg: _agg_text,
+        Bernoulli: lambda e: f"Bernoulli({to_text(e.p)})",
+        Discrete: lambda e: (
+            "Discrete(" + ", ".join(f"{to_text(v)} : {to_text(p)}" for v, p in e.outcomes) + ")"
+        ),
+        Normal: lambda e: f"Normal({to_text(e.mean)}, {to_text(e.var)})",
+        Uniform: lambda e: f"Uniform({to_text(e.low)}, {to_text(e.high)})",
+    },
+)

@@ -12,7 +12,7 @@ Within one step every fluent instance is sampled at most once (memoised), so a C
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -32,10 +32,11 @@ from rospomdp.model.expr import (
     Op,
     Uniform,
     Var,
+    by_node,
     to_text,
 )
 from rospomdp.model.pomdp import INVALID, GroundAction, GroundKey, Model, Value
-from rospomdp.model.simplify import apply_op
+from rospomdp.model.simplify import AGG_VALUE, apply_op
 
 State = dict[GroundKey, Value]
 
@@ -87,79 +88,70 @@ class _Step:
         self.memo[memo_key] = value
         return value
 
-    # -- expressions -------------------------------------------------------------------------
-    def eval(self, e: Expr, env: dict[str, int]) -> Any:  # noqa: C901 (one arm per IR node)
-        if isinstance(e, Const):
-            return e.value
-        if isinstance(e, Var):
-            return env[e.name]
-        if isinstance(e, Obj):
-            return self.m.types[e.type].index(e.name)
-        if isinstance(e, Fluent):
-            args = tuple(int(self.eval(a, env)) for a in e.args)
-            return self.fluent(e.name, args, e.primed)
-        if isinstance(e, Action):
-            if self.action is None or self.action.schema != e.name:
+    # -- expressions: one handler per node type (``_EVAL``) ------------------------------------
+    def eval(self, e: Expr, env: dict[str, int]) -> Any:
+        return _EVAL[type(e)](self, e, env)
+
+    def _args(self, e: Fluent | Action, env: dict[str, int]) -> tuple[int, ...]:
+        return tuple(int(self.eval(a, env)) for a in e.args)
+
+    def _fluent(self, e: Fluent, env: dict[str, int]) -> Any:
+        return self.fluent(e.name, self._args(e, env), e.primed)
+
+    def _action(self, e: Action, env: dict[str, int]) -> bool:
+        if self.action is None or self.action.schema != e.name:
+            return False
+        return self._args(e, env) == self.action.args
+
+    def _op(self, e: Op, env: dict[str, int]) -> Any:
+        if e.op == "and":  # short-circuit, like the semantics of a guard
+            return all(self.eval(a, env) for a in e.args)
+        if e.op == "or":
+            return any(self.eval(a, env) for a in e.args)
+        if e.op == "=>":
+            return (not self.eval(e.args[0], env)) or bool(self.eval(e.args[1], env))
+        return apply_op(e.op, [self.eval(a, env) for a in e.args])
+
+    def _if(self, e: If, env: dict[str, int]) -> Any:
+        return self.eval(e.then if self.eval(e.cond, env) else e.else_, env)
+
+    def _agg(self, e: Agg, env: dict[str, int]) -> Any:
+        if e.op == "exists":
+            bound = self._one_point(e, env)
+            if bound is False:  # no binding can satisfy the body
                 return False
-            return tuple(int(self.eval(a, env)) for a in e.args) == self.action.args
-        if isinstance(e, Op):
-            if e.op == "and":  # short-circuit, like the semantics of a guard
-                return all(self.eval(a, env) for a in e.args)
-            if e.op == "or":
-                return any(self.eval(a, env) for a in e.args)
-            if e.op == "=>":
-                return (not self.eval(e.args[0], env)) or bool(self.eval(e.args[1], env))
-            return apply_op(e.op, [self.eval(a, env) for a in e.args])
-        if isinstance(e, If):
-            return self.eval(e.then if self.eval(e.cond, env) else e.else_, env)
-        if isinstance(e, Agg):
-            if e.op == "exists":
-                bound = self._one_point(e, env)
-                if bound is False:  # no binding can satisfy the body
-                    return False
-                if isinstance(bound, dict):  # only the executed action's args can
-                    return bool(bound) and bool(self.eval(e.body, bound))
-            values = []
-            types = [t for _, t in e.vars]
-            for combo in itertools.product(*(range(len(self.m.types[t].objects)) for t in types)):
-                inner = dict(env)
-                inner.update({v: i for (v, _), i in zip(e.vars, combo, strict=True)})
-                values.append(self.eval(e.body, inner))
-            if e.op == "exists":
-                return any(values)
-            if e.op == "forall":
-                return all(values)
-            if e.op == "sum":
-                return sum(values)
-            if e.op == "prod":
-                out = 1
-                for v in values:
-                    out *= v
-                return out
-            if e.op == "min":
-                return min(values)
-            if e.op == "max":
-                return max(values)
-        if isinstance(e, Bernoulli):
-            p = float(self.eval(e.p, env))
-            if not 0.0 <= p <= 1.0:
-                raise ModelError(f"Bernoulli probability {p} outside [0, 1] in {to_text(e)}", e.src)
-            return bool(self.rng.random() < p)
-        if isinstance(e, Discrete):
-            values = [self.eval(v, env) for v, _ in e.outcomes]
-            probs = [float(self.eval(p, env)) for _, p in e.outcomes]
-            u = self.rng.random()
-            acc = 0.0
-            for v, p in zip(values, probs, strict=True):
-                acc += p
-                if u < acc:
-                    return v
-            return values[-1]
-        if isinstance(e, Normal):
-            return float(self.rng.normal(self.eval(e.mean, env), np.sqrt(self.eval(e.var, env))))
-        if isinstance(e, Uniform):
-            return float(self.rng.uniform(self.eval(e.low, env), self.eval(e.high, env)))
-        raise ModelError(f"cannot evaluate {to_text(e)}", getattr(e, "src", None))
+            if isinstance(bound, dict):  # only the executed action's args can
+                return bool(bound) and bool(self.eval(e.body, bound))
+        values = []
+        types = [t for _, t in e.vars]
+        for combo in itertools.product(*(range(len(self.m.types[t].objects)) for t in types)):
+            inner = dict(env)
+            inner.update({v: i for (v, _), i in zip(e.vars, combo, strict=True)})
+            values.append(self.eval(e.body, inner))
+        return AGG_VALUE[e.op](values)
+
+    def _bernoulli(self, e: Bernoulli, env: dict[str, int]) -> bool:
+        p = float(self.eval(e.p, env))
+        if not 0.0 <= p <= 1.0:
+            raise ModelError(f"Bernoulli probability {p} outside [0, 1] in {to_text(e)}", e.src)
+        return bool(self.rng.random() < p)
+
+    def _discrete(self, e: Discrete, env: dict[str, int]) -> Any:
+        values = [self.eval(v, env) for v, _ in e.outcomes]
+        probs = [float(self.eval(p, env)) for _, p in e.outcomes]
+        u = self.rng.random()
+        acc = 0.0
+        for v, p in zip(values, probs, strict=True):
+            acc += p
+            if u < acc:
+                return v
+        return values[-1]
+
+    def _normal(self, e: Normal, env: dict[str, int]) -> float:
+        return float(self.rng.normal(self.eval(e.mean, env), np.sqrt(self.eval(e.var, env))))
+
+    def _uniform(self, e: Uniform, env: dict[str, int]) -> float:
+        return float(self.rng.uniform(self.eval(e.low, env), self.eval(e.high, env)))
 
     def _one_point(self, e: Agg, env: dict[str, int]) -> dict[str, int] | bool | None:
         """For ``exists_{vars} [... ^ Action(S, vars) ^ ...]``: the only binding that can
@@ -180,6 +172,25 @@ class _Step:
                     return False
                 bound[arg.name] = val
         return bound if names <= bound.keys() else None
+
+
+_EVAL: dict[type[Expr], Callable[[_Step, Any, dict[str, int]], Any]] = by_node(
+    "interpreter",
+    {
+        Const: lambda ctx, e, env: e.value,
+        Var: lambda ctx, e, env: env[e.name],
+        Obj: lambda ctx, e, env: ctx.m.types[e.type].index(e.name),
+        Fluent: _Step._fluent,
+        Action: _Step._action,
+        Op: _Step._op,
+        If: _Step._if,
+        Agg: _Step._agg,
+        Bernoulli: _Step._bernoulli,
+        Discrete: _Step._discrete,
+        Normal: _Step._normal,
+        Uniform: _Step._uniform,
+    },
+)
 
 
 def holds(

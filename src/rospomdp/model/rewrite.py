@@ -1,11 +1,12 @@
 """Generic rewriting of IR trees: rebuild a node from new children, transform top-down,
 prime state fluents, substitute variables, find free variables. Every layer that transforms
-expressions uses these, so a new IR node needs teaching in one place only (``rebuild`` and
-``Expr.children``)."""
+expressions uses these, so a new IR node needs teaching in one place only (its entry in
+``rebuild``'s table and ``Expr.children``)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from typing import Any
 
 from rospomdp.model.expr import (
     Action,
@@ -21,32 +22,36 @@ from rospomdp.model.expr import (
     Op,
     Uniform,
     Var,
+    by_node,
 )
 
 
 def rebuild(e: Expr, f: Callable[[Expr], Expr]) -> Expr:
     """``e`` with ``f`` applied to each direct child (leaves are returned as they are)."""
-    if isinstance(e, Const | Var | Obj):
-        return e
-    if isinstance(e, Fluent):
-        return Fluent(e.name, tuple(f(a) for a in e.args), e.primed, e.src)
-    if isinstance(e, Action):
-        return Action(e.name, tuple(f(a) for a in e.args), e.src)
-    if isinstance(e, Op):
-        return Op(e.op, tuple(f(a) for a in e.args), e.src)
-    if isinstance(e, If):
-        return If(f(e.cond), f(e.then), f(e.else_), e.src)
-    if isinstance(e, Agg):
-        return Agg(e.op, e.vars, f(e.body), e.src)
-    if isinstance(e, Bernoulli):
-        return Bernoulli(f(e.p), e.src)
-    if isinstance(e, Discrete):
-        return Discrete(tuple((f(v), f(p)) for v, p in e.outcomes), e.src)
-    if isinstance(e, Normal):
-        return Normal(f(e.mean), f(e.var), e.src)
-    if isinstance(e, Uniform):
-        return Uniform(f(e.low), f(e.high), e.src)
-    raise TypeError(f"unknown expression node {type(e).__name__}")
+    return _REBUILD[type(e)](e, f)
+
+
+def _leaf(e: Expr, f: Callable[[Expr], Expr]) -> Expr:
+    return e
+
+
+_REBUILD: dict[type[Expr], Callable[[Any, Callable[[Expr], Expr]], Expr]] = by_node(
+    "rebuild",
+    {
+        Const: _leaf,
+        Var: _leaf,
+        Obj: _leaf,
+        Fluent: lambda e, f: Fluent(e.name, tuple(f(a) for a in e.args), e.primed, e.src),
+        Action: lambda e, f: Action(e.name, tuple(f(a) for a in e.args), e.src),
+        Op: lambda e, f: Op(e.op, tuple(f(a) for a in e.args), e.src),
+        If: lambda e, f: If(f(e.cond), f(e.then), f(e.else_), e.src),
+        Agg: lambda e, f: Agg(e.op, e.vars, f(e.body), e.src),
+        Bernoulli: lambda e, f: Bernoulli(f(e.p), e.src),
+        Discrete: lambda e, f: Discrete(tuple((f(v), f(p)) for v, p in e.outcomes), e.src),
+        Normal: lambda e, f: Normal(f(e.mean), f(e.var), e.src),
+        Uniform: lambda e, f: Uniform(f(e.low), f(e.high), e.src),
+    },
+)
 
 
 def subst(e: Expr, m: Mapping[str, Expr]) -> Expr:
