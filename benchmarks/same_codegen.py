@@ -98,11 +98,14 @@ def dump(out: Path) -> None:
 
     rec: dict[str, str] = {}
 
-    def put(key: str, fn: Any) -> None:
+    def put(key: str, fn: Any, *args: Any) -> None:
         try:
-            rec[key] = fn()
+            rec[key] = fn(*args)
         except Exception as exc:  # the refusal is part of the behaviour compared
             rec[key] = f"error: {type(exc).__name__}: {exc}"
+
+    def simulator(model: Any, opts: dict[str, bool]) -> str:
+        return generate(model, **opts).replace(generator_hash(), "<generator>")
 
     with tempfile.TemporaryDirectory() as tmp:
         for label, path, inst in model_paths(Path(tmp)):
@@ -114,12 +117,9 @@ def dump(out: Path) -> None:
                 continue
             for o in OPTIONS:
                 name = ",".join(f"{k}={v}" for k, v in o.items()) or "default"
-                put(
-                    f"{label} simulator {name}",
-                    lambda o=o: generate(model, **o).replace(generator_hash(), "<generator>"),
-                )
-            put(f"{label} rddl", lambda: "\n".join(render(model)))
-            put(f"{label} interpreter", lambda: "\n".join(walk(model)))
+                put(f"{label} simulator {name}", simulator, model, o)
+            put(f"{label} rddl", lambda m: "\n".join(render(m)), model)
+            put(f"{label} interpreter", lambda m: "\n".join(walk(m)), model)
             print(label, file=sys.stderr, flush=True)
     out.write_text(json.dumps(rec, indent=0))
 

@@ -7,6 +7,8 @@ object, type and variable defined and used with the right arity and types, proba
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from rospomdp.errors import ModelCheckError, ModelError, SourceRef, did_you_mean
 from rospomdp.model.expr import (
     OPS,
@@ -17,9 +19,13 @@ from rospomdp.model.expr import (
     Discrete,
     Expr,
     Fluent,
+    If,
+    Normal,
     Obj,
     Op,
+    Uniform,
     Var,
+    by_node,
     to_text,
 )
 from rospomdp.model.pomdp import BASIC_RANGES, Assignment, FluentDef, Model
@@ -37,98 +43,120 @@ class _Checker:
 
     def type_of(self, e: Expr, scope: dict[str, str], where: SourceRef | None) -> str | None:
         """Check ``e`` in ``scope`` (variable -> type); return its object type if it has one."""
-        src = getattr(e, "src", None) or where
-        m = self.m
-        if isinstance(e, Var):
-            if e.name not in scope:
-                self.fault(
-                    f"variable '{e.name}' is not bound here", src, did_you_mean(e.name, scope)
-                )
-                return None
-            return scope[e.name]
-        if isinstance(e, Obj):
-            t = m.types.get(e.type)
-            if t is None:
-                self.fault(f"unknown type '{e.type}'", src, did_you_mean(e.type, m.types))
-            elif e.name not in t.objects:
-                self.fault(
-                    f"'{e.name}' is not an object of type '{e.type}'",
-                    src,
-                    did_you_mean(e.name, t.objects),
-                )
-            return e.type
-        if isinstance(e, Fluent | Action):
-            table = m.fluents if isinstance(e, Fluent) else m.actions
-            what = "fluent" if isinstance(e, Fluent) else "action"
-            d = table.get(e.name)
-            if d is None:
-                self.fault(f"undefined {what} '{e.name}'", src, did_you_mean(e.name, table))
-                for a in e.args:
-                    self.type_of(a, scope, where)
-                return None
-            params: tuple[str, ...] = (
-                d.params if isinstance(d, FluentDef) else tuple(pt for _, pt in d.params)
-            )
-            if len(e.args) != len(params):
-                self.fault(
-                    f"{what} '{e.name}' takes {len(params)} argument(s), "
-                    f"got {len(e.args)} in {to_text(e)}",
-                    src,
-                )
-            for a, want in zip(e.args, params, strict=False):
-                got = self.type_of(a, scope, where)
-                if got is not None and got != want:
-                    self.fault(
-                        f"argument {to_text(a)} of {what} '{e.name}' has type '{got}', "
-                        f"expected '{want}'",
-                        src,
-                    )
-            if isinstance(e, Fluent):
-                rng = m.fluents[e.name].range
-                return rng if rng in m.types else None
-            return None
-        if isinstance(e, Op):
-            n = OPS.get(e.op, -1)
-            if n == -1:
-                self.fault(f"unknown operator '{e.op}'", src)
-            elif n is not None and len(e.args) != n:
-                self.fault(f"'{e.op}' takes {n} argument(s), got {len(e.args)}", src)
-            types = [self.type_of(a, scope, where) for a in e.args]
-            if (
-                e.op in ("==", "!=")
-                and len(types) == 2
-                and None not in types
-                and types[0] != types[1]
-            ):
-                self.fault(f"comparing a '{types[0]}' with a '{types[1]}' in {to_text(e)}", src)
-            return None
-        if isinstance(e, Agg):
-            inner = dict(scope)
-            for v, vt in e.vars:
-                if vt not in m.types:
-                    self.fault(f"unknown type '{vt}' in {e.op}", src, did_you_mean(vt, m.types))
-                inner[v] = vt
-            self.type_of(e.body, inner, where)
-            return None
-        if isinstance(e, Bernoulli):
-            if isinstance(e.p, Const) and not 0 <= float(e.p.value) <= 1:
-                self.fault(f"probability {e.p.value} outside [0, 1] in {to_text(e)}", src)
-            self.type_of(e.p, scope, where)
-            return None
-        if isinstance(e, Discrete):
-            consts = [c.value for _, c in e.outcomes if isinstance(c, Const)]
-            for value in consts:
-                if not 0 <= float(value) <= 1:
-                    self.fault(f"probability {value} outside [0, 1] in {to_text(e)}", src)
-            if len(consts) == len(e.outcomes) and abs(sum(float(p) for p in consts) - 1) > 1e-6:
-                self.fault(f"probabilities sum to {sum(consts):g}, not 1, in {to_text(e)}", src)
-            vtypes = {self.type_of(v, scope, where) for v, _ in e.outcomes}
-            for _, p in e.outcomes:
-                self.type_of(p, scope, where)
-            return vtypes.pop() if len(vtypes) == 1 else None
+        return _CHECK[type(e)](self, e, scope, where, getattr(e, "src", None) or where)
+
+    def children(
+        self, e: Expr, scope: dict[str, str], where: SourceRef | None, src: SourceRef | None
+    ) -> str | None:
         for c in e.children():
             self.type_of(c, scope, where)
         return None
+
+    def var(
+        self, e: Var, scope: dict[str, str], where: SourceRef | None, src: SourceRef | None
+    ) -> str | None:
+        if e.name not in scope:
+            self.fault(f"variable '{e.name}' is not bound here", src, did_you_mean(e.name, scope))
+            return None
+        return scope[e.name]
+
+    def obj(
+        self, e: Obj, scope: dict[str, str], where: SourceRef | None, src: SourceRef | None
+    ) -> str | None:
+        t = self.m.types.get(e.type)
+        if t is None:
+            self.fault(f"unknown type '{e.type}'", src, did_you_mean(e.type, self.m.types))
+        elif e.name not in t.objects:
+            self.fault(
+                f"'{e.name}' is not an object of type '{e.type}'",
+                src,
+                did_you_mean(e.name, t.objects),
+            )
+        return e.type
+
+    def call(
+        self,
+        e: Fluent | Action,
+        scope: dict[str, str],
+        where: SourceRef | None,
+        src: SourceRef | None,
+    ) -> str | None:
+        m = self.m
+        table = m.fluents if isinstance(e, Fluent) else m.actions
+        what = "fluent" if isinstance(e, Fluent) else "action"
+        d = table.get(e.name)
+        if d is None:
+            self.fault(f"undefined {what} '{e.name}'", src, did_you_mean(e.name, table))
+            for a in e.args:
+                self.type_of(a, scope, where)
+            return None
+        params: tuple[str, ...] = (
+            d.params if isinstance(d, FluentDef) else tuple(pt for _, pt in d.params)
+        )
+        if len(e.args) != len(params):
+            self.fault(
+                f"{what} '{e.name}' takes {len(params)} argument(s), "
+                f"got {len(e.args)} in {to_text(e)}",
+                src,
+            )
+        for a, want in zip(e.args, params, strict=False):
+            got = self.type_of(a, scope, where)
+            if got is not None and got != want:
+                self.fault(
+                    f"argument {to_text(a)} of {what} '{e.name}' has type '{got}', "
+                    f"expected '{want}'",
+                    src,
+                )
+        if isinstance(e, Fluent):
+            rng = m.fluents[e.name].range
+            return rng if rng in m.types else None
+        return None
+
+    def op(
+        self, e: Op, scope: dict[str, str], where: SourceRef | None, src: SourceRef | None
+    ) -> str | None:
+        n = OPS.get(e.op, -1)
+        if n == -1:
+            self.fault(f"unknown operator '{e.op}'", src)
+        elif n is not None and len(e.args) != n:
+            self.fault(f"'{e.op}' takes {n} argument(s), got {len(e.args)}", src)
+        types = [self.type_of(a, scope, where) for a in e.args]
+        if e.op in ("==", "!=") and len(types) == 2 and None not in types and types[0] != types[1]:
+            self.fault(f"comparing a '{types[0]}' with a '{types[1]}' in {to_text(e)}", src)
+        return None
+
+    def agg(
+        self, e: Agg, scope: dict[str, str], where: SourceRef | None, src: SourceRef | None
+    ) -> str | None:
+        inner = dict(scope)
+        for v, vt in e.vars:
+            if vt not in self.m.types:
+                self.fault(f"unknown type '{vt}' in {e.op}", src, did_you_mean(vt, self.m.types))
+            inner[v] = vt
+        self.type_of(e.body, inner, where)
+        return None
+
+    def bernoulli(
+        self, e: Bernoulli, scope: dict[str, str], where: SourceRef | None, src: SourceRef | None
+    ) -> str | None:
+        if isinstance(e.p, Const) and not 0 <= float(e.p.value) <= 1:
+            self.fault(f"probability {e.p.value} outside [0, 1] in {to_text(e)}", src)
+        self.type_of(e.p, scope, where)
+        return None
+
+    def discrete(
+        self, e: Discrete, scope: dict[str, str], where: SourceRef | None, src: SourceRef | None
+    ) -> str | None:
+        consts = [c.value for _, c in e.outcomes if isinstance(c, Const)]
+        for value in consts:
+            if not 0 <= float(value) <= 1:
+                self.fault(f"probability {value} outside [0, 1] in {to_text(e)}", src)
+        if len(consts) == len(e.outcomes) and abs(sum(float(p) for p in consts) - 1) > 1e-6:
+            self.fault(f"probabilities sum to {sum(consts):g}, not 1, in {to_text(e)}", src)
+        vtypes = {self.type_of(v, scope, where) for v, _ in e.outcomes}
+        for _, p in e.outcomes:
+            self.type_of(p, scope, where)
+        return vtypes.pop() if len(vtypes) == 1 else None
 
     def assignment(self, a: Assignment, what: str) -> None:
         m = self.m
@@ -225,6 +253,25 @@ class _Checker:
         if m.horizon < 1:
             self.fault(f"horizon {m.horizon} must be at least 1", m.src)
         return self.faults
+
+
+_CHECK: dict[type[Expr], Callable[..., str | None]] = by_node(
+    "check",
+    {
+        Const: _Checker.children,
+        Var: _Checker.var,
+        Obj: _Checker.obj,
+        Fluent: _Checker.call,
+        Action: _Checker.call,
+        Op: _Checker.op,
+        If: _Checker.children,
+        Agg: _Checker.agg,
+        Bernoulli: _Checker.bernoulli,
+        Discrete: _Checker.discrete,
+        Normal: _Checker.children,
+        Uniform: _Checker.children,
+    },
+)
 
 
 def find_faults(model: Model) -> list[ModelError]:

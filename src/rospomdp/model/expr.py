@@ -237,6 +237,7 @@ def by_node(walker: str, handlers: Mapping[type[Expr], H]) -> dict[type[Expr], H
     WALKERS[walker] = table
     return table
 
+
 TRUE = Const(True)
 FALSE = Const(False)
 

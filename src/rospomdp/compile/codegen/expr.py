@@ -42,6 +42,7 @@ from rospomdp.model.expr import (
     Op,
     Uniform,
     Var,
+    by_node,
     is_stochastic,
     to_text,
 )
@@ -75,20 +76,6 @@ class ExprEmitter:
         #: drops the atomic incref/decref of ``out`` and ``rng`` on each call (~2x faster step)
         self.allocates = False
         self.tmp = 0
-        self._by_node: dict[type, Callable[[Any, Ctx, Block], str]] = {
-            Const: lambda e, ctx, blk: lit(e.value),
-            Var: self._var,
-            Obj: lambda e, ctx, blk: str(self.m.types[e.type].index(e.name)),
-            Fluent: self._fluent_or_macro,
-            Action: self._action,
-            Op: self.gen_op,
-            If: self.gen_if,
-            Agg: self._agg,
-            Bernoulli: self._bernoulli,
-            Discrete: self.gen_discrete,
-            Normal: self._normal,
-            Uniform: self._uniform,
-        }
 
     # ---- helpers ---------------------------------------------------------------------------
     def new(self, stem: str = "t") -> str:
@@ -136,10 +123,7 @@ class ExprEmitter:
     # ---- expressions -----------------------------------------------------------------------
     def gen(self, e: Expr, ctx: Ctx, blk: Block) -> str:
         """Code of ``e``'s value; statements it needs go to ``blk`` first."""
-        fn = self._by_node.get(type(e))
-        if fn is None:
-            raise self.err(f"unsupported node {type(e).__name__}", e, ctx)
-        return fn(e, ctx, blk)
+        return _GEN[type(e)](self, e, ctx, blk)
 
     def as_bool(self, e: Expr, ctx: Ctx, blk: Block) -> str:
         return cast(self.gen(e, ctx, blk), self.etype(e), "bool")
@@ -402,6 +386,25 @@ class ExprEmitter:
         if any(v == 0.0 or not math.isfinite(v) for v in dens):
             return None
         return f"{self.tables.intern('RCP', float_array([1.0 / v for v in dens]))}[{index}]"
+
+
+_GEN: dict[type[Expr], Callable[[ExprEmitter, Any, Ctx, Block], str]] = by_node(
+    "codegen",
+    {
+        Const: lambda em, e, ctx, blk: lit(e.value),
+        Var: ExprEmitter._var,
+        Obj: lambda em, e, ctx, blk: str(em.m.types[e.type].index(e.name)),
+        Fluent: ExprEmitter._fluent_or_macro,
+        Action: ExprEmitter._action,
+        Op: ExprEmitter.gen_op,
+        If: ExprEmitter.gen_if,
+        Agg: ExprEmitter._agg,
+        Bernoulli: ExprEmitter._bernoulli,
+        Discrete: ExprEmitter.gen_discrete,
+        Normal: ExprEmitter._normal,
+        Uniform: ExprEmitter._uniform,
+    },
+)
 
 
 def speculable(e: Expr, code: str) -> bool:

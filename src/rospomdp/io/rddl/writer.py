@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from rospomdp.errors import ModelError
 from rospomdp.model.expr import (
@@ -36,10 +38,12 @@ from rospomdp.model.expr import (
     Op,
     Uniform,
     Var,
+    by_node,
+    is_stochastic,
     or_,
     to_text,
 )
-from rospomdp.model.pomdp import Assignment, FluentDef, Model, Value
+from rospomdp.model.pomdp import ActionDef, Assignment, FluentDef, Model, Value
 from rospomdp.model.rewrite import prime, transform
 
 NOOP_META = ("rddl", "noop")
@@ -206,67 +210,71 @@ class _Renderer:
         return _num(v).strip("()")  # a literal in a declaration: no parentheses
 
     def __call__(self, e: Expr) -> str:
+        return _RENDER[type(e)](self, e)
+
+    def call(self, e: Fluent | Action) -> str:
+        name = e.name + ("'" if isinstance(e, Fluent) and e.primed else "")
+        return f"{name}({', '.join(self(a) for a in e.args)})" if e.args else name
+
+    def op(self, e: Op) -> str:
         r = self
-        if isinstance(e, Const):
-            return _num(e.value)
-        if isinstance(e, Var):
-            return e.name if e.name.startswith("?") else "?" + e.name
-        if isinstance(e, Obj):
-            return r.obj(e)
-        if isinstance(e, Fluent | Action):
-            name = e.name + ("'" if isinstance(e, Fluent) and e.primed else "")
-            return f"{name}({', '.join(r(a) for a in e.args)})" if e.args else name
-        if isinstance(e, Op):
-            if e.op == "not":
-                return f"~({r(e.args[0])})"
-            if e.op == "neg":
-                return f"-({r(e.args[0])})"
-            if e.op in NARY:
-                return "(" + NARY[e.op].join(r(a) for a in e.args) + ")"
-            if e.op in INFIX:
-                return f"({r(e.args[0])} {INFIX[e.op]} {r(e.args[1])})"
-            if e.op in FUNC:
-                return f"{e.op}[{', '.join(r(a) for a in e.args)}]"
-            raise ModelError(f"operator '{e.op}' has no RDDL form", getattr(e, "src", None))
-        if isinstance(e, If):
-            return f"(if ({r(e.cond)}) then ({r(e.then)}) else ({r(e.else_)}))"
-        if isinstance(e, Agg):
-            if not e.vars:
-                return r(e.body)
-            vs = ", ".join(f"{r(Var(v))} : {t}" for v, t in e.vars)
-            return f"({e.op}_{{{vs}}} [{r(e.body)}])"
-        if isinstance(e, Bernoulli):
-            return f"Bernoulli({r(e.p)})"
-        if isinstance(e, Discrete):
-            vals = [v for v, _ in e.outcomes]
-            objs = [v for v in vals if isinstance(v, Obj)]
-            if len(objs) == len(vals):
-                t = objs[0].type
-                # pyRDDLGym wants every value of the enum listed: the others get 0
-                have = {v.name for v in objs}
-                extra = [(Obj(t, o), Const(0.0)) for o in self.m.types[t].objects if o not in have]
-                cases = ", ".join(f"{r(v)} : {r(p)}" for v, p in (*e.outcomes, *extra))
-                return f"Discrete({t}, {cases})"
-            if all(isinstance(v, Const) and isinstance(v.value, bool) for v in vals):
-                p_true = [p for v, p in e.outcomes if v == TRUE]
-                p = (
-                    p_true[0]
-                    if len(p_true) == 1
-                    else Op("+", tuple(p_true))
-                    if p_true
-                    else Const(0.0)
-                )
-                return f"Bernoulli({r(p)})"
-            raise ModelError(
-                f"Discrete over non-enum values has no RDDL form: {to_text(e)}",
-                e.src,
-                "use an enum type for the values",
-            )
-        if isinstance(e, Normal):
-            return f"Normal({r(e.mean)}, {r(e.var)})"
-        if isinstance(e, Uniform):
-            return f"Uniform({r(e.low)}, {r(e.high)})"
-        raise ModelError(f"cannot write {type(e).__name__} as RDDL", getattr(e, "src", None))
+        if e.op == "not":
+            return f"~({r(e.args[0])})"
+        if e.op == "neg":
+            return f"-({r(e.args[0])})"
+        if e.op in NARY:
+            return "(" + NARY[e.op].join(r(a) for a in e.args) + ")"
+        if e.op in INFIX:
+            return f"({r(e.args[0])} {INFIX[e.op]} {r(e.args[1])})"
+        if e.op in FUNC:
+            return f"{e.op}[{', '.join(r(a) for a in e.args)}]"
+        raise ModelError(f"operator '{e.op}' has no RDDL form", getattr(e, "src", None))
+
+    def agg(self, e: Agg) -> str:
+        if not e.vars:
+            return self(e.body)
+        vs = ", ".join(f"{self(Var(v))} : {t}" for v, t in e.vars)
+        return f"({e.op}_{{{vs}}} [{self(e.body)}])"
+
+    def discrete(self, e: Discrete) -> str:
+        r = self
+        vals = [v for v, _ in e.outcomes]
+        objs = [v for v in vals if isinstance(v, Obj)]
+        if len(objs) == len(vals):
+            t = objs[0].type
+            # pyRDDLGym wants every value of the enum listed: the others get 0
+            have = {v.name for v in objs}
+            extra = [(Obj(t, o), Const(0.0)) for o in self.m.types[t].objects if o not in have]
+            cases = ", ".join(f"{r(v)} : {r(p)}" for v, p in (*e.outcomes, *extra))
+            return f"Discrete({t}, {cases})"
+        if all(isinstance(v, Const) and isinstance(v.value, bool) for v in vals):
+            p_true = [p for v, p in e.outcomes if v == TRUE]
+            p = p_true[0] if len(p_true) == 1 else Op("+", tuple(p_true)) if p_true else Const(0.0)
+            return f"Bernoulli({r(p)})"
+        raise ModelError(
+            f"Discrete over non-enum values has no RDDL form: {to_text(e)}",
+            e.src,
+            "use an enum type for the values",
+        )
+
+
+_RENDER: dict[type[Expr], Callable[[_Renderer, Any], str]] = by_node(
+    "rddl writer",
+    {
+        Const: lambda r, e: _num(e.value),
+        Var: lambda r, e: e.name if e.name.startswith("?") else "?" + e.name,
+        Obj: _Renderer.obj,
+        Fluent: _Renderer.call,
+        Action: _Renderer.call,
+        Op: _Renderer.op,
+        If: lambda r, e: f"(if ({r(e.cond)}) then ({r(e.then)}) else ({r(e.else_)}))",
+        Agg: _Renderer.agg,
+        Bernoulli: lambda r, e: f"Bernoulli({r(e.p)})",
+        Discrete: _Renderer.discrete,
+        Normal: lambda r, e: f"Normal({r(e.mean)}, {r(e.var)})",
+        Uniform: lambda r, e: f"Uniform({r(e.low)}, {r(e.high)})",
+    },
+)
 
 
 def _prime(model: Model, e: Expr) -> Expr:
@@ -303,13 +311,37 @@ def _check_kinds(model: Model, e: Expr, allowed: set[str], what: str) -> None:
                 )
 
 
-def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the RDDL text after another)
+def render(model: Model) -> tuple[str, str]:
     """The domain text and the instance text (non-fluents block included)."""
     m = model
     r = _Renderer(m)
     name = re.sub(r"[^A-Za-z0-9_]", "_", m.name) or "model"
     if not name[0].isalpha():
         name = "m_" + name
+    noop, acts = _check_names(m)
+    copies, obs_cpfs = _observation_copies(m)
+    for f in m.fluents_of("interm"):
+        if f.cpf is not None:
+            _check_kinds(m, f.cpf.expr, {"state", "interm", "nonfluent"}, f"interm '{f.name}'")
+    _check_kinds(m, m.reward, {"state", "next-state", "interm", "nonfluent"}, "the reward")
+    DL: list[str] = [
+        f"// RDDL written by rospomdp from model '{m.name}' (content {m.content_hash})",
+        f"domain {name} {{",
+    ]
+    DL += _types_and_pvariables(m, r, acts, copies)
+    DL += _cpfs(m, r, copies, obs_cpfs)
+    DL += _reward_and_termination(m, r)
+    DL += _preconditions(m, r, acts, noop)
+    DL.append("}")
+    IL = _instance(m, r, name)
+    IL.append("")
+    IL.append("// rospomdp pragmas (read by rospomdp, comments to every other RDDL tool)")
+    IL.extend("//@ " + p for p in _pragmas(m, r, noop, copies))
+    return "\n".join(DL) + "\n", "\n".join(IL) + "\n"
+
+
+def _check_names(m: Model) -> tuple[list[ActionDef], list[ActionDef]]:
+    """Refuse names RDDL cannot hold; the no-op schemas and the other schemas."""
     for tname in m.types:
         _ident(tname, "type")
     for td in m.types.values():
@@ -325,9 +357,13 @@ def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the R
             raise ModelError(
                 f"action '{a.name}' has the name of a fluent; RDDL needs distinct names", a.src
             )
+    return noop, acts
 
-    # observation CPFs may read s only through interm copies
-    copies: dict[str, str] = {}  # state fluent -> interm copy
+
+def _observation_copies(m: Model) -> tuple[dict[str, str], dict[str, Expr]]:
+    """Observation CPFs may read s only through interm copies: (state fluent -> its copy,
+    observation fluent -> its CPF reading the copies)."""
+    copies: dict[str, str] = {}
     taken = set(m.fluents) | set(m.actions)
 
     def now(x: Expr) -> Expr | None:
@@ -347,22 +383,30 @@ def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the R
     for f in m.fluents_of("observ"):
         assert f.cpf is not None
         obs_cpfs[f.name] = transform(f.cpf.expr, now)
-    for f in m.fluents_of("interm"):
-        if f.cpf is not None:
-            _check_kinds(m, f.cpf.expr, {"state", "interm", "nonfluent"}, f"interm '{f.name}'")
-    _check_kinds(m, m.reward, {"state", "next-state", "interm", "nonfluent"}, "the reward")
+    return copies, obs_cpfs
 
-    DL: list[str] = [
-        f"// RDDL written by rospomdp from model '{m.name}' (content {m.content_hash})",
-        f"domain {name} {{",
-    ]
-    reqs = ["reward-deterministic"] if not _stochastic(m.reward) else []
+
+def _sig(fname: str, params: tuple[str, ...]) -> str:
+    return f"{fname}({', '.join(params)})" if params else fname
+
+
+_KIND_WORD = {
+    "state": "state-fluent",
+    "nonfluent": "non-fluent",
+    "interm": "interm-fluent",
+    "observ": "observ-fluent",
+}
+
+
+def _types_and_pvariables(
+    m: Model, r: _Renderer, acts: list[ActionDef], copies: dict[str, str]
+) -> list[str]:
+    reqs = ["reward-deterministic"] if not is_stochastic(m.reward) else []
     if m.fluents_of("observ"):
         reqs.append("partially-observed")
     if m.fluents_of("interm"):
         reqs.append("intermediate-nodes")
-    if reqs:
-        DL.append(f"  requirements = {{ {', '.join(reqs)} }};")
+    DL = [f"  requirements = {{ {', '.join(reqs)} }};"] if reqs else []
     DL.append("  types {")
     for t in m.types.values():
         if r.is_enum(t.name):
@@ -372,77 +416,75 @@ def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the R
             DL.append(f"    {t.name} : object;")
     DL.append("  };")
     DL.append("  pvariables {")
-
-    def sig(fname: str, params: tuple[str, ...]) -> str:
-        return f"{fname}({', '.join(params)})" if params else fname
-
-    kind_word = {
-        "state": "state-fluent",
-        "nonfluent": "non-fluent",
-        "interm": "interm-fluent",
-        "observ": "observ-fluent",
-    }
     for f in m.fluents.values():
         if f.kind in ("state", "nonfluent"):
             DL.append(
-                f"    {sig(f.name, f.params)} : {{ {kind_word[f.kind]}, {f.range}, "
+                f"    {_sig(f.name, f.params)} : {{ {_KIND_WORD[f.kind]}, {f.range}, "
                 f"default = {r.value(f, f.default)} }};"
             )
         elif f.kind == "interm":
             DL.append(
-                f"    {sig(f.name, f.params)} : {{ interm-fluent, {f.range}, "
+                f"    {_sig(f.name, f.params)} : {{ interm-fluent, {f.range}, "
                 f"level = {max(1, f.level)} }};"
             )
         else:
-            DL.append(f"    {sig(f.name, f.params)} : {{ observ-fluent, {f.range} }};")
+            DL.append(f"    {_sig(f.name, f.params)} : {{ observ-fluent, {f.range} }};")
     for sf, c in copies.items():
         d = m.fluents[sf]
-        DL.append(f"    {sig(c, d.params)} : {{ interm-fluent, {d.range}, level = 1 }};")
+        DL.append(f"    {_sig(c, d.params)} : {{ interm-fluent, {d.range}, level = 1 }};")
     for a in acts:
         DL.append(
-            f"    {sig(a.name, tuple(t for _, t in a.params))} : "
+            f"    {_sig(a.name, tuple(t for _, t in a.params))} : "
             "{ action-fluent, bool, default = false };"
         )
     DL.append("  };")
-    DL.append("  cpfs {")
+    return DL
 
+
+def _cpfs(m: Model, r: _Renderer, copies: dict[str, str], obs_cpfs: dict[str, Expr]) -> list[str]:
     def lhs(fname: str, vars_: tuple[str, ...], primed: bool) -> str:
         n = fname + ("'" if primed else "")
         return f"{n}({', '.join(r(Var(v)) for v in vars_)})" if vars_ else n
 
+    def unchanged(fname: str, target: str, primed: bool) -> str:
+        vs = tuple(f"?x{i + 1}" for i in range(len(m.fluents[fname].params)))
+        return f"    {lhs(target, vs, primed)} = {r(Fluent(fname, tuple(Var(v) for v in vs)))};"
+
+    DL = ["  cpfs {"]
     for f in m.fluents.values():
         if f.kind == "nonfluent":
             continue
-        if f.kind == "state":
-            if f.cpf is None:
-                vs = tuple(f"?x{i + 1}" for i in range(len(f.params)))
-                DL.append(
-                    f"    {lhs(f.name, vs, True)} = {r(Fluent(f.name, tuple(Var(v) for v in vs)))};"
-                )
-            else:
-                DL.append(f"    {lhs(f.name, f.cpf.vars, True)} = {r(f.cpf.expr)};")
-        elif f.kind == "interm":
-            assert f.cpf is not None
-            DL.append(f"    {lhs(f.name, f.cpf.vars, False)} = {r(f.cpf.expr)};")
-        else:
-            assert f.cpf is not None
-            DL.append(f"    {lhs(f.name, f.cpf.vars, False)} = {r(obs_cpfs[f.name])};")
+        if f.kind == "state" and f.cpf is None:
+            DL.append(unchanged(f.name, f.name, True))
+            continue
+        assert f.cpf is not None
+        body = obs_cpfs[f.name] if f.kind == "observ" else f.cpf.expr
+        DL.append(f"    {lhs(f.name, f.cpf.vars, f.kind == 'state')} = {r(body)};")
     for sf, c in copies.items():
-        vs = tuple(f"?x{i + 1}" for i in range(len(m.fluents[sf].params)))
-        DL.append(f"    {lhs(c, vs, False)} = {r(Fluent(sf, tuple(Var(v) for v in vs)))};")
+        DL.append(unchanged(sf, c, False))
     DL.append("  };")
+    return DL
+
+
+def _reward_and_termination(m: Model, r: _Renderer) -> list[str]:
     reward = m.reward
     if m.goal is not None:
         reward = Op(
             "+", (reward, If(_prime(m, m.goal.condition), Const(float(m.goal.reward)), Const(0.0)))
         )
-    DL.append(f"  reward = {r(reward)};")
+    DL = [f"  reward = {r(reward)};"]
     terms = [e for e in (m.terminal, m.goal.condition if m.goal else None) if e is not None]
     if terms:
         _prime(m, or_(*terms))  # refuses interm/observ reads
         DL.append("  termination {")
         DL.extend(f"    {r(t)};" for t in terms)
         DL.append("  };")
+    return DL
+
+
+def _preconditions(
+    m: Model, r: _Renderer, acts: list[ActionDef], noop: list[ActionDef]
+) -> list[str]:
     pres: list[str] = []
     for a in acts:
         if a.precondition == TRUE:
@@ -469,13 +511,12 @@ def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the R
             pres.append("(" + " | ".join(some_action) + ")")
         else:
             pres.append("(" + " | ".join(some_action + [r(noop[0].precondition)]) + ")")
-    if pres:
-        DL.append("  action-preconditions {")
-        DL.extend(f"    {p};" for p in pres)
-        DL.append("  };")
-    DL.append("}")
+    if not pres:
+        return []
+    return ["  action-preconditions {", *(f"    {p};" for p in pres), "  };"]
 
-    # ---- instance -------------------------------------------------------------------------
+
+def _instance(m: Model, r: _Renderer, name: str) -> list[str]:
     inst = name + "_inst"
     nf = name + "_nf"
     IL: list[str] = [f"non-fluents {nf} {{", f"  domain = {name};"]
@@ -490,7 +531,7 @@ def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the R
         for (fname, args), v in nfv:
             f = m.fluents[fname]
             names = r.arg_names(f.params, args)
-            IL.append(f"    {sig(fname, tuple(names))} = {r.value(f, v)};")
+            IL.append(f"    {_sig(fname, tuple(names))} = {r.value(f, v)};")
         IL.append("  };")
     IL.append("}")
     IL.append("")
@@ -506,6 +547,11 @@ def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the R
     IL.append(f"  horizon = {m.horizon};")
     IL.append(f"  discount = {_num(float(m.discount))};")
     IL.append("}")
+    return IL
+
+
+def _pragmas(m: Model, r: _Renderer, noop: list[ActionDef], copies: dict[str, str]) -> list[str]:
+    """What plain RDDL cannot hold, as ``//@`` pragma bodies (see ``pragmas``)."""
     P: list[str] = [f"invalid-penalty = {_num(float(m.invalid_penalty)).strip('()')};"]
     if m.episode_steps is not None:
         P.append(f"episode-steps = {int(m.episode_steps)};")
@@ -513,22 +559,24 @@ def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the R
         P.append(f"goal = {_num(float(m.goal.reward)).strip('()')};")
     if noop and noop[0].name != "noop":
         P.append(f"noop = {noop[0].name};")
-    for f in m.fluents.values():
-        if f.bounds is not None:
-            P.append(f"bounds {f.name} = {f.bounds[0]} .. {f.bounds[1]};")
-    for sf, c in copies.items():
-        P.append(f"copy {c} = {sf};")
-    for tname in r.renames:
-        P.append(f"values {tname} = {', '.join(m.types[tname].objects)};")
+    P.extend(
+        f"bounds {f.name} = {f.bounds[0]} .. {f.bounds[1]};"
+        for f in m.fluents.values()
+        if f.bounds is not None
+    )
+    P.extend(f"copy {c} = {sf};" for sf, c in copies.items())
+    P.extend(f"values {tname} = {', '.join(m.types[tname].objects)};" for tname in r.renames)
     if r.as_enum:
         P.append(f"object-types {', '.join(sorted(r.as_enum))};")
     for a in m.actions.values():
         for key, val in a.meta:
             if (key, val) != NOOP_META and '"' not in key + val:
                 P.append(f'meta {a.name} "{key}" = "{val}";')
-    for a in m.actions.values():
-        if a.observes is not None:
-            P.append(f"observes {a.name} = {', '.join(a.observes)};")
+    P.extend(
+        f"observes {a.name} = {', '.join(a.observes)};"
+        for a in m.actions.values()
+        if a.observes is not None
+    )
     for ch in m.initial.choices:
         P.append("choice {")
         for opt in ch.options:
@@ -540,22 +588,13 @@ def render(model: Model) -> tuple[str, str]:  # noqa: C901 (one section of the R
         params = m.fluents[b.fluent].params
         g = f"{b.fluent}({', '.join(r.arg_names(params, b.args))})" if b.args else b.fluent
         P.append(f"bernoulli {_num(float(b.p))} : {g};")
-    IL.append("")
-    IL.append("// rospomdp pragmas (read by rospomdp, comments to every other RDDL tool)")
-    IL.extend("//@ " + p for p in P)
-    return "\n".join(DL) + "\n", "\n".join(IL) + "\n"
+    return P
 
 
 def _assign(m: Model, r: _Renderer, a: Assignment) -> str:
     f = m.fluents[a.fluent]
     g = f"{a.fluent}({', '.join(r.arg_names(f.params, a.args))})" if a.args else a.fluent
     return f"{g} = {r.value(f, a.value)}"
-
-
-def _stochastic(e: Expr) -> bool:
-    from rospomdp.model.expr import is_stochastic
-
-    return is_stochastic(e)
 
 
 def write_rddl(model: Model, outdir: str | Path) -> tuple[Path, Path]:
