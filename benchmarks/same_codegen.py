@@ -127,7 +127,9 @@ def dump(out: Path) -> None:
 def record(src: Path, out: Path) -> dict[str, str]:
     env = {**os.environ, "PYTHONPATH": str(src)}
     cmd = [sys.executable, __file__, "--dump", str(out), "--src", str(src)]
-    subprocess.run(cmd, check=True, env=env, stdout=subprocess.DEVNULL)
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"recording with {src} failed:\n{done.stderr}")
     return json.loads(out.read_text())  # type: ignore[no-any-return]
 
 

@@ -24,6 +24,7 @@ WALKER_MODULES = {
     "rospomdp.io.rddl.writer": {"rddl writer"},
     "rospomdp.compile.codegen.expr": {"codegen"},
     "rospomdp.compile.codegen.exprtypes": {"codegen types"},
+    "rospomdp.compile.codegen.tables": {"codegen constants"},
 }
 
 #: one instance of each node type

@@ -7,20 +7,21 @@ kept for error messages and never takes part in equality or hashing.
 Values: booleans are ``bool``, integers ``int``, reals ``float``; an object or enum value is the
 object's index within its type (``Obj`` evaluates to that index).
 
-One way to walk the node types: a walker (the interpreter, the folder, the RDDL writer, the
-compiler's typing and emission, ``to_text``, ``rewrite.rebuild``) is a table from node class to
-one handler, built by ``by_node``, and looks its handler up by ``type(e)``. ``by_node`` refuses a
-table that misses a class of ``NODES`` (or has a stranger), when the walker's module is imported,
-naming the walker and the class, and ``tests/model/test_walkers.py`` checks that ``NODES`` is every
-node class defined here. So adding a node type is: the class here, its name in ``NODES``, one
-handler in each walker, and every walker that lacks one fails loudly on import. A table is chosen
-over the alternatives because each of them would let a missing handler pass silently or cost
-every node boilerplate: an ``isinstance`` ladder or a ``match`` falls through to a default,
-``functools.singledispatch`` falls back to the ``Expr`` handler and checks nothing, and a visitor
-class with ``accept`` methods needs double dispatch in every node and fits badly the walkers that
-carry their own arguments (an environment, a code block). Where a walker switches on operator
-names it uses an operator table the same way (``simplify.OP_VALUE``, the writer's ``INFIX``).
-Transforms that change a few node types and rebuild the rest use ``rewrite.transform``.
+One way to walk the node types: a walker (the interpreter, the folder, the model checker, the
+RDDL writer, the compiler's typing, emission and constant evaluation, ``to_text``,
+``rewrite.rebuild``) is a table from node class to one handler, built by ``by_node``, and looks
+its handler up by ``type(e)``. ``by_node`` refuses a table that misses a class of ``NODES`` (or
+holds a class that is not a node) when the walker's module is imported, naming the walker and
+the class; ``tests/model/test_walkers.py`` checks that ``NODES`` is every node class. So adding
+a node type is: the class here, its name in ``NODES``, one handler in each walker, and each
+walker that lacks one fails loudly. Why a table: an ``isinstance`` ladder or a ``match`` falls
+through to a default when a case is missing, ``functools.singledispatch`` falls back to the
+``Expr`` handler and checks nothing, and a visitor class with ``accept`` methods puts double
+dispatch in every node and fits badly the walkers that carry arguments of their own (an
+environment, a code block); a table is checked whole, read in one place, and its lookup is as
+fast as the first arm of a ladder. A walker that switches on operator names uses an operator
+table the same way (``simplify.OP_VALUE``, the writer's ``INFIX``). Transforms that replace a
+few node types and rebuild the rest use ``rewrite.transform``.
 """
 
 from __future__ import annotations

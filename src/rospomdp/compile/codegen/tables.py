@@ -4,26 +4,31 @@ state-free expressions that fills them."""
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from typing import Any
 
 from rospomdp.compile.codegen.emit import float_array, int_array
-from rospomdp.model.expr import Agg, Const, Expr, Fluent, If, Obj, Op, Var
+from rospomdp.model.expr import (
+    Action,
+    Agg,
+    Bernoulli,
+    Const,
+    Discrete,
+    Expr,
+    Fluent,
+    If,
+    Normal,
+    Obj,
+    Op,
+    Uniform,
+    Var,
+    by_node,
+)
 from rospomdp.model.pomdp import FluentDef, Model
-from rospomdp.model.simplify import apply_op
+from rospomdp.model.simplify import AGG_VALUE, apply_op
 
 #: what ``const_value`` raises for an expression it cannot evaluate at generation time
 NOT_CONSTANT = (TypeError, ValueError, ZeroDivisionError, OverflowError)
-
-_AGG_VALUE: dict[str, Callable[[Iterable[Any]], Any]] = {
-    "exists": any,
-    "forall": all,
-    "sum": sum,
-    "prod": math.prod,
-    "min": min,
-    "max": max,
-}
 
 
 class ConstTables:
@@ -74,28 +79,45 @@ class ConstTables:
 def const_value(model: Model, e: Expr, b: dict[str, int]) -> Any:
     """The value of a state-free, deterministic expression under variable bindings ``b``
     (raises one of ``NOT_CONSTANT`` when it has no value at generation time)."""
-    if isinstance(e, Const):
-        return e.value
-    if isinstance(e, Var):
-        return b[e.name]
-    if isinstance(e, Obj):
-        return model.types[e.type].index(e.name)
-    if isinstance(e, Fluent):
-        f = model.fluents[e.name]
-        key = (e.name, tuple(int(const_value(model, a, b)) for a in e.args))
-        return model.nonfluent_values.get(key, f.default)
-    if isinstance(e, Op):
-        return apply_op(e.op, [const_value(model, a, b) for a in e.args])
-    if isinstance(e, If):
-        return const_value(model, e.then if const_value(model, e.cond, b) else e.else_, b)
-    if isinstance(e, Agg):
-        names = [v for v, _ in e.vars]
-        vals = [
-            const_value(model, e.body, {**b, **dict(zip(names, combo, strict=True))})
-            for combo in model.ground_args(tuple(ty for _, ty in e.vars))
-        ]
-        fn = _AGG_VALUE.get(e.op)
-        if fn is None:
-            raise TypeError(f"aggregate '{e.op}'")
-        return fn(vals)
+    return _VALUE[type(e)](model, e, b)
+
+
+def _fluent_value(model: Model, e: Fluent, b: dict[str, int]) -> Any:
+    f = model.fluents[e.name]
+    key = (e.name, tuple(int(const_value(model, a, b)) for a in e.args))
+    return model.nonfluent_values.get(key, f.default)
+
+
+def _agg_value(model: Model, e: Agg, b: dict[str, int]) -> Any:
+    names = [v for v, _ in e.vars]
+    vals = [
+        const_value(model, e.body, {**b, **dict(zip(names, combo, strict=True))})
+        for combo in model.ground_args(tuple(ty for _, ty in e.vars))
+    ]
+    fn = AGG_VALUE.get(e.op)
+    if fn is None:
+        raise TypeError(f"aggregate '{e.op}'")
+    return fn(vals)
+
+
+def _no_value(model: Model, e: Expr, b: dict[str, int]) -> Any:
     raise TypeError(type(e).__name__)
+
+
+_VALUE: dict[type[Expr], Callable[[Model, Any, dict[str, int]], Any]] = by_node(
+    "codegen constants",
+    {
+        Const: lambda m, e, b: e.value,
+        Var: lambda m, e, b: b[e.name],
+        Obj: lambda m, e, b: m.types[e.type].index(e.name),
+        Fluent: _fluent_value,
+        Action: _no_value,
+        Op: lambda m, e, b: apply_op(e.op, [const_value(m, a, b) for a in e.args]),
+        If: lambda m, e, b: const_value(m, e.then if const_value(m, e.cond, b) else e.else_, b),
+        Agg: _agg_value,
+        Bernoulli: _no_value,
+        Discrete: _no_value,
+        Normal: _no_value,
+        Uniform: _no_value,
+    },
+)
