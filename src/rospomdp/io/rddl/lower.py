@@ -99,73 +99,78 @@ class Lowerer:
 
     # -- expressions --------------------------------------------------------------------------
     def lower(self, e: Any) -> Expr:
+        """The IR of a pyRDDLGym expression: one handler per expression kind (``_LOWER``)."""
         if not isinstance(e, Expression):
             raise ModelError(f"unexpected expression {e!r}", self.default_src)
         kind, op = e.etype
-        args = e.args
-        if kind == "constant":
-            v = args
-            if isinstance(v, bool):
-                return Const(bool(v))
-            if isinstance(v, int):
-                return Const(int(v))
-            return Const(float(v))
-        if kind == "pvar":
-            return self.pvar(args[0], args[1] or [])
-        if kind == "arithmetic":
-            xs = [self.lower(a) for a in args]
-            if op == "-" and len(xs) == 1:
-                x = xs[0]
-                if isinstance(x, Const) and not isinstance(x.value, bool):
-                    return Const(-x.value)
-                return Op("neg", (x,))
-            if op in ("+", "*") and len(xs) >= 2:
-                return Op(op, tuple(_flat(op, xs)))
-            if len(xs) != 2:
-                self.refuse(f"'{op}' with {len(xs)} operands", _re(op))
-            return Op(ARITH[op], tuple(xs))
-        if kind == "boolean":
-            xs = [self.lower(a) for a in args]
-            if op == "~":
-                return Op("not", (xs[0],))
-            if op in ("^", "&"):
-                return and_(*_flat("and", xs)) if len(xs) > 1 else xs[0]
-            if op == "|":
-                return or_(*_flat("or", xs)) if len(xs) > 1 else xs[0]
-            return Op(op, tuple(xs))
-        if kind == "relational":
-            xs = [self.lower(a) for a in args]
-            return Op(REL[op], tuple(xs))
-        if kind == "func":
-            if op not in FUNCS:
-                self.refuse(
-                    f"the function '{op}'",
-                    r"\b" + _re(op) + r"\s*\[",
-                    "supported: " + ", ".join(sorted(FUNCS)),
-                )
-            xs = [self.lower(a) for a in args]
-            return Op(FUNCS[op], tuple(xs))
-        if kind == "aggregation":
-            if op not in AGGS:
-                self.refuse(
-                    f"the aggregation '{op}'",
-                    r"\b" + _re(op) + r"_\s*\{",
-                    "supported: sum, prod, forall, exists, min, max",
-                )
-            *tvars, body = args
-            vs = tuple((v, t) for _, (v, t) in tvars)
-            return Agg(AGGS[op], vs, self.lower(body))
-        if kind == "control":
-            if op == "if":
-                c, t, f = args
-                return If(self.lower(c), self.lower(t), self.lower(f))
-            return self.switch(args)
-        if kind == "randomvar":
-            return self.random(op, args)
-        if kind in ("randomvector", "matrix", "pyfunc"):
-            pat = {"pyfunc": r"\$\s*" + _re(op)}.get(kind, r"\b" + _re(op) + r"\b")
-            self.refuse(f"the {kind} construct '{op}'", pat)
-        self.refuse(f"the construct {kind} '{op}'", r"\b" + _re(str(op)) + r"\b")
+        handler = _LOWER.get(kind)
+        if handler is None:
+            self.refuse(f"the construct {kind} '{op}'", r"\b" + _re(str(op)) + r"\b")
+        return handler(self, op, e.args)
+
+    def constant(self, op: str, v: Any) -> Expr:
+        if isinstance(v, bool):
+            return Const(bool(v))
+        if isinstance(v, int):
+            return Const(int(v))
+        return Const(float(v))
+
+    def arithmetic(self, op: str, args: Any) -> Expr:
+        xs = [self.lower(a) for a in args]
+        if op == "-" and len(xs) == 1:
+            x = xs[0]
+            if isinstance(x, Const) and not isinstance(x.value, bool):
+                return Const(-x.value)
+            return Op("neg", (x,))
+        if op in ("+", "*") and len(xs) >= 2:
+            return Op(op, tuple(_flat(op, xs)))
+        if len(xs) != 2:
+            self.refuse(f"'{op}' with {len(xs)} operands", _re(op))
+        return Op(ARITH[op], tuple(xs))
+
+    def boolean(self, op: str, args: Any) -> Expr:
+        xs = [self.lower(a) for a in args]
+        if op == "~":
+            return Op("not", (xs[0],))
+        if op in ("^", "&"):
+            return and_(*_flat("and", xs)) if len(xs) > 1 else xs[0]
+        if op == "|":
+            return or_(*_flat("or", xs)) if len(xs) > 1 else xs[0]
+        return Op(op, tuple(xs))
+
+    def relational(self, op: str, args: Any) -> Expr:
+        xs = [self.lower(a) for a in args]
+        return Op(REL[op], tuple(xs))
+
+    def func(self, op: str, args: Any) -> Expr:
+        if op not in FUNCS:
+            self.refuse(
+                f"the function '{op}'",
+                r"\b" + _re(op) + r"\s*\[",
+                "supported: " + ", ".join(sorted(FUNCS)),
+            )
+        return Op(FUNCS[op], tuple(self.lower(a) for a in args))
+
+    def aggregation(self, op: str, args: Any) -> Expr:
+        if op not in AGGS:
+            self.refuse(
+                f"the aggregation '{op}'",
+                r"\b" + _re(op) + r"_\s*\{",
+                "supported: sum, prod, forall, exists, min, max",
+            )
+        *tvars, body = args
+        vs = tuple((v, t) for _, (v, t) in tvars)
+        return Agg(AGGS[op], vs, self.lower(body))
+
+    def control(self, op: str, args: Any) -> Expr:
+        if op == "if":
+            c, t, f = args
+            return If(self.lower(c), self.lower(t), self.lower(f))
+        return self.switch(args)
+
+    def unsupported(self, kind: str, op: str) -> NoReturn:
+        pat = {"pyfunc": r"\$\s*" + _re(op)}.get(kind, r"\b" + _re(op) + r"\b")
+        self.refuse(f"the {kind} construct '{op}'", pat)
 
     def pvar(self, name: str, params: list[Any]) -> Expr:
         kinds = self.m.variable_types
@@ -259,6 +264,23 @@ class Lowerer:
             "supported: Bernoulli, Discrete, UnnormDiscrete, KronDelta, DiracDelta, "
             "Normal, Uniform",
         )
+
+
+#: pyRDDLGym expression kind -> its handler (operator, arguments) -> IR
+_LOWER: dict[str, Callable[[Lowerer, Any, Any], Expr]] = {
+    "constant": Lowerer.constant,
+    "pvar": lambda lw, op, args: lw.pvar(args[0], args[1] or []),
+    "arithmetic": Lowerer.arithmetic,
+    "boolean": Lowerer.boolean,
+    "relational": Lowerer.relational,
+    "func": Lowerer.func,
+    "aggregation": Lowerer.aggregation,
+    "control": Lowerer.control,
+    "randomvar": Lowerer.random,
+    "randomvector": lambda lw, op, args: lw.unsupported("randomvector", op),
+    "matrix": lambda lw, op, args: lw.unsupported("matrix", op),
+    "pyfunc": lambda lw, op, args: lw.unsupported("pyfunc", op),
+}
 
 
 def _flat(op: str, xs: list[Expr]) -> list[Expr]:
