@@ -1,8 +1,13 @@
 """Decision quality at a fixed thinking time: RockSample and Tag, side by side with pomdp_py.
 
 For each domain this runs N seeded episodes: seeds S .. S + N - 1, each with a per-move
-budget (default 1 s), each on one core, spread over the machine's cores. It reports the mean
-discounted return ± standard error, the mean steps, and simulations per move and per second.
+budget (default 1 s), spread over the machine's cores. It reports the mean discounted return
+± standard error, the mean steps, and simulations per move and per second. rospomdp's
+episodes are one sweep (``rospomdp.execution.sweep``: models = the domains, the planner,
+the flags' settings, the seeds) on the local backend or Ray (``--backend ray [--address
+ADDR]``), so every episode is a row of one results table, written as it finishes; the table
+printed here is computed from that table and the episodes' logs. Running again with the same
+``--output DIR`` (or ``--workdir``) and flags resumes: finished episodes are not run again.
 Every episode goes through rospomdp's own loop: read the RDDL, compile, plan with the chosen
 planner on a particle belief, act in a simulated world.
 On RockSample(7, 8) it then runs pomdp_py's POMCP on pomdp_py's own RockSample example. The
@@ -15,6 +20,8 @@ printed in the same run.
     .venv/bin/python benchmarks/quality.py --domain all --episodes 4 --time 0.2   # smoke run
     .venv/bin/python benchmarks/quality.py --help        # every planner config field as a flag
     .venv/bin/python benchmarks/quality.py --merge a.json b.json   # one table from chunked runs
+    nice -n 15 .venv/bin/python benchmarks/quality.py --domain rocksample_7_8 tag --episodes 4 \
+        --sims 2000 --time 0 --pomdp-py-episodes 0 --output /tmp/q-sweep --backend ray
 
 Long runs can be split into chunks of seeds (``--seed 0 --episodes 25``, ``--seed 25 ...``),
 each with its own ``--json``; ``--merge`` checks that the chunks ran the same settings on
@@ -27,7 +34,9 @@ Planner settings: ``--planner pomcp`` (default) or ``--planner despot``; every
 The episode settings are ``--time``/``--sims``,
 ``--particles`` and ``--horizon``.
 Results go to stdout. Progress goes to stderr. ``--json FILE`` writes every episode and the
-summary rows. Episode logs (rospomdp's JSON lines) go to ``--workdir``/logs.
+summary rows. The sweep folder (``--output``, default ``--workdir``/sweep) holds
+results.csv / results.json, the episode logs (rospomdp's JSON lines) under logs/ and, with
+``--output``, report.html.
 In the table, "ended" counts the episodes that reached a terminal state (RockSample: exited
 east; Tag: tagged) before the step cap. "lost" counts the episodes whose belief could not
 explain an observation. For rospomdp that means the loop re-seeded the belief from the prior;
@@ -48,7 +57,6 @@ import tempfile
 import time
 import typing
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -88,23 +96,7 @@ _OWN_FIELDS = {"seed", "extra", "time_per_move", "sims_per_move", "particles", "
 log = logging.getLogger("quality")
 
 
-# ---- what one episode needs ----------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class EpisodeJob:
-    """Everything a worker process needs for one episode (picklable)."""
-
-    domain: str
-    seed: int
-    planner: str
-    solver: dict[str, Any]
-    time_per_move: float | None
-    sims_per_move: int | None
-    particles: int
-    horizon: int
-    workdir: str
-    extra: dict[str, Any] = field(default_factory=dict)
+# ---- rospomdp's episodes: one sweep ----------------------------------------------------------
 
 
 def model_folder(domain: str, seed: int, workdir: str | Path, horizon: int) -> Path:
@@ -142,131 +134,138 @@ def compiled_model(folder: Path, cache_dir: str | None = None) -> Any:
     return _COMPILED[key]
 
 
-def _cache_dir(domain: str, workdir: str) -> str | None:
+def planner_label(planner: str) -> str:
+    return "rospomdp" if planner == "pomcp" else f"rospomdp-{planner}"
+
+
+def _given(folder: Path) -> str:
+    """The model's path as the sweep records it: relative to benchmarks/ when inside it, so
+    configuration ids (and a resumed sweep) do not depend on where the checkout is."""
+    try:
+        return str(folder.resolve().relative_to(HERE))
+    except ValueError:
+        return str(folder.resolve())
+
+
+def sweep_spec(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> Any:
+    """The sweep of this run: one model per domain (one per seed for RockSample(15, 15), a
+    layout each), the one planner, the flags' settings fixed, seeds S .. S + N - 1."""
+    from rospomdp.execution.sweep import SweepModel, SweepPlanner, SweepSpec
+    from rospomdp.solvers.base import SolverConfig, SolverConfigError
+
+    t = ns.time if ns.time and ns.time > 0 else None
+    if t is None and ns.sims is None:
+        raise SystemExit("quality.py: give --time > 0 or --sims")
+    solver = solver_overrides(ns)
+    try:  # refuse bad flags now, not in a worker after the models compiled
+        SolverConfig(
+            **solver_kwargs(solver), time_per_move=t, sims_per_move=ns.sims, particles=ns.particles
+        )
+    except SolverConfigError as exc:
+        raise SystemExit(f"quality.py: {exc}") from None
+    seeds = tuple(range(ns.seed, ns.seed + ns.episodes))
+    models = []
+    for d in domains:
+        per_seed = d.startswith("rocksample_15_15")
+        for s in seeds if per_seed else seeds[:1]:
+            folder = model_folder(d, s, workdir, ns.horizon)
+            models.append(SweepModel(d, str(folder.resolve()), _given(folder), {},
+                                     (s,) if per_seed else None))  # fmt: skip
+    settings = {
+        **solver,
+        "time_per_move": t,
+        "sims_per_move": ns.sims,
+        "particles": ns.particles,
+        "max_steps": ns.horizon,
+        "goal_belief": None,
+        "depth_to_go": True,
+    }
+    output = ns.output or Path(workdir) / "sweep"
+    return SweepSpec(
+        source=str(HERE / "quality.py"),
+        models=tuple(models),
+        planners=(SweepPlanner(planner_label(ns.planner), ns.planner),),
+        grid=(),
+        fixed=settings,
+        seeds=seeds,
+        output=str(Path(output).resolve()),
+        backend=ns.backend,
+        address=ns.address,
+        workers=ns.workers,
+        cache_dir=_cache_dir(domains, workdir),
+    )
+
+
+def _cache_dir(domains: Sequence[str], workdir: str) -> str | None:
     # one model per RockSample(15, 15) episode: keep their compiled code with the run, not in
     # the user's cache
-    return str(Path(workdir) / "numba-cache") if "rocksample_15_15" in domain else None
+    if any("rocksample_15_15" in d for d in domains):
+        return str(Path(workdir) / "numba-cache")
+    return None
 
 
-def run_episode(job: EpisodeJob) -> EpisodeRecord:
-    """One episode with rospomdp's loop (``execution.session.run_one``); runs in a worker."""
-    from rospomdp.execution.loop import EpisodeConfig
-    from rospomdp.execution.session import run_one
-    from rospomdp.solvers.base import SolverConfig
+def run_ours(spec: Any, progress: bool = True, report: bool = False) -> list[EpisodeRecord]:
+    """Run the sweep (skipping the episodes its results table already has) and turn each row
+    of the table, with its episode log, into an ``EpisodeRecord``."""
+    from rospomdp.execution.sweep import run_sweep
 
-    t0 = time.perf_counter()
-    folder = model_folder(job.domain, job.seed, job.workdir, job.horizon)
-    compiled = compiled_model(folder, _cache_dir(job.domain, job.workdir))
-    t_model = time.perf_counter() - t0
-    scfg = SolverConfig(
-        **solver_kwargs(job.solver),
-        seed=job.seed,
-        particles=job.particles,
-        time_per_move=job.time_per_move,
-        sims_per_move=job.sims_per_move,
+    def cb(done: int, total: int, row: dict[str, Any] | None) -> None:
+        if row is None:
+            if done:
+                print(f"[sweep] {done}/{total} episodes already in {spec.output}",
+                      file=sys.stderr, flush=True)  # fmt: skip
+            return
+        print(
+            f"[{row['model']} {row['planner']}] {done}/{total} seed {row['seed']}: return "
+            f"{row['discounted_return']:.2f} in {row['steps']} steps",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    result = run_sweep(spec, progress=cb if progress else None, report=report)
+    if report and result.report is not None:
+        print(f"[sweep] report: {result.report}", file=sys.stderr)
+    return [record_of(row, Path(spec.output)) for row in result.rows]
+
+
+def record_of(row: dict[str, Any], output: Path) -> EpisodeRecord:
+    """One row of the sweep's table as an ``EpisodeRecord``; the per-move simulations and
+    planning seconds, and the belief re-seeds, come from the episode's log."""
+    from rospomdp.execution.log import read_log
+
+    log_path = output / "logs" / row["config"] / f"episode-{row['seed']}.jsonl"
+    records = read_log(log_path)
+    steps = [r for r in records if r.get("type") == "step"]
+    reseeded = sum(
+        r.get("type") == "event" and r.get("event") == "belief_reseeded" for r in records
     )
-    ecfg = EpisodeConfig(
-        seed=job.seed,
-        particles=job.particles,
-        max_steps=job.horizon,
-        goal_belief=None,
-        depth_to_go=True,
-    )
-    t1 = time.perf_counter()
-    log_path = Path(job.workdir) / "logs" / f"{job.domain}-{job.planner}-{job.seed}.jsonl"
-    res = run_one(compiled, job.planner, scfg, ecfg, log_path=log_path)
-    reseeded = _count_events(log_path, "belief_reseeded")
-    sims = tuple(int(r.planning.get("simulations", 0)) for r in res.records)
-    secs = tuple(float(r.planning.get("wall_time", 0.0)) for r in res.records)
     return EpisodeRecord(
-        domain=job.domain,
-        planner="rospomdp" if job.planner == "pomcp" else f"rospomdp-{job.planner}",
-        seed=job.seed,
-        discounted=float(res.discounted_return),
-        undiscounted=float(res.total_reward),
-        steps=int(res.steps),
-        sims=sims,
-        plan_seconds=secs,
-        terminated=bool(res.reached_goal),
+        domain=row["model"],
+        planner=row["planner"],
+        seed=int(row["seed"]),
+        discounted=float(row["discounted_return"]),
+        undiscounted=float(row["total_reward"]),
+        steps=int(row["steps"]),
+        sims=tuple(int(r["planning"].get("simulations", 0)) for r in steps if r.get("planning")),
+        plan_seconds=tuple(
+            float(r["planning"].get("wall_time", 0.0)) for r in steps if r.get("planning")
+        ),
+        terminated=bool(row["reached_goal"]),
         lost=reseeded > 0,
         extra={
-            "reason": res.reason,
+            "reason": row["reason"],
             "belief_reseeded": reseeded,
             "log": str(log_path),
-            "model_seconds": round(t_model, 3),
-            "episode_seconds": round(time.perf_counter() - t1, 3),
-            "actions": [r.action for r in res.records],
-            "cpu": _CPU.get("cpu"),
+            "config": row["config"],
+            "actions": [r["action"] for r in steps],
         },
     )
-
-
-def _count_events(path: Path, event: str) -> int:
-    """How many ``event`` records the episode log holds."""
-    n = 0
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
-            if f'"{event}"' in line:
-                rec = json.loads(line)
-                n += rec.get("type") == "event" and rec.get("event") == event
-    return n
-
-
-# ---- worker processes ----------------------------------------------------------------------
-
-_CPU: dict[str, Any] = {}
-
-
-def _init_worker(counter: Any, cpus: Sequence[int]) -> None:
-    """Pin this worker to one core (round robin over ``cpus``): one core per episode."""
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-    with counter.get_lock():
-        i = counter.value
-        counter.value += 1
-    if cpus and hasattr(os, "sched_setaffinity"):
-        cpu = cpus[i % len(cpus)]
-        try:
-            os.sched_setaffinity(0, {cpu})
-            _CPU["cpu"] = cpu
-        except OSError:
-            pass
 
 
 def available_cpus() -> list[int]:
     if hasattr(os, "sched_getaffinity"):
         return sorted(os.sched_getaffinity(0))
     return list(range(os.cpu_count() or 1))
-
-
-def run_ours(
-    jobs: Sequence[EpisodeJob],
-    workers: int,
-    progress: bool = True,
-) -> list[EpisodeRecord]:
-    """Run ``jobs`` in ``workers`` spawned processes, one core each."""
-    import multiprocessing as mp
-
-    if not jobs:
-        return []
-    # compile each distinct committed model once here, so that workers load it from the cache
-    for job in jobs:
-        if "rocksample_15_15" not in job.domain:
-            compiled_model(model_folder(job.domain, job.seed, job.workdir, job.horizon))
-    ctx = mp.get_context("spawn")
-    counter = ctx.Value("i", 0)
-    workers = max(1, min(workers, len(jobs)))
-    # one worker has nothing to spread: leave it to the scheduler, so that chunks run
-    # side by side (separate runners) do not all pin their worker to the same first core;
-    # to give concurrent runners their own cores, start each under ``taskset -c``
-    cpus = available_cpus() if workers > 1 else []
-    out: list[EpisodeRecord] = []
-    order = {(j.domain, j.seed): i for i, j in enumerate(jobs)}
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(counter, cpus)) as pool:
-        for rec in pool.imap_unordered(run_episode, jobs):
-            out.append(rec)
-            if progress:
-                _progress(rec, len(out), len(jobs))
-    return sorted(out, key=lambda r: order[(r.domain, r.seed)])
 
 
 def _progress(rec: EpisodeRecord, done: int, total: int) -> None:
@@ -437,7 +436,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=len(available_cpus()),
-        help="episodes at once, one core each (default: the usable cores)",
+        help="episodes at once (default: the usable cores)",
     )
     ap.add_argument(
         "--pomdp-py-episodes",
@@ -464,6 +463,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="where generated models and compiled RockSample(15,15) code go "
         "(default: a temporary folder)",
     )
+    ap.add_argument(
+        "--output",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="the sweep's folder: results table, episode logs, report.html; running again "
+        "with the same DIR and flags resumes, skipping finished episodes (default: "
+        "WORKDIR/sweep, no report)",
+    )
+    ap.add_argument(
+        "--backend", default="local", choices=("local", "ray"),
+        help="run the episodes on local processes (default) or as Ray tasks",
+    )  # fmt: skip
+    ap.add_argument("--address", default=None, metavar="ADDR", help="Ray cluster (with ray)")
     ap.add_argument("--json", type=Path, default=None, help="write every episode + summary")
     ap.add_argument(
         "--merge", type=Path, nargs="+", default=None, metavar="JSON",
@@ -526,27 +539,6 @@ def solver_kwargs(solver: dict[str, Any]) -> dict[str, Any]:
     if "despot" in out:
         out["despot"] = DespotConfig(**out["despot"])
     return out
-
-
-def make_jobs(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> list[EpisodeJob]:
-    t = ns.time if ns.time and ns.time > 0 else None
-    if t is None and ns.sims is None:
-        raise SystemExit("quality.py: give --time > 0 or --sims")
-    solver = solver_overrides(ns)
-    from rospomdp.solvers.base import SolverConfig, SolverConfigError
-
-    try:  # refuse bad flags now, not in a worker after the models compiled
-        SolverConfig(
-            **solver_kwargs(solver), time_per_move=t, sims_per_move=ns.sims, particles=ns.particles
-        )
-    except SolverConfigError as exc:
-        raise SystemExit(f"quality.py: {exc}") from None
-    return [
-        EpisodeJob(domain=d, seed=ns.seed + i, planner=ns.planner, solver=solver,
-                   time_per_move=t, sims_per_move=ns.sims, particles=ns.particles,
-                   horizon=ns.horizon, workdir=workdir)
-        for d in domains for i in range(ns.episodes)
-    ]  # fmt: skip
 
 
 def report(rows: Sequence[Summary]) -> str:
@@ -632,7 +624,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         workdir = str(ns.workdir.resolve())
     try:
         t0 = time.perf_counter()
-        records = run_ours(make_jobs(ns, domains, workdir), ns.workers, not ns.quiet)
+        spec = sweep_spec(ns, domains, workdir)
+        records = run_ours(spec, not ns.quiet, report=ns.output is not None)
         if any(d.startswith(POMDP_PY_DOMAIN) for d in domains) and ns.pomdp_py_episodes > 0:
             if ns.time is None or ns.time <= 0:
                 raise SystemExit("quality.py: pomdp_py runs on a time budget; give --time")
@@ -646,7 +639,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(report(rows))
         print(
             f"\n{len(records)} episodes in {time.perf_counter() - t0:.0f} s; "
-            f"{ns.workers} worker(s); {ns.time or '-'} s / {ns.sims or '-'} sims per move; "
+            f"{ns.workers} worker(s), {ns.backend} backend; sweep table {spec.output}; "
+            f"{ns.time or '-'} s / {ns.sims or '-'} sims per move; "
             f"{ns.particles} particles; horizon {ns.horizon}; planner {ns.planner} "
             f"{solver_overrides(ns) or '(defaults)'}"
         )

@@ -32,5 +32,7 @@ def test_quality_despot_flags_reach_the_config():
     assert over == {"despot": {"scenarios": 64, "lower": "best"}}
     cfg = SolverConfig(**quality.solver_kwargs(over))
     assert cfg.despot == DespotConfig(scenarios=64, lower="best")
-    jobs = quality.make_jobs(ns, ["rocksample_7_8"], "/nonexistent")
-    assert jobs[0].planner == "despot" and jobs[0].solver == over
+    spec = quality.sweep_spec(ns, ["rocksample_7_8"], "/nonexistent")
+    job = spec.configs()[0].job(0, None, None)
+    assert spec.planners[0].name == "rospomdp-despot"
+    assert job.solver == "despot" and job.solver_config.despot == cfg.despot

@@ -157,31 +157,28 @@ def test_rocksample_15_15_models_differ_per_seed(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_runner_runs_real_episodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Two Tag episodes with a fixed simulation budget through rospomdp's own loop in a worker
-    process; the same seed run again in this process gives the same episode."""
+    """Two Tag episodes with a fixed simulation budget through rospomdp's own loop, as a
+    sweep in a worker process; the same seed run again in this process gives the same
+    episode, and running the command again resumes the sweep (nothing left to run)."""
     js = tmp_path / "run.json"
-    rc = quality.main(
-        [
-            "--domain",
-            "tag",
-            "--episodes",
-            "2",
-            "--time",
-            "0",
-            "--sims",
-            "300",
-            "--particles",
-            "200",
-            "--workers",
-            "1",
-            "--workdir",
-            str(tmp_path / "w"),
-            "--json",
-            str(js),
-            "--quiet",
-        ]
-    )
-    assert rc == 0
+    args = [
+        "--domain",
+        "tag",
+        "--episodes",
+        "2",
+        "--time",
+        "0",
+        "--sims",
+        "300",
+        "--particles",
+        "200",
+        "--workers",
+        "1",
+        "--workdir",
+        str(tmp_path / "w"),
+        "--quiet",
+    ]
+    assert quality.main([*args, "--json", str(js)]) == 0
     out = json.loads(js.read_text())
     text = capsys.readouterr().out
     assert "tag" in text and "rospomdp" in text and "published" in text
@@ -189,16 +186,25 @@ def test_runner_runs_real_episodes(tmp_path: Path, capsys: pytest.CaptureFixture
     for e in out["episodes"]:
         assert 1 <= e["steps"] <= quality.D.HORIZON and all(n == 300 for n in e["sims"])
         assert e["discounted"] <= 10.0
-    job = quality.EpisodeJob(
-        "tag", 1, "pomcp", {}, None, 300, 200, quality.D.HORIZON, str(tmp_path / "again")
-    )
-    again = quality.run_episode(job)
+    # the episodes are rows of the sweep's table; the same seed run in this process (the
+    # sweep's job, outside any sweep) gives the same episode
+    from rospomdp.execution.backends import run_job
+
+    rows = json.loads((tmp_path / "w" / "sweep" / "results.json").read_text())["rows"]
+    assert [r["seed"] for r in rows] == [0, 1]
+    ns = quality.build_parser().parse_args(args)
+    spec = quality.sweep_spec(ns, ["tag"], str(tmp_path / "w"))
+    again = run_job(spec.configs()[0].job(1, None, None))
     first = next(e for e in out["episodes"] if e["seed"] == 1)
-    assert (again.discounted, again.steps, again.extra["actions"]) == (
+    assert (again["discounted_return"], again["steps"], again["actions"]) == (
         first["discounted"],
         first["steps"],
         first["extra"]["actions"],
     )
+    # run again: nothing is re-run, the same table comes out of the sweep's table
+    assert quality.main([*args, "--json", str(tmp_path / "again.json")]) == 0
+    assert capsys.readouterr().out.split("\n\n")[0] == text.split("\n\n")[0]
+    assert json.loads((tmp_path / "again.json").read_text())["episodes"] == out["episodes"]
 
 
 @pytest.mark.skipif(

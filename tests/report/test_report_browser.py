@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -154,3 +155,43 @@ def test_two_configuration_comparison_renders(runs: dict[str, Path], tmp_path: P
         )
         assert all(r >= 2 for r in rows)
         _screenshots(browser, _shots(tmp_path), "compare", "ev0-ep0")
+
+
+def test_recorded_search_expands_in_chromium(tmp_path: Path) -> None:
+    """An evaluation run with ``--record-search``: each decision's tree opens branch by branch
+    (action, then observation, then the actions under it), each branch non-empty."""
+    logs = tmp_path / "logs"
+    _eval(logs, "--world", "2", "--episodes", "2", "--record-search", "3", "--record-depth", "3")
+    page = tmp_path / "search.html"
+    assert main(["report", str(logs), "-o", str(page), "--label", "world 2, recorded search"]) == 0
+    with Chromium(height=1000) as browser:
+        _open_and_check(browser, page)
+        trees = browser.eval("document.querySelectorAll('div.search-tree').length")
+        assert trees == browser.eval("document.querySelectorAll('details.decision').length") > 0
+        # collapse everything, open the first episode's first decision, then click open its
+        # first action branch and the first observation under it
+        opened = browser.eval(
+            """(() => {
+              document.getElementById('collapse-all').click();
+              const ep = document.getElementById('ev0-ep0'); ep.open = true;
+              const dec = ep.querySelector('details.decision'); dec.open = true;
+              const act = dec.querySelector('div.search-tree details.branch');
+              act.querySelector('summary').click();
+              const obs = act.querySelector('details.branch');
+              obs.querySelector('summary').click();
+              const box = el => el.querySelector(':scope > ul.tree').getBoundingClientRect();
+              const items = el => el.querySelectorAll(':scope > ul.tree > li').length;
+              return {act: [act.open, items(act), box(act).height],
+                      obs: [obs.open, items(obs), box(obs).height],
+                      text: obs.querySelector(':scope > ul.tree').innerText};
+            })()"""
+        )
+        for key in ("act", "obs"):
+            is_open, items, height = opened[key]
+            assert is_open and items >= 1 and height > 0, (key, opened)
+        assert re.search(r"n=\d+ Q=-?\d", opened["text"]), opened["text"]
+        assert browser.console_errors == [] and browser.requests == []
+        shot = browser.screenshot(
+            _shots(tmp_path) / "search-tree.png", selector="#ev0-ep0 details.decision"
+        )
+        assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 5_000

@@ -175,6 +175,8 @@ def episode_config(args: argparse.Namespace) -> Any:
         max_steps=args.max_steps,
         goal_belief=args.goal_belief,
         log_root=getattr(args, "log_root", 5),
+        record_search=getattr(args, "record_search", 0),
+        record_depth=getattr(args, "record_depth", 3),
     )
 
 

@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from rospomdp.cli.common import EXIT_OK, counting_bar
+from rospomdp.cli.common import EXIT_OK, counting_bar, int_at_least
 
 
 # ---- flags shared with run / eval -----------------------------------------------------------
@@ -32,6 +32,27 @@ def add_report_flag(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="root actions recorded per decision in the log and shown in the report "
         "(default 5; 0: all the root considered)",
+    )
+    add_record_flags(p)
+
+
+def add_record_flags(p: argparse.ArgumentParser) -> None:
+    """``--record-search N`` / ``--record-depth D``: log each decision's search tree."""
+    p.add_argument(
+        "--record-search",
+        type=int_at_least(0),
+        default=0,
+        metavar="N",
+        help="also log each decision's search tree: the N most visited branches per node "
+        "(actions, then observations), shown expandable in the report (default 0: off, "
+        "logs stay small)",
+    )
+    p.add_argument(
+        "--record-depth",
+        type=int_at_least(1),
+        default=3,
+        metavar="D",
+        help="action levels of the recorded search tree below the root (default 3)",
     )
 
 
@@ -190,6 +211,7 @@ def add_sweep(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--address", default=None, metavar="ADDR", help="Ray cluster address")
     p.add_argument("--no-report", action="store_true", help="do not write report.html")
+    add_record_flags(p)
     p.add_argument("--json", action="store_true", help="print the run's totals as JSON")
     p.set_defaults(func=cmd_sweep)
 
@@ -208,6 +230,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
         if v is not None
     }
+    if args.record_search:
+        overrides.update(record_search=args.record_search, record_depth=args.record_depth)
     spec = spec.with_overrides(**overrides)
     cb, stop = _sweep_progress(quiet=args.json)
     try:

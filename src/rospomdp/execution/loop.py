@@ -51,6 +51,9 @@ class EpisodeConfig:
     * ``log_root``: how many of the root's most visited actions each step's log records, for
       the report's view of a decision (0: every action the root considered; default 5, so
       logs stay small).
+    * ``record_search``: also log each decision's search tree, the ``record_search`` most
+      visited branches per node down to ``record_depth`` action levels
+      (``solvers.tree_export``; 0, the default: only the root's actions).
     """
 
     seed: int = 0
@@ -60,6 +63,8 @@ class EpisodeConfig:
     retries: int = 2
     depth_to_go: bool = False
     log_root: int = 5
+    record_search: int = 0
+    record_depth: int = 3
 
 
 @dataclass
@@ -145,6 +150,7 @@ class Episode:
         self.pending: tuple[int, str] | None = None
         #: step -> request ids already used for it (a resumed run must not reuse them)
         self.used_tries: dict[int, int] = {}
+        self._tree: dict[str, Any] | None = None  # the last decision's search, if recorded
         self.episode_id = (
             getattr(executor, "episode", None)
             or f"{compiled.model_hash[:8]}-s{config.seed}-{int(time.time() * 1000):x}"
@@ -250,14 +256,25 @@ class Episode:
                 f"unknown observation {outcome.observation!r} (expected one of {allowed}): {e}"
             )
 
+    def _search_tree(self) -> dict[str, Any] | None:
+        """The decision's top branches from the planner's ``search_tree`` hook, if asked."""
+        hook = getattr(self.planner, "search_tree", None)
+        if self.config.record_search <= 0 or hook is None:
+            return None
+        return hook(self.config.record_search, max(1, self.config.record_depth))  # type: ignore[no-any-return]
+
     def _record(self, a: int, outcome: Outcome, info: Any, detail: str) -> StepRecord:
+        planning = info.to_dict(top=self.config.log_root or None) if info is not None else {}
+        tree, self._tree = self._tree, None
+        if tree is not None and info is not None:
+            planning["search"] = tree
         rec = StepRecord(
             self.t,
             self.names[a],
             outcome.observation,
             outcome.reward,
             outcome.status,
-            info.to_dict(top=self.config.log_root or None) if info is not None else {},
+            planning,
             self.belief_summary(),
             outcome.duration,
             detail or outcome.detail,
@@ -303,6 +320,7 @@ class Episode:
                 t0 = time.perf_counter()
                 a, info = self.planner.plan(self.belief, self.budget, depth=depth)
                 self.planning_times.append(time.perf_counter() - t0)
+                self._tree = self._search_tree()  # before update() re-roots the tree
             outcome = self._execute(ActionCall(*_split(self.c, a)), rid)
             if outcome.status != "ok":
                 self._record(a, outcome, info, "")

@@ -6,6 +6,7 @@ A sweep file (YAML)::
     models:                        # paths relative to the sweep file
       - {path: ../examples/armadillo, name: w1, world: 1}
       - {path: ../examples/armadillo, name: w2, world: 2}
+      - {path: layout-7, seeds: [7]}  # a model with its own seeds (e.g. one layout per seed)
     planners: [pomcp]              # or {solver: pomcp, name: ..., <settings>}
     settings:                      # a list is a grid axis, a scalar is fixed for all runs
       sims: [2000, 20000]
@@ -15,8 +16,10 @@ A sweep file (YAML)::
     output: armadillo-sweep        # folder, relative to the sweep file
 
 A setting is a ``SolverConfig`` field (``sims`` and ``time`` stand for ``sims_per_move`` and
-``time_per_move``), an ``EpisodeConfig`` field (``max_steps``, ``goal_belief``, ...;
-``particles`` sets both), ``world`` or ``invalid_penalty``.
+``time_per_move``; ``despot`` a mapping of ``DespotConfig`` fields), an ``EpisodeConfig`` field
+(``max_steps``, ``goal_belief``, ...; ``particles`` sets both), ``world`` or ``invalid_penalty``.
+``record_search`` given to ``run_sweep`` (``sweep --record-search N``) logs each decision's
+search tree without changing any configuration, so it can be turned on for a resumed sweep.
 
 Resuming: each finished episode is appended (fsynced) to ``results.jsonl`` in the output
 folder as it arrives; a run of the same sweep skips the (configuration, seed) pairs found
@@ -69,6 +72,8 @@ class SweepModel:
     path: str  # absolute
     given_path: str  # as written in the sweep file
     settings: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+    #: the model's own seeds (instead of the sweep's), e.g. a layout generated per seed
+    seeds: tuple[int, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,10 @@ class SweepConfig:
         ekw = {k: v for k, v in self.settings.items() if k in episode_fields}
         if "sims_per_move" in skw and "time_per_move" not in skw:
             skw["time_per_move"] = None  # a simulation budget alone: deterministic plans
+        if isinstance(skw.get("despot"), dict):
+            from rospomdp.solvers.base import DespotConfig
+
+            skw["despot"] = DespotConfig(**skw["despot"])
         scfg = SolverConfig(**{**skw, "seed": seed})
         ecfg = EpisodeConfig(**{**ekw, "seed": seed})
         spec = ModelSpec(self.model.path, self.settings.get("invalid_penalty"), cache_dir)
@@ -118,6 +127,8 @@ class SweepSpec:
     address: str | None = None
     workers: int | None = None
     cache_dir: str | None = None
+    record_search: int = 0
+    record_depth: int = 3
 
     def with_overrides(self, **kw: Any) -> SweepSpec:
         if "output" in kw:
@@ -229,13 +240,14 @@ def load_sweep_spec(path: str | Path) -> SweepSpec:
         full = (base / given).resolve()
         if not full.exists():
             raise SweepSpecError(f"{p}: models[{i}]: {given} does not exist (relative to {base})")
-        rest = {k: v for k, v in m.items() if k not in ("path", "name")}
+        rest = {k: v for k, v in m.items() if k not in ("path", "name", "seeds")}
         models.append(
             SweepModel(
                 str(m.get("name") or full.name),
                 str(full),
                 given,
                 _settings(rest, f"{p}: models[{i}]"),
+                _seeds(m["seeds"], p) if "seeds" in m else None,
             )  # fmt: skip
         )
     if not models:
@@ -380,9 +392,12 @@ def run_sweep(
         columns += [k for k in c.settings if k not in columns]
     by_id = {c.id: c for c in configs}
     progress_path = out / "results.jsonl"
-    done = {k: v for k, v in _done_rows(progress_path).items() if k[0] in by_id}
-    todo = [(c, s) for c in configs for s in spec.seeds if (c.id, s) not in done]
-    total = len(configs) * len(spec.seeds)
+    seeds = {c.id: c.model.seeds if c.model.seeds is not None else spec.seeds for c in configs}
+    done = {
+        k: v for k, v in _done_rows(progress_path).items() if k[0] in by_id and k[1] in seeds[k[0]]
+    }
+    todo = [(c, s) for c in configs for s in seeds[c.id] if (c.id, s) not in done]
+    total = sum(len(v) for v in seeds.values())
     skipped = total - len(todo)
     if skipped:
         log.info("%s: %d of %d episodes already done; running %d", out, skipped, total, len(todo))
@@ -396,6 +411,10 @@ def run_sweep(
             c.job(s, str(out / "logs" / c.id / f"episode-{s}.jsonl"), spec.cache_dir)
             for c, s in todo
         ]
+        if spec.record_search > 0:  # logging only: the configurations stay the same
+            rec = {"record_search": spec.record_search, "record_depth": spec.record_depth}
+            jobs = [dataclasses.replace(j, config=dataclasses.replace(j.config, **rec))
+                    for j in jobs]  # fmt: skip
         sink = EpisodeLog(progress_path, append=progress_path.exists())
         if not progress_path.exists() or progress_path.stat().st_size == 0:
             sink.write({"type": "header", "kind": "sweep", "version": 1, "source": spec.source})

@@ -6,7 +6,8 @@ interval, distributions of discounted return, steps and planning time per decisi
 cumulative reward by step), then per evaluation its episodes table and, per episode with a
 log, the timeline, belief marginals, cumulative reward, planning times and each decision's
 root search (the logged root actions' visit counts and values; ``EpisodeConfig.log_root``
-sets how many are logged).
+sets how many are logged), expandable to the top branches below it where the log recorded
+them (``EpisodeConfig.record_search``).
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ margin-right:4px} details{margin:.3em 0} summary{cursor:pointer} .charts{display
 flex-wrap:wrap;gap:1em} figure{margin:0} figcaption{font-size:12px;color:#555}
 .note{font-size:12px;color:#555} .scroll{max-height:420px;overflow:auto}
 button{margin-right:.5em}
+ul.tree{list-style:none;padding-left:1.3em;margin:0;font-size:12px;border-left:1px dotted #bbb}
+ul.tree li{margin:.15em 0} .act{font-weight:600} .obs{color:#35608a}
 """
 
 _JS = """
@@ -206,7 +209,81 @@ def _search(planning: dict[str, Any], chosen: str) -> str:
         for nm, e in zip(names, root, strict=True)
     ]
     hi = names.index(chosen) if chosen in names else None
-    return svg.hbar_chart(rows, "visits", highlight=hi)
+    chart = svg.hbar_chart(rows, "visits", highlight=hi)
+    tree = planning.get("search")
+    return chart + search_tree(tree) if isinstance(tree, dict) else chart
+
+
+def _stats(d: dict[str, Any]) -> str:
+    """A branch's numbers: visits (DESPOT: trials, or scenarios at a belief node), the value
+    and, for DESPOT, the [lower, upper] bounds."""
+    parts = [f"n={d.get('n', 0)}"]
+    if "q" in d:
+        parts.append(f"Q={_fmt(float(d['q']))}")
+    if "lower" in d and "upper" in d:
+        parts.append(f"[{_fmt(float(d['lower']))}, {_fmt(float(d['upper']))}]")
+    return escape(" ".join(parts))
+
+
+def _tree_actions(node: dict[str, Any]) -> str:
+    items = []
+    for act in node.get("actions") or []:
+        label = (
+            f"<span class=act>{escape(str(act.get('name', act.get('a'))))}</span> "
+            f"<span class=note>{_stats(act)}</span>"
+        )
+        kids = act.get("obs") or []
+        if not kids:
+            items.append(f"<li>{label}</li>")
+            continue
+        inner = []
+        for ob in kids:
+            olabel = (
+                f"<span class=obs>obs {escape(str(ob.get('name', ob.get('o'))))}</span> "
+                f"<span class=note>{_stats({'n': ob.get('n', 0), **_bounds(ob.get('node'))})}"
+                "</span>"
+            )
+            sub = _tree_actions(ob.get("node") or {})
+            inner.append(
+                f"<li><details class=branch><summary>{olabel}</summary><ul class=tree>{sub}"
+                "</ul></details></li>"
+                if sub
+                else f"<li>{olabel}</li>"
+            )
+        if act.get("more_obs"):
+            inner.append(f"<li class=note>{act['more_obs']} more observation(s)</li>")
+        items.append(
+            f"<li><details class=branch><summary>{label}</summary><ul class=tree>"
+            f"{''.join(inner)}</ul></details></li>"
+        )
+    if node.get("more_actions"):
+        items.append(f"<li class=note>{node['more_actions']} more action(s)</li>")
+    return "".join(items)
+
+
+def _bounds(node: Any) -> dict[str, Any]:
+    if isinstance(node, dict) and "lower" in node:
+        return {"lower": node["lower"], "upper": node["upper"]}
+    return {}
+
+
+def search_tree(tree: dict[str, Any]) -> str:
+    """A recorded search (``solvers.tree_export``) as nested ``<details>``: action ->
+    observation -> action ..., each with its visits and value (DESPOT: bounds too)."""
+    root = tree.get("root") or {}
+    workers = int(tree.get("workers", 1))
+    what = "trials" if tree.get("planner") == "despot" else "visits"
+    note = (
+        f"search tree ({escape(str(tree.get('planner')))}): the {tree.get('top') or 'all'} "
+        f"most visited branches per node, {tree.get('depth')} action level(s); n = {what}"
+        + (", at an observation the scenarios" if what == "trials" else "")
+        + (f"; worker 0's tree of {workers}" if workers > 1 else "")
+        + f". Root: {_stats({'n': root.get('n', 0), **_bounds(root)})}"
+    )
+    return (
+        f"<div class=search-tree><p class=note>{note}</p><ul class=tree>"
+        f"{_tree_actions(root)}</ul></div>"
+    )
 
 
 def episode_section(tr: EpisodeTrace, anchor: str, title: str) -> str:

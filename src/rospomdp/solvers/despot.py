@@ -261,5 +261,12 @@ class DESPOT:
         bf = self.workers[0].tree.bf
         return float(bf[0, D.B_L]), float(bf[0, D.B_MU])
 
+    def search_tree(self, top: int, depth: int) -> dict[str, Any] | None:
+        """The last search's top branches (``tree_export``; worker 0's tree)."""
+        from rospomdp.solvers import tree_export as X
+
+        names, obs = self.action_names, X.obs_namer(self.compiled)
+        return X.despot_tree(self.workers[0].tree, names, top, depth, obs, len(self.workers))
+
 
 register_planner("despot", DESPOT)

@@ -374,5 +374,12 @@ class POMCP:
         K.root_stats(t.nd, t.ed, t.eq, t.root, q, n)
         return {a: (int(n[a]), float(q[a])) for a in range(self.n_actions) if not np.isnan(q[a])}
 
+    def search_tree(self, top: int, depth: int) -> dict[str, Any] | None:
+        """The last search's top branches (``tree_export``; worker 0's tree)."""
+        from rospomdp.solvers import tree_export as X
+
+        names, obs = self.action_names, X.obs_namer(self.compiled)
+        return X.pomcp_tree(self.tree.arrays, names, top, depth, obs, 1 + len(self._extra))
+
 
 register_planner("pomcp", POMCP)
