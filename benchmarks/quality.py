@@ -27,8 +27,8 @@ Long runs can be split into chunks of seeds (``--seed 0 --episodes 25``, ``--see
 each with its own ``--json``; ``--merge`` checks that the chunks ran the same settings on
 distinct seeds and prints the table of them all.
 
-Planner settings: ``--planner pomcp`` (default) or ``--planner despot``; every
-``SolverConfig`` field is a flag, ``--solver-<field>``, e.g. ``--solver-ucb-c 10
+Planner settings: ``--planner pomcp`` (default), ``--planner despot`` or both
+(``--planner pomcp despot``: one sweep, one table); every ``SolverConfig`` field is a flag, ``--solver-<field>``, e.g. ``--solver-ucb-c 10
 --solver-rollout random``, and every ``DespotConfig`` field ``--despot-<field>``, e.g.
 ``--planner despot --despot-scenarios 500``; DESPOT's rows are named ``rospomdp-despot``.
 The episode settings are ``--time``/``--sims``,
@@ -134,6 +134,12 @@ def compiled_model(folder: Path, cache_dir: str | None = None) -> Any:
     return _COMPILED[key]
 
 
+def planners(ns: argparse.Namespace) -> list[str]:
+    """The ``--planner`` names, each once (a single name is accepted as a string too)."""
+    names = [ns.planner] if isinstance(ns.planner, str) else ns.planner
+    return list(dict.fromkeys(names))
+
+
 def planner_label(planner: str) -> str:
     return "rospomdp" if planner == "pomcp" else f"rospomdp-{planner}"
 
@@ -184,7 +190,7 @@ def sweep_spec(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> 
     return SweepSpec(
         source=str(HERE / "quality.py"),
         models=tuple(models),
-        planners=(SweepPlanner(planner_label(ns.planner), ns.planner),),
+        planners=tuple(SweepPlanner(planner_label(p), p) for p in planners(ns)),
         grid=(),
         fixed=settings,
         seeds=seeds,
@@ -430,7 +436,10 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"step cap per episode = planning horizon ({D.HORIZON})",
     )
     ap.add_argument(
-        "--planner", default="pomcp", help="registered planner name: pomcp or despot (pomcp)"
+        "--planner",
+        nargs="+",
+        default=["pomcp"],
+        help="registered planner names: pomcp and/or despot, one sweep (pomcp)",
     )
     ap.add_argument(
         "--workers",
@@ -565,7 +574,7 @@ def run_settings(ns: argparse.Namespace) -> dict[str, Any]:
     """What must agree between chunks of one result (``--merge``)."""
     return {
         "time": ns.time, "sims": ns.sims, "particles": ns.particles, "horizon": ns.horizon,
-        "planner": ns.planner, "solver": solver_overrides(ns),
+        "planner": " ".join(planners(ns)), "solver": solver_overrides(ns),
     }  # fmt: skip
 
 
@@ -641,7 +650,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"\n{len(records)} episodes in {time.perf_counter() - t0:.0f} s; "
             f"{ns.workers} worker(s), {ns.backend} backend; sweep table {spec.output}; "
             f"{ns.time or '-'} s / {ns.sims or '-'} sims per move; "
-            f"{ns.particles} particles; horizon {ns.horizon}; planner {ns.planner} "
+            f"{ns.particles} particles; horizon {ns.horizon}; planner {' '.join(planners(ns))} "
             f"{solver_overrides(ns) or '(defaults)'}"
         )
         if ns.json is not None:
