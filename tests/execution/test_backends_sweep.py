@@ -103,3 +103,31 @@ workers: 2
 def test_shipped_sweep_files_load(path: Path) -> None:
     spec = load_sweep_spec(path)
     assert spec.configs() and spec.seeds
+
+
+def test_model_seeds_despot_settings_and_recorded_search(tmp_path: Path) -> None:
+    """A model with its own seeds runs those only; ``despot`` settings reach DespotConfig;
+    ``--record-search`` logs each decision's tree without changing the configurations, so a
+    sweep run again with it resumes (nothing re-run)."""
+    text = """
+models: [{path: ARMADILLO, name: own, world: 2, seeds: [5]}, {path: ARMADILLO, name: all}]
+planners: [{solver: despot, despot: {scenarios: 50}}]
+settings: {sims: 20, max_steps: 2}
+seeds: 2
+workers: 2
+"""
+    path = _spec(tmp_path, text)
+    spec = load_sweep_spec(path)
+    own, every = spec.configs()
+    assert own.model.seeds == (5,) and every.model.seeds is None
+    assert own.job(5, None, None).solver_config.despot.scenarios == 50
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "-o", str(out), "--no-report", "--record-search", "2"]) == 0
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    assert [(r["model"], r["seed"]) for r in rows] == [("own", 5), ("all", 0), ("all", 1)]
+    for r in rows:
+        logged = (out / "logs" / r["config"] / f"episode-{r['seed']}.jsonl").read_text()
+        steps = [s for s in map(json.loads, logged.splitlines()) if s["type"] == "step"]
+        assert steps and all(s["planning"]["search"]["planner"] == "despot" for s in steps)
+    again = run_sweep(load_sweep_spec(path).with_overrides(output=str(out)), report=False)
+    assert (again.total, again.ran, again.skipped) == (3, 0, 3)

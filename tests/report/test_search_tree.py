@@ -117,7 +117,10 @@ def _run(tmp_path: Path, name: str, *extra: str) -> list[dict[str, Any]]:
     log = tmp_path / f"{name}.jsonl"
     args = ["run", ARMADILLO, "--sims", "400", "--max-steps", "4", "--seed", "2"]
     assert main([*args, "--log", str(log), *extra]) == EXIT_NOT_REACHED  # 4 steps: no goal
-    return [r for r in read_log(log) if r.get("type") == "step"]
+    records = read_log(log)
+    recording = "--record-search" in extra
+    assert ("record_search" in records[0]["config"]) == recording  # header as before if off
+    return [r for r in records if r.get("type") == "step"]
 
 
 @pytest.mark.parametrize("solver", ["pomcp", "despot"])

@@ -164,7 +164,7 @@ class Episode:
             "episode": self.episode_id,
             "model": self.model.name,
             "model_hash": self.c.model_hash,
-            "config": asdict(self.config),
+            "config": _config_dict(self.config),
             "solver": _solver_dict(self.planner),
             "time": time.time(),
             **self.header_extra,
@@ -443,6 +443,15 @@ class Episode:
         self._apply(a, outcome)
         self._record(a, outcome, None, "")
         self.t += 1
+
+
+def _config_dict(config: EpisodeConfig) -> dict[str, Any]:
+    """The header's episode config; the search-recording fields only when recording."""
+    d = asdict(config)
+    if config.record_search <= 0:
+        d.pop("record_search")
+        d.pop("record_depth")
+    return d
 
 
 def _split(compiled: Any, a: int) -> tuple[str, tuple[str, ...]]:

@@ -412,9 +412,13 @@ def run_sweep(
             for c, s in todo
         ]
         if spec.record_search > 0:  # logging only: the configurations stay the same
-            rec = {"record_search": spec.record_search, "record_depth": spec.record_depth}
-            jobs = [dataclasses.replace(j, config=dataclasses.replace(j.config, **rec))
-                    for j in jobs]  # fmt: skip
+            n, d = spec.record_search, spec.record_depth
+            jobs = [
+                dataclasses.replace(
+                    j, config=dataclasses.replace(j.config, record_search=n, record_depth=d)
+                )
+                for j in jobs
+            ]
         sink = EpisodeLog(progress_path, append=progress_path.exists())
         if not progress_path.exists() or progress_path.stat().st_size == 0:
             sink.write({"type": "header", "kind": "sweep", "version": 1, "source": spec.source})
