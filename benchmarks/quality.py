@@ -177,8 +177,9 @@ def sweep_spec(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> 
             folder = model_folder(d, s, workdir, ns.horizon)
             models.append(SweepModel(d, str(folder.resolve()), _given(folder), {},
                                      (s,) if per_seed else None))  # fmt: skip
+    despot = solver.get("despot")  # the DESPOT planner's own: other planners keep their ids
     settings = {
-        **solver,
+        **{k: v for k, v in solver.items() if k != "despot"},
         "time_per_move": t,
         "sims_per_move": ns.sims,
         "particles": ns.particles,
@@ -190,7 +191,12 @@ def sweep_spec(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> 
     return SweepSpec(
         source=str(HERE / "quality.py"),
         models=tuple(models),
-        planners=tuple(SweepPlanner(planner_label(p), p) for p in planners(ns)),
+        planners=tuple(
+            SweepPlanner(
+                planner_label(p), p, {"despot": despot} if despot and p == "despot" else {}
+            )
+            for p in planners(ns)
+        ),
         grid=(),
         fixed=settings,
         seeds=seeds,
