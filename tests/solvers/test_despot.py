@@ -10,6 +10,7 @@ from numba import njit
 from rospomdp.belief import ParticleBelief
 from rospomdp.solvers import DESPOT, DespotConfig, SolverConfig, SolverConfigError, make_planner
 from rospomdp.solvers import despot_kernel as D
+from rospomdp.solvers.base import DESPOT_LOWER
 from tests.solvers import pomdp_toys as T
 
 LISTEN = 0
@@ -49,7 +50,7 @@ def _brute_force(m, roots: np.ndarray, seed: np.uint64, dmax: int) -> float:
     return value(list(range(k)), [r.copy() for r in roots], 0)
 
 
-@pytest.mark.parametrize("lower", ["table", "rollout", "best"])
+@pytest.mark.parametrize("lower", ["table", "rollout", "repeat", "best"])
 def test_converged_tree_is_the_exact_optimum_on_its_scenarios(lower):
     """With lambda = 0 and the gap closed, the root's lower bound is the best policy value
     on the K scenarios, which exhaustive search over every policy tree computes directly."""
@@ -60,11 +61,13 @@ def test_converged_tree_is_the_exact_optimum_on_its_scenarios(lower):
     w = p.workers[0]
     table = p.bounds.prepare(roots, w.lc)
     w.ip[D.I_DEPTH] = 3
-    w.ip[D.I_LOWER] = {"table": D.LOWER_TABLE, "rollout": D.LOWER_ROLLOUT}.get(lower, 2)
+    w.ip[D.I_LOWER] = DESPOT_LOWER[lower]
     w.fp[D.F_RMAX] = p.bounds.rmax
     w.fp[D.F_INVALID] = p.bounds.invalid_penalty
     w.tree.cnt[:] = 0
-    ran = D.search(m.step, m.legal, roots, seed, 10_000, w.tree, w.lc, table, w.fp, w.ip)
+    ran = D.search(
+        m.step, m.legal, roots, seed, 10_000, w.tree, w.lc, table, p.bounds.abstract, w.fp, w.ip
+    )
     assert ran < 10_000  # converged: the gap closed before the budget ran out
     lo, up = w.tree.bf[0, D.B_L], w.tree.bf[0, D.B_MU]
     assert lo == pytest.approx(up, abs=1e-9)

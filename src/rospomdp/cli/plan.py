@@ -94,14 +94,14 @@ def _add_fields(g: Any, cls: type, prefix: str, dest_prefix: str, skip: Any) -> 
 
 def add_solver_args(p: argparse.ArgumentParser) -> None:
     from rospomdp.solvers import available_planners
-    from rospomdp.solvers.base import DespotConfig, SolverConfig
+    from rospomdp.solvers.base import DEFAULT_PLANNER, DespotConfig, SolverConfig
 
     g = p.add_argument_group("planner (SolverConfig fields)")
     g.add_argument(
         "--solver",
-        default="pomcp",
+        default=DEFAULT_PLANNER,
         choices=available_planners(),
-        help="planner to use (default: pomcp)",
+        help=f"planner to use (default: {DEFAULT_PLANNER})",
     )
     budget = g.add_mutually_exclusive_group()
     budget.add_argument(
@@ -121,7 +121,7 @@ def add_solver_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--particles", type=int, default=80, help="belief particles (default: 80)")
     _add_fields(g, SolverConfig, "", "", _SPECIAL)
-    d = p.add_argument_group("DESPOT (rospomdp.solvers.DespotConfig, with --solver despot)")
+    d = p.add_argument_group("DESPOT (rospomdp.solvers.DespotConfig; the default --solver)")
     _add_fields(d, DespotConfig, "despot-", "despot__", ())
 
 

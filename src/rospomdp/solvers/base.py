@@ -65,9 +65,12 @@ class CompiledLike(Protocol):
     action_names: tuple[str, ...]
 
 
-#: DESPOT lower-bound policies -> kernel code (``despot_kernel.LOWER_*``; ``auto``: the table
-#: policy when the MDP table is on, else random-legal rollouts)
-DESPOT_LOWER: dict[str, int] = {"table": 0, "rollout": 1, "best": 2, "auto": -1}
+#: DESPOT lower-bound policies -> kernel bit set (``despot_kernel.LOWER_*``: 1 table policy,
+#: 2 random-legal rollouts, 4 best repeated action; a node takes the best of those set;
+#: ``auto``: the table policy when the MDP table is on, else rollouts and repeated actions)
+DESPOT_LOWER: dict[str, int] = {"table": 1, "rollout": 2, "repeat": 4, "best": 7, "auto": -1}
+#: what ``auto`` means without an MDP table
+DESPOT_LOWER_NO_TABLE = 6
 
 
 @dataclass(frozen=True)
@@ -95,13 +98,21 @@ class DespotConfig:
         default="auto",
         metadata={
             "help": "lower-bound policy: table (the MDP table's best action for the first "
-            "running scenario, played in all), rollout (random-legal per scenario), best (the "
-            "better), auto (table when the MDP table is on, else rollout)",
+            "running scenario, played in all), rollout (random-legal per scenario), repeat "
+            "(the best single action played at every step), best (the best of the three), "
+            "auto (table when the MDP table is on, else the better of rollout and repeat)",
             "choices": tuple(DESPOT_LOWER),
         },
     )
     gap: float = field(
         default=0.0, metadata={"help": "stop once the root's upper - lower bound is at most this"}
+    )
+    abstraction_states: int = field(
+        default=1 << 15,
+        metadata={
+            "help": "most abstract states per component of the additive abstraction upper "
+            "bound used where the MDP table does not fit (0: off, the Rmax bound alone)"
+        },
     )
     exact_scenarios: bool = field(
         default=True,
@@ -137,6 +148,8 @@ class DespotConfig:
             raise bad("gap", "a number >= 0")
         if self.max_nodes < 16:
             raise bad("max_nodes", "an int >= 16")
+        if self.abstraction_states < 0:
+            raise bad("abstraction_states", "an int >= 0 (0: off)")
         if self.pool_mb < 1:
             raise bad("pool_mb", "an int >= 1")
 
@@ -472,6 +485,10 @@ _REGISTRY: dict[str, PlannerFactory] = {}
 #: Built-in planners by the module that registers them, imported on first use: importing a
 #: planner loads numba and its kernels (about a second), which ``--help`` and ``check`` skip.
 _BUILTIN = {"pomcp": "rospomdp.solvers.pomcp", "despot": "rospomdp.solvers.despot"}
+#: the planner ``run``/``eval``/``sweep`` use without ``--solver``: AR-DESPOT, which reaches
+#: ARMadillo's goal in 100/100 episodes per world at 2,500 trials per decision where POMCP
+#: wanders to the step limit in 5 and 17 (``benchmarks/results/README.md``)
+DEFAULT_PLANNER = "despot"
 
 
 def register_planner(name: str, factory: PlannerFactory) -> None:

@@ -2,10 +2,15 @@
 
 * **upper**: the fully observable MDP value ``V(s, steps left)`` of the states reachable from
   the belief (``MDPHeuristic``: enumeration with the model's own ``step``, then value
-  iteration) while the reachable set fits ``mdp_max_states``; otherwise, or for a state outside
-  the table, ``max(Rmax, 0) (1 - gamma^left) / (1 - gamma)`` with ``Rmax`` the largest
-  one-step reward seen (in the table's transitions, else in probe steps of every legal action
-  from the belief's particles: an estimate, not a proof, for rewards never sampled).
+  iteration) while the reachable set fits ``mdp_max_states``. Where it does not, the
+  additive abstraction of ``abstraction.py`` (value iteration on projections of the state,
+  summed over a decomposition of the reward, the smallest over decompositions: admissible,
+  proof there), and ``max(Rmax, 0) (1 - gamma^left) / (1 - gamma)`` with ``Rmax`` the
+  one-step reward bound derived from the reward expression's terms (``abstraction``), the
+  smaller of the two. With the table on, a state outside it (an outcome the table's draws
+  missed) gets the Rmax bound with ``Rmax`` the largest reward in the table's transitions;
+  a model without expressions (hand-compiled) gets the largest reward seen in probe steps,
+  an estimate.
 * **lower**: the value of policies that do not know the hidden state, computed on the
   planner's own scenarios by its kernel (``despot_kernel``): the table's best action for the
   first running scenario played in all of them, random-legal rollouts, or the better.
@@ -16,13 +21,23 @@ The prices of invalid actions come from the model (``CompiledModel.invalid_penal
 from __future__ import annotations
 
 import logging
+import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from rospomdp.compile.rng import seed_stream
+from rospomdp.solvers import abstraction
 from rospomdp.solvers.mdp_heuristic import MDPHeuristic
-from rospomdp.solvers.tables import M_TRANS, NO_TABLE, LegalCache, MDPTable
+from rospomdp.solvers.tables import (
+    M_TRANS,
+    NO_ABSTRACTION,
+    NO_TABLE,
+    AbstractTable,
+    LegalCache,
+    MDPTable,
+)
 
 log = logging.getLogger(__name__)
 
@@ -49,18 +64,43 @@ def auto_legal_tries(compiled: Any, n_states: int = 8, n_probe: int = 64) -> int
 
 
 class ModelBounds:
-    """The bound ingredients of one model: its MDP table (when it fits), ``Rmax`` and the
+    """The bound ingredients of one model: its MDP table (when it fits), else its additive
+    abstraction (built once, on the first belief the table does not fit; ``build_seconds`` is
+    what that took, the planner does not charge it to the move), ``Rmax`` and the
     invalid-action penalty, refreshed from each belief's particles (``prepare``)."""
 
-    def __init__(self, compiled: Any, depth: int, max_states: int, samples: int, seed: int):
+    def __init__(
+        self,
+        compiled: Any,
+        depth: int,
+        max_states: int,
+        samples: int,
+        seed: int,
+        abstraction_states: int = 0,
+    ):
         self.compiled = compiled
         self.seed = int(seed)
+        self.depth = int(depth)
+        self.samples = int(samples)
         self.mdp: MDPHeuristic | None = MDPHeuristic(
             int(compiled.state_size), depth, max_states, samples, max_states * 128
         )
         self.max_states = max_states
+        self.abstraction_states = int(abstraction_states)
+        self.abstraction: abstraction.Abstraction | None = None
+        self.build_seconds = 0.0
+        #: the clock ``build_seconds`` is measured with (the planner's budget clock)
+        self.clock: Callable[[], float] = time.perf_counter
         self.rmax = -np.inf
+        self.rmax_proven = False
         self.invalid_penalty = float(getattr(compiled, "invalid_penalty", np.nan))
+
+    @property
+    def abstract(self) -> AbstractTable:
+        """The additive abstraction, or ``NO_ABSTRACTION`` (with the table on, or none)."""
+        if self.mdp is not None or self.abstraction is None:
+            return NO_ABSTRACTION
+        return self.abstraction.table
 
     @property
     def table(self) -> MDPTable:
@@ -87,7 +127,11 @@ class ModelBounds:
                 if np.isnan(self.invalid_penalty):
                     self.invalid_penalty = float(tab.tr[:nt].min())
         else:
-            self._probe_rmax(particles)
+            self.build_seconds = 0.0
+            if self.abstraction is None:
+                self._build_abstraction(particles[0])
+            if not self.rmax_proven:
+                self._probe_rmax(particles)
         if np.isnan(self.invalid_penalty):
             self.invalid_penalty = self.rmax if np.isfinite(self.rmax) else 0.0
         return tab
@@ -103,3 +147,21 @@ class ModelBounds:
                 if c.legal(s, a):
                     _o, r, _d = c.step(s, a, out, rng)
                     self.rmax = max(self.rmax, float(r))
+
+    def _build_abstraction(self, template: np.ndarray) -> None:
+        t0 = self.clock()
+        ab = abstraction.build(
+            self.compiled, template, self.depth, max(self.abstraction_states, 1),
+            self.samples, self.seed,
+        )  # fmt: skip
+        if self.abstraction_states <= 0:
+            ab = abstraction.Abstraction(NO_ABSTRACTION, ab.rmax, [], "off")
+        self.abstraction = ab
+        if ab.rmax is not None:
+            self.rmax = ab.rmax
+            self.rmax_proven = True
+        if ab.table is NO_ABSTRACTION:
+            log.info("bounds: no abstraction upper bound (%s)", ab.reason)
+        else:
+            log.info("bounds: abstraction upper bound, component sizes %s", ab.sizes)
+        self.build_seconds = self.clock() - t0

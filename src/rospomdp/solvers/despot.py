@@ -27,6 +27,7 @@ from rospomdp.errors import did_you_mean
 from rospomdp.solvers import despot_kernel as D
 from rospomdp.solvers.base import (
     DESPOT_LOWER,
+    DESPOT_LOWER_NO_TABLE,
     Budget,
     CompiledLike,
     PlanInfo,
@@ -37,7 +38,7 @@ from rospomdp.solvers.base import (
     register_planner,
 )
 from rospomdp.solvers.bounds import ModelBounds, auto_legal_tries
-from rospomdp.solvers.tables import NO_TABLE, LegalCache, MDPTable, legal_cache
+from rospomdp.solvers.tables import NO_TABLE, AbstractTable, LegalCache, MDPTable, legal_cache
 
 log = logging.getLogger(__name__)
 
@@ -78,8 +79,9 @@ class DESPOT:
         if dc.depth is not None:
             self.depth = min(self.depth, dc.depth)
         self.bounds = ModelBounds(
-            compiled, self.depth, config.mdp_max_states, config.mdp_samples, config.seed
-        )
+            compiled, self.depth, config.mdp_max_states, config.mdp_samples, config.seed,
+            dc.abstraction_states,
+        )  # fmt: skip
         size = int(compiled.state_size)
         rows = max(4 * dc.scenarios, (dc.pool_mb << 20) // (8 * (size + 1)))
         tries = auto_legal_tries(compiled) if config.legal_tries is None else config.legal_tries
@@ -140,10 +142,12 @@ class DESPOT:
                 self.compiled, belief, particles, dc.scenarios, self.config.root_replay_tries,
                 self._replay_rng,
             )  # fmt: skip
+        self.bounds.clock = clock
         table = self.bounds.prepare(particles, self.workers[0].lc)
+        ab = self.bounds.abstract
         lower = DESPOT_LOWER[dc.lower]
         if lower < 0:
-            lower = D.LOWER_TABLE if table is not NO_TABLE else D.LOWER_ROLLOUT
+            lower = D.LOWER_TABLE if table is not NO_TABLE else DESPOT_LOWER_NO_TABLE
         d = self.depth if depth is None else max(1, min(self.depth, int(depth)))
         n_w = len(self.workers)
         shares = [
@@ -160,9 +164,11 @@ class DESPOT:
             pick = np.random.default_rng(ss).integers(0, len(particles), dc.scenarios)
             roots = np.ascontiguousarray(particles[pick])
             seed = ss.generate_state(1, np.uint64)[0]
-            jobs.append((w, roots, seed, table, shares[i]))
+            jobs.append((w, roots, seed, table, ab, shares[i]))
         self._decision += 1
-        t_prep = clock() - t_start  # the table and the scenarios count against the budget
+        # the table and the scenarios count against the budget; the abstraction, built once
+        # per model, does not (like the compiled model)
+        t_prep = clock() - t_start - self.bounds.build_seconds
         if self._pool is None:
             wall = self._search(*jobs[0], bud.seconds, clock, t_prep)
         else:
@@ -177,6 +183,7 @@ class DESPOT:
         roots: np.ndarray,
         seed: np.uint64,
         table: MDPTable,
+        ab: AbstractTable,
         trials: int | None,
         seconds: float | None,
         clock: Any,
@@ -190,7 +197,7 @@ class DESPOT:
         batch = _FIRST_BATCH
         while True:
             n = batch if trials is None else max(0, min(batch, trials - done))
-            ran = D.search(c.step, c.legal, roots, seed, n, w.tree, w.lc, table, w.fp, w.ip)
+            ran = D.search(c.step, c.legal, roots, seed, n, w.tree, w.lc, table, ab, w.fp, w.ip)
             done += ran
             elapsed = clock() - t0
             if ran < n or (trials is not None and done >= trials):

@@ -29,12 +29,14 @@ from rospomdp.compile.api import LEGAL_FT, STEP_FT
 from rospomdp.compile.rng import mix64, randint
 from rospomdp.solvers.kernel_cache import kernel
 from rospomdp.solvers.tables import (
+    ABSTRACT_TABLE_T,
     F64_1D,
     F64_2D,
     I64_1D,
     I64_2D,
     LEGAL_CACHE_T,
     MDP_TABLE_T,
+    abstract_value,
     legal_entry,
     mdp_best,
     state_index,
@@ -67,10 +69,11 @@ N_FP = 6
 # ip[] slots: max depth, actions, scenarios K, lower bound (LOWER_* code), legal tries
 I_DEPTH, I_NACT, I_K, I_LOWER, I_TRIES = range(5)
 N_IP = 5
-#: lower-bound policies: the table's best action for the first running scenario, played in
-#: all of them (a policy that does not know the hidden state), random-legal rollouts per
-#: scenario, the better of the two
-LOWER_TABLE, LOWER_ROLLOUT, LOWER_BEST = 0, 1, 2
+#: lower-bound policies, a bit set (a node's lower bound is the best of those set): the
+#: table's best action for the first running scenario, played in all of them (a policy that
+#: does not know the hidden state; without a table: random-legal rollouts instead),
+#: random-legal rollouts per scenario, the best single action repeated in every scenario
+LOWER_TABLE, LOWER_ROLLOUT, LOWER_REPEAT = 1, 2, 4
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _DEPTH_MUL = np.uint64(0xD1B54A32D192ED03)
@@ -100,9 +103,11 @@ def scenario_stream(rng, seed, i, d):  # pragma: no cover - compiled
 
 # ---- bounds of a new node ---------------------------------------------------------------------
 @njit
-def _upper(tab, s, left, fp):  # pragma: no cover - compiled
+def _upper(tab, ab, s, left, fp):  # pragma: no cover - compiled
     """An upper bound of state ``s``'s value with ``left`` steps to go: the fully observable
-    MDP value when ``s`` is in the table, else ``max(Rmax, 0) (1 - gamma^left) / (1 - gamma)``."""
+    MDP value when ``s`` is in the table, else the smaller of the additive abstraction's
+    bound (``tables.abstract_value``; +inf without one) and
+    ``max(Rmax, 0) (1 - gamma^left) / (1 - gamma)``."""
     if left <= 0:
         return 0.0
     k = state_index(s, tab.skey, tab.sidx)
@@ -111,8 +116,10 @@ def _upper(tab, s, left, fp):  # pragma: no cover - compiled
     gamma = fp[F_GAMMA]
     r = max(fp[F_RMAX], 0.0)
     if gamma >= 1.0:
-        return r * left
-    return r * (1.0 - gamma**left) / (1.0 - gamma)
+        u = r * left
+    else:
+        u = r * (1.0 - gamma**left) / (1.0 - gamma)
+    return min(u, abstract_value(ab, s, left))
 
 
 @njit
@@ -192,10 +199,66 @@ def _table_policy_value(
 
 
 @njit
-def _node_bounds(step, legal, b, tree, lc, tab, fp, ip, seed, scr, rng):  # pragma: no cover
+def _repeat_value(
+    step, legal, ids, states, n, d0, seed, fp, ip, lc, s1, s2, cand, rng, cnt
+):  # pragma: no cover
+    """The best over actions ``a`` (legal in some scenario) of the mean over scenarios
+    ``ids[:n]`` (states ``states[:n]``) of the return of playing ``a`` at every step: a policy
+    that ignores every observation, so its value is a lower bound of the node's. A scenario
+    whose state an action leaves unchanged has reached a fixed point of that action: its
+    remaining steps repeat the step's reward (exact when that self-loop's reward is fixed, as
+    for a wall, a check, a sense or an invalid action), so a repeat costs a few steps, not
+    the depth left."""
+    n_act = ip[I_NACT]
+    dmax = ip[I_DEPTH]
+    gamma = fp[F_GAMMA]
+    for a in range(n_act):
+        cand[a] = 0.0
+    for j in range(n):
+        ent = legal_entry(legal, states[j], n_act, lc)
+        o = lc.off[ent, 0]
+        for t in range(lc.off[ent, 1]):
+            cand[lc.pool[o + t]] = 1.0
+    best = -np.inf
+    for a in range(n_act):
+        if cand[a] == 0.0:
+            continue
+        g = 0.0
+        for j in range(n):
+            for c in range(s1.shape[0]):
+                s1[c] = states[j, c]
+            disc = 1.0
+            for d in range(d0, dmax):
+                scenario_stream(rng, seed, ids[j], d)
+                _o, r, done = step(s1, a, s2, rng)
+                cnt[C_STEPS] += 1
+                g += disc * r
+                if done:
+                    break
+                same = True
+                for c in range(s1.shape[0]):
+                    if s2[c] != s1[c]:
+                        same = False
+                        break
+                if same:
+                    rest = dmax - d - 1
+                    if gamma >= 1.0:
+                        g += r * rest
+                    else:
+                        g += disc * gamma * r * (1.0 - gamma**rest) / (1.0 - gamma)
+                    break
+                for c in range(s1.shape[0]):
+                    s1[c] = s2[c]
+                disc *= gamma
+        best = max(best, g / n)
+    return best
+
+
+@njit
+def _node_bounds(step, legal, b, tree, lc, tab, ab, fp, ip, seed, scr, rng):  # pragma: no cover
     """Set the new node ``b``'s bounds from its scenarios (``scr``: scratch arrays)."""
     bi, bf, pid, pst, cnt = tree.bi, tree.bf, tree.pid, tree.pst, tree.cnt
-    ss, s1, s2, live, _cand = scr
+    ss, s1, s2, live, _cand, acand = scr
     off, n, d = bi[b, B_OFF], bi[b, B_N], bi[b, B_DEPTH]
     dmax = ip[I_DEPTH]
     left = dmax - d
@@ -203,19 +266,23 @@ def _node_bounds(step, legal, b, tree, lc, tab, fp, ip, seed, scr, rng):  # prag
     use_table = tab.mc[0] > 0
     u = 0.0
     for j in range(n):
-        u += _upper(tab, pst[off + j], left, fp)
+        u += _upper(tab, ab, pst[off + j], left, fp)
     u /= n
     low = -np.inf
+    ids = pid[off : off + n]
     if left <= 0:
         low = 0.0
     else:
-        if use_table and mode != LOWER_ROLLOUT:
+        if use_table and mode & LOWER_TABLE:
             for j in range(n):
                 for c in range(pst.shape[1]):
                     ss[j, c] = pst[off + j, c]
-            ids = pid[off : off + n]
             low = _table_policy_value(step, ids, ss, n, d, seed, tab, fp, ip, live, s1, rng, cnt)
-        if not use_table or mode != LOWER_TABLE:
+        if mode & LOWER_REPEAT:
+            rep = _repeat_value(step, legal, ids, pst[off : off + n], n, d, seed, fp, ip, lc,
+                                s1, s2, acand, rng, cnt)  # fmt: skip
+            low = max(low, rep)
+        if mode & LOWER_ROLLOUT or (not use_table and mode & LOWER_TABLE):
             g = 0.0
             for j in range(n):
                 for c in range(pst.shape[1]):
@@ -310,7 +377,7 @@ def _prune(b, tree, fp, k, gamma):  # pragma: no cover - compiled
 
 @njit
 def _expand(
-    step, legal, b, tree, lc, tab, fp, ip, seed, scr, obs_buf, grp, rng
+    step, legal, b, tree, lc, tab, ab, fp, ip, seed, scr, obs_buf, grp, rng
 ):  # pragma: no cover
     """Give ``b`` an action node for every action legal in one of its scenarios, and each
     action node a child per observation its scenarios produce. False (nothing changed) when
@@ -406,7 +473,7 @@ def _expand(
         smu = 0.0
         sl = 0.0
         for g in range(n_obs):
-            _node_bounds(step, legal, first_child + g, tree, lc, tab, fp, ip, seed, scr, rng)
+            _node_bounds(step, legal, first_child + g, tree, lc, tab, ab, fp, ip, seed, scr, rng)
             smu += bf[first_child + g, B_MU]
             sl += bf[first_child + g, B_L]
         af[x, A_MU] = af[x, A_RHO] + smu
@@ -441,12 +508,12 @@ def _next_best(b, tree, k, xi):  # pragma: no cover - compiled
 # ---- the search ---------------------------------------------------------------------------------
 SEARCH_SIG = types.int64(
     STEP_FT, LEGAL_FT, I64_2D, types.uint64, types.int64, DESPOT_TREE_T, LEGAL_CACHE_T,
-    MDP_TABLE_T, F64_1D, I64_1D,
+    MDP_TABLE_T, ABSTRACT_TABLE_T, F64_1D, I64_1D,
 )  # fmt: skip
 
 
 @kernel(SEARCH_SIG, nogil=True)
-def search(step, legal, roots, seed, n_trials, tree, lc, tab, fp, ip):  # pragma: no cover
+def search(step, legal, roots, seed, n_trials, tree, lc, tab, ab, fp, ip):  # pragma: no cover
     """Run up to ``n_trials`` trials; returns the number run (fewer when the root's gap
     ``mu - l`` fell to ``fp[F_EPS]``: the search is done). A fresh tree (``cnt[C_NODES]``
     = 0) gets its root from the scenarios ``roots`` (K states, scenario i = row i) and is
@@ -465,6 +532,7 @@ def search(step, legal, roots, seed, n_trials, tree, lc, tab, fp, ip):  # pragma
         np.empty(size, np.int64),
         np.empty(k, np.int64),
         np.empty(n_act, np.float64),
+        np.empty(n_act, np.float64),
     )
     obs_buf = np.empty(k, np.int64)
     grp = np.empty(k, np.int64)
@@ -482,9 +550,9 @@ def search(step, legal, roots, seed, n_trials, tree, lc, tab, fp, ip):  # pragma
         bi[0, B_FIRST] = -1
         bi[0, B_NA] = 0
         bi[0, B_OBS] = -1
-        _node_bounds(step, legal, 0, tree, lc, tab, fp, ip, seed, scr, rng)
+        _node_bounds(step, legal, 0, tree, lc, tab, ab, fp, ip, seed, scr, rng)
         if dmax > 0 and _expand(
-            step, legal, 0, tree, lc, tab, fp, ip, seed, scr, obs_buf, grp, rng
+            step, legal, 0, tree, lc, tab, ab, fp, ip, seed, scr, obs_buf, grp, rng
         ):
             if bi[0, B_NA] > 0:
                 _refresh(0, tree, gamma)
@@ -497,7 +565,9 @@ def search(step, legal, roots, seed, n_trials, tree, lc, tab, fp, ip):  # pragma
             if b != 0 and _prune(b, tree, fp, k, gamma):
                 break
             if bi[b, B_FIRST] == -1:
-                if not _expand(step, legal, b, tree, lc, tab, fp, ip, seed, scr, obs_buf, grp, rng):
+                if not _expand(
+                    step, legal, b, tree, lc, tab, ab, fp, ip, seed, scr, obs_buf, grp, rng
+                ):
                     _make_default(b, bf)
                     break
                 if bi[b, B_NA] == 0:  # nothing legal in any scenario: worth its default

@@ -387,3 +387,181 @@ def state_index_py(s, tab):  # pragma: no cover - compiled
 def mdp_q_py(k, a, left, tab, gamma):  # pragma: no cover - compiled
     """``mdp_q`` for the Python side (tests, ``MDPHeuristic.q``)."""
     return mdp_q(k, a, left, tab, gamma)
+
+
+# ---- additive abstractions (``solvers/abstraction.py`` builds them) ------------------------
+class AbstractTable(NamedTuple):
+    """Values of abstract MDPs over projections of the state (``abstraction.py``): component
+    ``c`` reads state slots ``slots[c, :np[c]]``; its abstract state index is
+    ``sum (s[slot] - low) * mult``, its values ``vtab[row0[c] + index, h]`` (h steps to go);
+    ``dec[c]`` is the decomposition it belongs to; ``mc`` = (components, decompositions)."""
+
+    slots: np.ndarray
+    low: np.ndarray
+    mult: np.ndarray
+    npat: np.ndarray
+    row0: np.ndarray
+    dec: np.ndarray
+    vtab: np.ndarray
+    mc: np.ndarray
+
+
+ABSTRACT_TABLE_T = types.NamedTuple(
+    (I64_2D, I64_2D, I64_2D, I64_1D, I64_1D, I64_1D, F64_2D, I64_1D), AbstractTable
+)
+
+
+def abstract_table(
+    slots: list[list[int]],
+    low: list[list[int]],
+    mult: list[list[int]],
+    dec: list[int],
+    values: list[np.ndarray],
+) -> AbstractTable:
+    """Pack components (their slots, lows, multipliers, decomposition ids and value arrays
+    ``[n_abstract_states, horizon + 1]``) into one ``AbstractTable``."""
+    c = len(slots)
+    p = max([len(x) for x in slots] + [1])
+    sl = np.zeros((max(c, 1), p), np.int64)
+    lo = np.zeros((max(c, 1), p), np.int64)
+    mu = np.zeros((max(c, 1), p), np.int64)
+    n = np.zeros(max(c, 1), np.int64)
+    row0 = np.zeros(max(c, 1), np.int64)
+    rows = 0
+    for i in range(c):
+        n[i] = len(slots[i])
+        sl[i, : n[i]] = slots[i]
+        lo[i, : n[i]] = low[i]
+        mu[i, : n[i]] = mult[i]
+        row0[i] = rows
+        rows += values[i].shape[0]
+    cols = values[0].shape[1] if values else 1
+    vt = np.zeros((max(rows, 1), cols), np.float64)
+    for i in range(c):
+        vt[row0[i] : row0[i] + values[i].shape[0]] = values[i]
+    d = np.zeros(max(c, 1), np.int64)
+    d[:c] = dec
+    return AbstractTable(sl, lo, mu, n, row0, d, vt, np.array([c, max(dec) + 1 if dec else 0]))
+
+
+#: no abstraction (every lookup gives +inf)
+NO_ABSTRACTION = abstract_table([], [], [], [], [])
+
+
+@njit(inline="always")
+def abstract_value(ab, s, left):  # pragma: no cover - compiled
+    """The abstraction's upper bound of state ``s`` with ``left`` steps to go: per
+    decomposition the sum of its components' values, the smallest over decompositions (each
+    sum is an upper bound, so the smallest is too); +inf without an abstraction."""
+    n_c, n_d = ab.mc[0], ab.mc[1]
+    if n_c == 0:
+        return np.inf
+    cols = ab.vtab.shape[1]
+    col = left if left < cols else cols - 1
+    best = np.inf
+    for d in range(n_d):
+        tot = 0.0
+        for c in range(n_c):
+            if ab.dec[c] != d:
+                continue
+            k = ab.row0[c]
+            for j in range(ab.npat[c]):
+                k += (s[ab.slots[c, j]] - ab.low[c, j]) * ab.mult[c, j]
+            tot += ab.vtab[k, col]
+        best = min(best, tot)
+    return best
+
+
+ABS_BUILD_SIG = types.int64(
+    STEP_FT, I64_1D, I64_1D, I64_1D, I64_1D, types.int64, types.int64, types.int64,
+    I64_1D, I64_1D, I64_1D, I64_1D, F64_1D,
+)  # fmt: skip
+
+
+@kernel(ABS_BUILD_SIG)
+def abstract_transitions(
+    step, template, slots, low, radix, n_act, samples, seed, off, nz_out, flags, cnt, tw
+):  # pragma: no cover
+    """The sampled transitions of one component's abstract MDP: for every abstract state z
+    (mixed radix over ``slots``, the last slot fastest) and action a, the
+    state ``template`` with the pattern slots set to z is stepped ``samples`` times; the
+    outcomes (next abstract state, done, invalid) are merged with weights count / samples.
+    Transitions of (z, a) are ``off[z * n_act + a] .. off[z * n_act + a + 1]`` in ``nz_out``
+    (next z), ``flags`` (1 done, 2 invalid) and ``tw``. Returns the transitions written, or
+    -1 when the buffers are too small. The pattern is closed under the model's dependencies
+    (``abstraction.py``), so the outcome does not depend on the template's other slots."""
+    m = slots.shape[0]
+    nz = 1
+    for j in range(m):
+        nz *= radix[j]
+    s = template.copy()
+    s2 = template.copy()
+    rng = np.zeros(1, np.uint64)
+    inv = 1.0 / samples
+    t = 0
+    for z in range(nz):
+        rem = z
+        for j in range(m - 1, -1, -1):
+            s[slots[j]] = low[j] + rem % radix[j]
+            rem //= radix[j]
+        for a in range(n_act):
+            off[z * n_act + a] = t
+            first = t
+            rng[0] = np.uint64(hash_state(s) ^ seed) + np.uint64(a)
+            for _ in range(samples):
+                obs, _r, done = step(s, a, s2, rng)
+                z2 = 0
+                for j in range(m):
+                    v = s2[slots[j]] - low[j]
+                    if v < 0 or v >= radix[j]:
+                        return -2
+                    z2 = z2 * radix[j] + v
+                f = (1 if done else 0) | (2 if obs == -1 else 0)
+                k = first
+                while k < t and not (nz_out[k] == z2 and flags[k] == f):
+                    k += 1
+                if k < t:
+                    tw[k] += inv
+                else:
+                    if t >= nz_out.shape[0]:
+                        return -1
+                    nz_out[t] = z2
+                    flags[t] = f
+                    tw[t] = inv
+                    t += 1
+    off[nz * n_act] = t
+    cnt[0] = t
+    return t
+
+
+ABS_VI_SIG = types.void(
+    I64_1D, I64_1D, I64_1D, F64_1D, F64_2D, F64_1D, types.float64, types.float64,
+    types.int64, F64_2D,
+)  # fmt: skip
+
+
+@kernel(ABS_VI_SIG)
+def abstract_values(off, nz_out, flags, tw, rew, goal, penalty, gamma, n_act, vtab):
+    """Finite-horizon value iteration of one abstract MDP: ``vtab[z, h]`` = max over a of
+    sum over its transitions of w (r + gamma vtab[z', h - 1]) (0 after done), where r is
+    ``penalty`` for an invalid outcome and ``rew[z, a] + goal[z']`` otherwise."""
+    nz = rew.shape[0]
+    for z in range(nz):
+        vtab[z, 0] = 0.0
+    for h in range(1, vtab.shape[1]):
+        for z in range(nz):
+            best = -np.inf
+            for a in range(n_act):
+                acc = 0.0
+                for k in range(off[z * n_act + a], off[z * n_act + a + 1]):
+                    z2 = nz_out[k]
+                    f = flags[k]
+                    if f & 2:
+                        r = penalty
+                    else:
+                        r = rew[z, a] + goal[z2]
+                    if not f & 1:
+                        r += gamma * vtab[z2, h - 1]
+                    acc += tw[k] * r
+                best = max(best, acc)
+            vtab[z, h] = best
