@@ -184,7 +184,7 @@ def test_eval_table_signs_only_on_returns(capsys):
 def test_run_says_first_what_it_does(capsys):
     code, _, err = run(capsys, "run", ARM, "--sims", "300", "--max-steps", "1", "--world", "2")
     assert without_kernel_note(err)[0] == (
-        "rospomdp run: examples/armadillo with pomcp (300 simulations per decision, "
+        "rospomdp run: examples/armadillo with despot (300 simulations per decision, "
         "80 particles, seed 0, world 2)"
     )
 
@@ -198,7 +198,7 @@ def test_first_line_comes_before_the_model_is_loaded(tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     first, *rest = without_kernel_note(r.stderr)
-    assert first.startswith(f"rospomdp run: {tmp_path} with pomcp")
+    assert first.startswith(f"rospomdp run: {tmp_path} with despot")
     assert r.returncode == 1 and rest[-1].startswith("error: ")
 
 

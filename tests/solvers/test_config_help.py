@@ -31,7 +31,7 @@ def test_every_field_has_its_own_help_with_default_and_no_markup():
 def test_choices_are_listed():
     by_flag = {a.option_strings[0]: a for a in _actions()}
     assert by_flag["--rollout"].metavar == "{random,random-legal,mdp}"
-    assert by_flag["--despot-lower"].metavar == "{table,rollout,best,auto}"
+    assert by_flag["--despot-lower"].metavar == "{table,rollout,repeat,best,auto}"
     assert "pomcp" in (by_flag["--solver"].choices or ())
 
 
