@@ -209,21 +209,20 @@ class _Analysis:
             return self.split(e.args[0]) + [Op("*", (Const(-1), t)) for t in self.split(e.args[1])]
         if isinstance(e, If) and not is_stochastic(e.cond):
             zero = Const(0)
-            return [If(e.cond, t, zero) for t in self.split(e.then)] + [
-                If(e.cond, zero, t) for t in self.split(e.else_)
-            ]
+            out: list[Expr] = [If(e.cond, t, zero) for t in self.split(e.then)]
+            return out + [If(e.cond, zero, t) for t in self.split(e.else_)]
         if isinstance(e, Op) and e.op == "*" and len(e.args) == 2:
             for i in (0, 1):
                 parts = self.split(e.args[1 - i])
                 if len(parts) > 1:
                     return [Op("*", (e.args[i], t)) for t in parts]
         if isinstance(e, Agg) and e.op == "sum":
-            out: list[Expr] = []
+            acc: list[Expr] = []
             types = [t for _, t in e.vars]
             for combo in itertools.product(*(range(len(self.m.objects(t))) for t in types)):
                 b = {v: i for (v, _), i in zip(e.vars, combo, strict=True)}
-                out += self.split(partial_eval(e.body, self.m, b))
-            return out
+                acc += self.split(partial_eval(e.body, self.m, b))
+            return acc
         return [e]
 
     def terms(self) -> list[Term]:
@@ -433,8 +432,8 @@ def build(
             vt = np.zeros((nz, depth + 1), np.float64)
             abstract_values(off, nzo, flags, tw, rew, goal_v, pen, gamma, n_act, vt)
             slots_l.append(list(slots))
-            low_l.append(list(low))
-            mult_l.append(list(mult))
+            low_l.append([int(x) for x in low])
+            mult_l.append([int(x) for x in mult])
             dec_l.append(d)
             vals.append(vt)
             dec_sizes.append(nz)
