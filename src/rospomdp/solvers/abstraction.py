@@ -299,7 +299,18 @@ def _rmax(an: _Analysis, terms: list[Term], goal_reward: float, penalty: float) 
     """A proven bound of the one-step reward (module docstring)."""
     best = -np.inf
     for a in range(len(an.actions)):
-        ts = [t for t in terms if t.action == a]
+        # terms of the same slots are one term (if c then x else y is split in two)
+        merged: dict[tuple[int, ...], Term] = {}
+        for t in terms:
+            if t.action != a:
+                continue
+            if t.slots in merged:
+                m0 = merged[t.slots]
+                assert m0.table is not None and t.table is not None
+                merged[t.slots] = Term(a, m0.expr, t.slots, m0.table + t.table)
+            else:
+                merged[t.slots] = t
+        ts = list(merged.values())
         count: dict[int, int] = {}
         for t in ts:
             for i in t.slots:
