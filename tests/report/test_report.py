@@ -19,7 +19,12 @@ from rospomdp.report.render import differing_settings, mean_cumulative_reward
 from rospomdp.report.svg import distribution_chart, line_chart, nice_ticks
 
 ARMADILLO = str(Path(__file__).resolve().parents[2] / "examples" / "armadillo")
-FAST = ["--sims", "300", "--rollout", "random-legal", "--max-steps", "12", "--workers", "2"]
+# POMCP: these tests read its root statistics (every root action visited, the full budget
+# of simulations; DESPOT's trials go through the best action only and stop when its bounds meet)
+FAST = [
+    "--solver", "pomcp", "--sims", "300", "--rollout", "random-legal", "--max-steps", "12",
+    "--workers", "2",
+]  # fmt: skip
 
 
 @pytest.fixture(scope="module")

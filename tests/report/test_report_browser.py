@@ -31,7 +31,8 @@ pytestmark = [
 ]
 
 ARMADILLO = str(Path(__file__).resolve().parents[2] / "examples" / "armadillo")
-SETTINGS = ["--sims", "5000", "--root-particles", "1000", "--workers", "2"]
+# POMCP: the comparison is of its root-particles setting
+SETTINGS = ["--solver", "pomcp", "--sims", "5000", "--root-particles", "1000", "--workers", "2"]
 
 
 def _eval(log_dir: Path, *extra: str) -> dict[str, Any]:
