@@ -485,9 +485,9 @@ _REGISTRY: dict[str, PlannerFactory] = {}
 #: Built-in planners by the module that registers them, imported on first use: importing a
 #: planner loads numba and its kernels (about a second), which ``--help`` and ``check`` skip.
 _BUILTIN = {"pomcp": "rospomdp.solvers.pomcp", "despot": "rospomdp.solvers.despot"}
-#: the planner ``run``/``eval`` use without ``--solver`` (``cli/plan.py``): AR-DESPOT, which reaches
-#: ARMadillo's goal in 100/100 episodes per world at 2,500 trials per decision where POMCP
-#: wanders to the step limit in 5 and 17 (``benchmarks/results/README.md``)
+#: the planner ``run``/``eval`` use without ``--solver`` (``cli/plan.py``): AR-DESPOT,
+#: which reaches ARMadillo's goal in 100/100 episodes per world at 2,500 trials per decision
+#: where POMCP wanders to the step limit in 5 and 17 (``benchmarks/results/README.md``)
 DEFAULT_PLANNER = "despot"
 
 
