@@ -128,3 +128,30 @@ def test_state_limit_keeps_the_most_probable_states_and_says_so(setup, big_logs)
     a = {p["parameter"]: p["new"] for p in exact.params}
     b = {p["parameter"]: p["new"] for p in beam.params}
     assert all(abs(a[k] - b[k]) < 0.15 for k in a)
+
+
+def test_an_observed_skill_is_estimated_by_its_logged_frequency(setup, big_logs):
+    """Success is observable for move and grab, so EM's estimate must be exactly the logged
+    frequency shrunk by the prior, ``(successes + s·θ) / (attempts + s)``, with invalid
+    attempts (preconditions false in the true state) counted as no draw at all."""
+    import json
+
+    _root, model, _true, _c = setup
+    counts = {"move": [0, 0, 0], "grab": [0, 0, 0]}  # success, failure, invalid
+    for path in big_logs:
+        for line in path.read_text().splitlines():
+            rec = json.loads(line)
+            if rec.get("type") != "step":
+                continue
+            name = rec["action"].split("(")[0]
+            if name in counts:
+                obs = rec["observation"]
+                counts[name][("success", "failure", "invalid").index(obs)] += 1
+    r = learn(model, big_logs, prior_strength=2)
+    rows = {p["parameter"]: p for p in r.params}
+    for name, old in (("move", 0.8), ("grab", 0.7)):
+        ok, bad, invalid = counts[name]
+        assert ok > 50 and bad > 20 and invalid > 20, counts
+        row = rows[f"{name}.success_probability"]
+        assert row["events"] == pytest.approx(ok + bad)
+        assert row["new"] == pytest.approx((ok + 2 * old) / (ok + bad + 2), abs=1e-4)
