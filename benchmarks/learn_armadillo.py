@@ -353,6 +353,7 @@ def scripted_episodes(compiled: Any, seeds: range, log_dir: Path) -> list[Path]:
 def cmd_coverage(args: argparse.Namespace) -> dict:
     compiled = compile_path(PAPER)
     work = Path(tempfile.mkdtemp(prefix="learn-coverage-"))
+    print(f"episode logs in {work}/set-NN", flush=True)
     sets: list[dict] = []
     covered = total = 0
     for k in range(args.sets):
@@ -386,6 +387,35 @@ def cmd_coverage(args: argparse.Namespace) -> dict:
             print(f"  {name:<48} covers in {sum(hits)}/{len(hits)}")
     print(f"all exercised parameters: {covered}/{total} intervals cover the truth")
     return {"sets": sets, "per_parameter": per, "covered": covered, "total": total}
+
+
+def cmd_coverage_summary(args: argparse.Namespace) -> dict:
+    """Sets of one or more ``coverage --json`` files (also of runs stopped early): how often
+    each parameter's interval covers the truth, and its mean absolute error over the sets."""
+    sets = [st for f in args.files for st in json.loads(Path(f).read_text())["sets"]]
+    per: dict[str, dict] = {}
+    for name, t in TRUTH.items():
+        rows = [st["params"][name] for st in sets if name in st["params"]]
+        if not rows:
+            continue
+        err = [abs(r["new"] - t) for r in rows]
+        per[name] = {
+            "covers": sum(r["covers"] for r in rows),
+            "sets": len(rows),
+            "mean_abs_error": float(np.mean(err)),
+            "max_abs_error": float(np.max(err)),
+            "mean_events": float(np.mean([r["events"] for r in rows])),
+        }
+    print(f"{len(sets)} sets; {'parameter':<46} {'covers':>8} {'mean|err|':>10} {'max|err|':>9}")
+    for name, v in per.items():
+        print(
+            f"  {name:<54} {v['covers']:>3}/{v['sets']:<4} {v['mean_abs_error']:>10.4f} "
+            f"{v['max_abs_error']:>9.4f}"
+        )
+    hit = sum(v["covers"] for v in per.values())
+    total = sum(v["sets"] for v in per.values())
+    print(f"all exercised parameters: {hit}/{total} intervals cover the truth")
+    return {"sets": len(sets), "per_parameter": per, "covered": hit, "total": total}
 
 
 def cmd_online(args: argparse.Namespace) -> dict:
@@ -440,6 +470,9 @@ def main() -> None:
     c = sub.add_parser("coverage")
     common(c, 300_000)
     c.add_argument("--sets", type=int, default=20)
+    cs = sub.add_parser("coverage-summary")
+    cs.add_argument("files", nargs="+")
+    cs.add_argument("--json", default=None)
     o = sub.add_parser("online")
     common(o, 210_000)
     planner(o)
@@ -451,6 +484,7 @@ def main() -> None:
         "arm": cmd_arm,
         "pair": cmd_pair,
         "coverage": cmd_coverage,
+        "coverage-summary": cmd_coverage_summary,
         "online": cmd_online,
     }[args.cmd](args)
     if args.json:
