@@ -18,12 +18,39 @@ Compiles report their progress as log records (``compile.progress``); a front-en
 with ``show_compile_progress(sys.stderr)``. Warming the cache for a model is ``compile_model``
 once; ``warm_shared()`` compiles the ``rng``/``bits`` helpers every model calls (set-up does it
 once, so a new model pays only for its own code).
+
+The lowered models of RDDL files are cached beside the compiled ones (``cache.cached_model``),
+keyed by the files' content, so a warm run does not parse them again.
 """
 
-from rospomdp.compile.cache import prune_cache
-from rospomdp.compile.compiled import CompiledModel, compile_model
-from rospomdp.compile.progress import compiling, show_compile_progress
-from rospomdp.compile.warm import warm_shared
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from rospomdp.compile.cache import prune_cache
+    from rospomdp.compile.compiled import CompiledModel, compile_model
+    from rospomdp.compile.progress import compiling, show_compile_progress
+    from rospomdp.compile.warm import warm_shared
+
+#: where each public name lives; imported on first use, so ``rospomdp.compile.cache`` (the
+#: model readers' cache) does not import numba
+_HOME = {
+    "CompiledModel": "compiled",
+    "compile_model": "compiled",
+    "compiling": "progress",
+    "prune_cache": "cache",
+    "show_compile_progress": "progress",
+    "warm_shared": "warm",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _HOME:
+        raise AttributeError(f"module 'rospomdp.compile' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"rospomdp.compile.{_HOME[name]}"), name)
+
 
 __all__ = [
     "CompiledModel",

@@ -1,7 +1,10 @@
 """``load_model(path)``: one entry point that picks the front-end from what the path holds.
 
 A folder with an ``environment*.xml`` is a PLP model; a folder or file with ``.rddl`` files is
-an RDDL model. Readers live in ``io.plp`` and ``io.rddl``; this only dispatches.
+an RDDL model. Readers live in ``io.plp`` and ``io.rddl``; this dispatches, and keeps RDDL
+models in the model cache (``compile.cache.cached_model``): pyRDDLGym's parser is most of a
+warm run, and the key (``rddl_key_parts``) holds every file the reader may read, so editing
+any of them reads the model again.
 """
 
 from __future__ import annotations
@@ -43,6 +46,44 @@ def load_model(path: str | Path, **options: object) -> Model:
         from rospomdp.io.plp import read_plp_folder
 
         return read_plp_folder(path, **options)  # type: ignore[arg-type]
+    from rospomdp.compile.cache import cached_model
     from rospomdp.io.rddl import read_rddl
 
-    return read_rddl(path, **options)  # type: ignore[arg-type]
+    return cached_model(
+        rddl_key_parts(path, options),
+        lambda: read_rddl(path, **options),  # type: ignore[arg-type]
+    )
+
+
+def rddl_key_parts(path: str | Path, options: dict[str, object]) -> list[str | bytes]:
+    """What an RDDL read depends on besides the code: the path, the options (the limits as
+    the environment sets them), pyRDDLGym's version, and the name and bytes of every RDDL
+    file in the model's folder and in the initial-state folder the reader may use (a
+    superset of the files it reads)."""
+    from importlib.metadata import version
+
+    from rospomdp.io.rddl.source import RDDL_SUFFIXES
+    from rospomdp.model.limits import resolve
+
+    p = Path(path).resolve()
+    folder = p if p.is_dir() else p.parent
+    init = options.get("initial_state")
+    folders = [folder]
+    if init is None or init is True:  # ``read_rddl`` looks in an ``*init*`` sub-folder
+        folders += sorted(d for d in folder.iterdir() if d.is_dir() and "init" in d.name.lower())
+    elif init is not False:
+        q = Path(init).resolve()  # type: ignore[arg-type]
+        folders.append(q if q.is_dir() else q.parent)
+    limits = resolve(options.get("limits"))  # type: ignore[arg-type]
+    parts: list[str | bytes] = [
+        "rddl",
+        str(p),
+        repr(sorted((k, repr(v)) for k, v in options.items() if k != "limits")),
+        repr(limits),
+        version("pyRDDLGym"),
+    ]
+    for d in folders:
+        for f in sorted(d.iterdir()):
+            if f.is_file() and f.suffix in RDDL_SUFFIXES:
+                parts += [str(f), f.read_bytes()]
+    return parts
