@@ -207,7 +207,7 @@ def cached_model(
     model.content_hash  # noqa: B018  (cached on the model, so it is pickled with it)
     try:
         model.grounding  # noqa: B018
-    except Exception:  # noqa: S110  (the model's user meets the same error when grounding)
+    except Exception:  # the model's user meets the same error when grounding
         pass
     try:
         data = pickle.dumps({"model": model, "log": collect.records}, pickle.HIGHEST_PROTOCOL)
