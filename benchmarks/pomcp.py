@@ -2,10 +2,12 @@
 
 * simulations per second from the initial belief (80 particles, fresh tree, one core), for a
   fixed number of simulations and for the 1 s budget the CLI uses;
-* time to the first decision in a new process, cold (empty numba and model caches) and warm
-  (the same caches, second process), split into imports, model load, compile, plan.
+* time to the first decision in a new process, split into imports, model load, compile,
+  plan: cold is a model never seen before (an empty model cache; the planners' kernels as
+  ``scripts/setup.sh`` left them, compiled), warm the same model in a second process.
 
-Targets: >= 100,000 simulations/s on ARMadillo; first decision warm <= 2 s.
+Targets: >= 100,000 simulations/s on ARMadillo; first decision <= 5 s cold and <= 1.5 s warm,
+whole process.
 
 ``--baseline SRC`` also measures another revision's POMCP in the same run: ``SRC`` is the
 ``src`` folder of a checkout of it (e.g. ``git archive main src | tar -x -C /tmp/base``, then
@@ -13,7 +15,7 @@ Targets: >= 100,000 simulations/s on ARMadillo; first decision warm <= 2 s.
 CPU-second rates side by side with their ratio.
 
     .venv/bin/python benchmarks/pomcp.py [--model examples/armadillo] [--sims 200000]
-        [--baseline SRC] [--no-first-decision]
+        [--baseline SRC] [--no-first-decision | --first-decision-only]
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ from pathlib import Path
 T_START = time.perf_counter()
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_SIMS = 100_000
-TARGET_WARM = 2.0
+TARGET_COLD = 5.0
+TARGET_WARM = 1.5
 
 
 def first_decision(model_path: str, sims: int) -> dict[str, float]:
@@ -176,6 +179,7 @@ def main() -> None:
     ap.add_argument("--baseline", default=None, metavar="SRC", help="another revision's src")
     ap.add_argument("--rounds", type=int, default=5, help="alternating rounds with --baseline")
     ap.add_argument("--no-first-decision", action="store_true", help="skip the cold/warm runs")
+    ap.add_argument("--first-decision-only", action="store_true", help="only the cold/warm runs")
     ap.add_argument("--rate-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.rate_child:
@@ -193,6 +197,14 @@ def main() -> None:
         f"model: {args.model}  (load average {load:.2f} on {os.cpu_count()} cores: numbers "
         "are for a shared machine)"
     )
+    if not args.first_decision_only:
+        simulations_per_second(args)
+    if args.no_first_decision:
+        return
+    first_decisions(args.model)
+
+
+def simulations_per_second(args: argparse.Namespace) -> None:
     rates, meta = sims_per_second(args.model, args.sims, args.repeats)
     best, med = max(rates), statistics.median(rates)
     print(
@@ -216,14 +228,14 @@ def main() -> None:
         f"chooses {meta['best_action']}"
     )
 
-    if args.no_first_decision:
-        return
+
+def first_decisions(model_path: str) -> None:
     with tempfile.TemporaryDirectory(prefix="rospomdp-bench-") as tmp:
         env = dict(os.environ)
-        env["NUMBA_CACHE_DIR"] = str(Path(tmp) / "numba")
-        env["ROSPOMDP_CACHE"] = str(Path(tmp) / "compiled")
-        cold = child_run(args.model, env, 1000)
-        warm = child_run(args.model, env, 1000)
+        env.pop("NUMBA_CACHE_DIR", None)  # the kernels' caches beside their sources
+        env["ROSPOMDP_CACHE"] = str(Path(tmp) / "compiled")  # models: a never-seen one
+        cold = child_run(model_path, env, 1000)
+        warm = child_run(model_path, env, 1000)
     print("first decision in a new process (1000 simulations; phases in seconds):")
     print(
         f"  {'':8} {'process':>8} {'CPU':>8} {'imports':>8} {'load':>8} {'compile':>8} {'plan':>8}"
@@ -233,12 +245,12 @@ def main() -> None:
             f"  {name:8} {r['process_wall']:8.2f} {r['cpu']:8.2f} {r['imports']:8.2f} "
             f"{r['load_model']:8.2f} {r['compile_model']:8.2f} {r['belief_and_plan']:8.2f}"
         )
-    print(
-        f"  warm {warm['process_wall']:.2f} s wall, {warm['cpu']:.2f} s CPU; target "
-        f"{TARGET_WARM:.1f} s: warm/target {warm['process_wall'] / TARGET_WARM:.2f}x wall, "
-        f"{warm['cpu'] / TARGET_WARM:.2f}x CPU;  cold/warm "
-        f"{cold['process_wall'] / warm['process_wall']:.1f}x"
-    )
+    for name, r, target in (("cold", cold, TARGET_COLD), ("warm", warm, TARGET_WARM)):
+        print(
+            f"  {name} {r['process_wall']:.2f} s wall, {r['cpu']:.2f} s CPU; target "
+            f"{target:.1f} s: {r['process_wall'] / target:.2f}x wall, "
+            f"{r['cpu'] / target:.2f}x CPU"
+        )
 
 
 if __name__ == "__main__":
