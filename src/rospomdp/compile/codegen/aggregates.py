@@ -10,7 +10,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from rospomdp.compile.codegen.emit import Block, Ctx, cast, int_array, lit
-from rospomdp.compile.codegen.tables import NOT_CONSTANT, const_value
+from rospomdp.compile.codegen.tables import NOT_CONSTANT, const_fn
 from rospomdp.compile.lower import conjuncts, disjuncts, free_vars, simplify, subst
 from rospomdp.model.expr import (
     Action,
@@ -198,13 +198,14 @@ def guard_lists(
         return None if got is None else (key, got)
     lists: list[list[tuple[int, ...]]] | None = []
     tuples = list(em.m.ground_args(tuple(atypes)))
+    holds = const_fn(em.m, guard)
     try:
         for row in em.m.ground_args(tuple(otypes)):
             b = dict(zip(outer, row, strict=True))
             hits = []
             for tup in tuples:
                 b.update(zip(avars, tup, strict=True))
-                if const_value(em.m, guard, b):
+                if holds(b):
                     hits.append(tup)
             lists.append(hits)  # type: ignore[union-attr]
     except (*NOT_CONSTANT, KeyError):

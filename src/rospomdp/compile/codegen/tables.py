@@ -99,3 +99,43 @@ def const_value(model: Model, e: Expr, b: dict[str, int]) -> Any:
             raise TypeError(f"aggregate '{e.op}'")
         return fn(vals)
     raise TypeError(type(e).__name__)
+
+
+def const_fn(model: Model, e: Expr) -> Callable[[dict[str, int]], Any]:
+    """``const_value(model, e, b)`` as a function of ``b``, built once: the same values and
+    the same exceptions at the same points, without walking ``e`` again for every binding
+    (a guard evaluated over every tuple of an aggregate was most of the generator's time)."""
+    if isinstance(e, Const):
+        value = e.value
+        return lambda b: value
+    if isinstance(e, Var):
+        name = e.name
+        return lambda b: b[name]
+    if isinstance(e, Obj):
+        try:
+            value = model.types[e.type].index(e.name)
+        except Exception:  # raised where it is evaluated, as ``const_value`` does
+            return lambda b: const_value(model, e, b)
+        return lambda b: value
+    if not isinstance(e, (Fluent, Op, If)):  # aggregates (rare in guards) and the rest
+        return lambda b: const_value(model, e, b)
+    if isinstance(e, Fluent):
+        if e.name not in model.fluents:  # the KeyError where it is evaluated
+            return lambda b: const_value(model, e, b)
+        key, default, values = e.name, model.fluents[e.name].default, model.nonfluent_values
+        args = [const_fn(model, a) for a in e.args]
+        if len(args) == 1:
+            (a0,) = args
+            return lambda b: values.get((key, (int(a0(b)),)), default)
+        if len(args) == 2:
+            a0, a1 = args
+            return lambda b: values.get((key, (int(a0(b)), int(a1(b)))), default)
+        if len(args) == 3:
+            a0, a1, a2 = args
+            return lambda b: values.get((key, (int(a0(b)), int(a1(b)), int(a2(b)))), default)
+        return lambda b: values.get((key, tuple(int(a(b)) for a in args)), default)
+    if isinstance(e, Op):
+        op, fs = e.op, [const_fn(model, a) for a in e.args]
+        return lambda b: apply_op(op, [g(b) for g in fs])
+    cond, then, else_ = const_fn(model, e.cond), const_fn(model, e.then), const_fn(model, e.else_)
+    return lambda b: then(b) if cond(b) else else_(b)
