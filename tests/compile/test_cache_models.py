@@ -149,3 +149,12 @@ def test_prune_keeps_the_recent_models(model_dir: Path, tmp_path: Path) -> None:
     assert stored(tmp_path) == 2
     assert cache.prune_cache(keep=1) >= 1
     assert stored(tmp_path) == 1
+
+
+def test_an_unusable_cache_folder_only_costs_the_cache(
+    model_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("")
+    monkeypatch.setenv(cache.ENV_VAR, str(blocker / "cache"))
+    assert load_model(model_dir).horizon == 20  # type: ignore[attr-defined]

@@ -178,8 +178,12 @@ def cached_model(
     stores nothing."""
     from rospomdp.model.pomdp import Model
 
-    folder = cache_root(cache_dir) / MODELS
-    folder.mkdir(exist_ok=True)
+    try:
+        folder = cache_root(cache_dir) / MODELS
+        folder.mkdir(exist_ok=True)
+    except (RospomdpError, OSError) as ex:  # no cache: read the model, as without one
+        log.info("read models are not cached (%s)", ex)
+        return build()
     path = folder / f"{model_key(parts)}.pickle"
     if path.exists():
         try:
@@ -214,5 +218,8 @@ def cached_model(
     except Exception as ex:  # a model holding something pickle refuses: just not cached
         log.info("model %s is not cached (%s)", model.name, ex)
         return model
-    write_if_absent(path, data)
+    try:
+        write_if_absent(path, data)
+    except OSError as ex:  # a full disk, a read-only folder: the next run reads it again
+        log.info("model %s is not cached (%s)", model.name, ex)
     return model
