@@ -59,7 +59,7 @@ def cache_root(cache_dir: str | os.PathLike[str] | None = None) -> Path:
 
 def prune_cache(cache_dir: str | os.PathLike[str] | None = None, keep: int = 64) -> int:
     """Delete all but the ``keep`` most recently used compiled models (module file and numba
-    cache files); returns how many were removed. Safe while other processes load modules:
+    cache files) and read models (``models/``); returns how many were removed. Safe while other processes load modules:
     a removed model is simply regenerated on its next use."""
     root = cache_root(cache_dir)
     mods = sorted(root.glob("rospomdp_*.py"), key=lambda f: f.stat().st_atime, reverse=True)
