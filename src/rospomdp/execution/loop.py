@@ -303,6 +303,9 @@ class Episode:
                 t0 = time.perf_counter()
                 a, info = self.planner.plan(self.belief, self.budget, depth=depth)
                 self.planning_times.append(time.perf_counter() - t0)
+                if getattr(info, "risk_fallback", False):  # solvers.risk: no action met the bound
+                    self.log.write({"type": "event", "t": self.t, "event": "risk_fallback",
+                                    "action": self.names[a], "invalid_risk": info.invalid_risk})  # fmt: skip
             outcome = self._execute(ActionCall(*_split(self.c, a)), rid)
             if outcome.status != "ok":
                 self._record(a, outcome, info, "")

@@ -248,6 +248,12 @@ class SolverConfig:
         "POMCP rollouts: redraws of an action that returns to a visited state at no gain "
         "(0: plain uniform rollouts)",
     )
+    max_invalid_risk: float | None = _opt(
+        None,
+        "never execute an action whose probability of being invalid (its preconditions "
+        "unmet) under the belief exceeds this; when none qualifies, the least risky one, "
+        "logged as a fallback (none: no bound)",
+    )
     threads: int = _opt(
         1, "root-parallel workers, each with its own tree and random stream (POMCP, DESPOT)"
     )
@@ -324,6 +330,8 @@ class SolverConfig:
             raise bad("rollout_noop_redraws", "an int >= 0 (0: off)")
         if self.threads < 1:
             raise bad("threads", "an int >= 1")
+        if self.max_invalid_risk is not None and not 0 <= self.max_invalid_risk <= 1:
+            raise bad("max_invalid_risk", "a probability in [0, 1] or None (no bound)")
         if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):
             raise bad("legal_cache", "a power of two >= 16")
 
@@ -376,6 +384,10 @@ class PlanInfo:
     reused: bool
     fallback: bool = False
     ucb_c: float = 0.0
+    #: the believed invalid probability of ``action`` (``solvers.risk``; None: not computed)
+    invalid_risk: float | None = None
+    #: no valued action met ``max_invalid_risk``: ``action`` is the least risky one
+    risk_fallback: bool = False
     action_names: tuple[str, ...] = field(default=(), repr=False, compare=False)
 
     def __repr__(self) -> str:
@@ -387,6 +399,7 @@ class PlanInfo:
             f"{names[i] if names else i}: q={self.q[i]:.4g} n={int(self.n[i])}" for i in top
         )
         extra = (" reused" if self.reused else "") + (" fallback" if self.fallback else "")
+        extra += " risk fallback" if self.risk_fallback else ""
         return (
             f"PlanInfo({self.action_name!r}, {self.simulations} simulations in "
             f"{self.wall_time:.2f} s, depth {self.max_depth}, {self.tree_nodes} nodes{extra}; "
@@ -409,6 +422,8 @@ class PlanInfo:
             "reused": self.reused,
             "fallback": self.fallback,
             "ucb_c": self.ucb_c,
+            "invalid_risk": self.invalid_risk,
+            "risk_fallback": self.risk_fallback,
             "root": [self._root_entry(i) for i in order],
         }
 

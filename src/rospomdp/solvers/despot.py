@@ -37,6 +37,7 @@ from rospomdp.solvers.base import (
     register_planner,
 )
 from rospomdp.solvers.bounds import ModelBounds, auto_legal_tries
+from rospomdp.solvers.risk import RootRisk
 from rospomdp.solvers.tables import NO_TABLE, LegalCache, MDPTable, legal_cache
 
 log = logging.getLogger(__name__)
@@ -134,6 +135,7 @@ class DESPOT:
             )
         if particles.shape[0] == 0:
             raise PlanningError("plan: the belief has no particles")
+        risk = RootRisk(self.compiled, particles, self.config.max_invalid_risk)
         dc = self.config.despot
         if dc.exact_scenarios:
             particles = posterior_sample(
@@ -168,7 +170,7 @@ class DESPOT:
         else:
             futs = [self._pool.submit(self._search, *j, bud.seconds, clock, t_prep) for j in jobs]
             wall = max(f.result() for f in futs)
-        return self._decide(wall)
+        return self._decide(wall, risk)
 
     # ---- internals ---------------------------------------------------------------------
     def _search(
@@ -205,7 +207,7 @@ class DESPOT:
                 batch = min(batch * 4, 1 << 12)
         return clock() - t0
 
-    def _decide(self, wall: float) -> tuple[int, PlanInfo]:
+    def _decide(self, wall: float, risk: RootRisk) -> tuple[int, PlanInfo]:
         """The root action with the best lower bound, averaged over the workers' trees."""
         lsum = np.zeros(self.n_actions)
         have = np.zeros(self.n_actions, np.int64)
@@ -223,7 +225,7 @@ class DESPOT:
         q = np.where(have > 0, lsum / np.maximum(have, 1), np.nan)
         fallback = False
         if (have > 0).any():
-            action = int(np.argmax(np.where(have > 0, q, -np.inf)))
+            action = risk.choose(np.where(have > 0, q, -np.inf), "despot")
         elif self.fallback_action is not None:
             action, fallback = self.fallback_action, True
             log.warning(
@@ -249,6 +251,8 @@ class DESPOT:
             reused=False,
             fallback=fallback,
             ucb_c=0.0,
+            invalid_risk=risk.of(action),
+            risk_fallback=risk.fallback,
             action_names=self.action_names,
         )
         if any(c[D.C_FULL] for c in cnts):

@@ -34,6 +34,7 @@ from rospomdp.solvers.base import (
 )
 from rospomdp.solvers.bounds import auto_legal_tries
 from rospomdp.solvers.mdp_heuristic import MDPHeuristic
+from rospomdp.solvers.risk import RootRisk
 from rospomdp.solvers.tables import NO_TABLE
 from rospomdp.solvers.tables import legal_cache as legal_cache_arrays
 
@@ -205,6 +206,7 @@ class POMCP:
             )
         if particles.shape[0] == 0:
             raise PlanningError("plan: the belief has no particles")
+        risk = RootRisk(self.compiled, particles, self.config.max_invalid_risk)
         particles = self._root_sample(belief, particles)
         t_top = clock() - t_top  # the top-up counts against the time budget
         t = self.tree
@@ -252,8 +254,7 @@ class POMCP:
         q[nvis == 0] = np.nan
         fallback = False
         if nvis.max() > 0:
-            cand = np.where(nvis > 0, q, -np.inf)
-            action = int(np.argmax(cand))
+            action = risk.choose(np.where(nvis > 0, q, -np.inf), "pomcp")
         elif self.fallback_action is not None:
             action, fallback = self.fallback_action, True
             log.warning(
@@ -279,6 +280,8 @@ class POMCP:
             reused=self._reused,
             fallback=fallback,
             ucb_c=float(c),
+            invalid_risk=risk.of(action),
+            risk_fallback=risk.fallback,
             action_names=self.action_names,
         )
         return action, info

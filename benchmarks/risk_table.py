@@ -1,0 +1,119 @@
+"""The risk-bound table: invalid actions, success and return of runs with and without
+``--max-invalid-risk``, read from their episode logs (``rospomdp eval ... --log-dir DIR``).
+
+For each log folder (``LABEL=DIR``): the episodes whose seeds are in ``--seeds`` (default
+500-599), the invalid actions executed (observation ``invalid``) per 200 episodes, the success
+rate, the mean discounted return (± standard error), and for bounded runs the check of the
+bound: the largest believed invalid probability of an executed action that was not a logged
+fallback, the fallbacks, and the sum of the bounded actions' believed invalid probabilities
+(the expected number of invalid ones) beside the number observed. Logs without the believed
+probability (runs from before the risk bound) show "-" there.
+
+    python benchmarks/risk_table.py none-w1=LOGS/arm1s-w1 eps0.05-w1=LOGS/risk-0.05-w1 ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def read_episodes(folder: Path, seeds: range) -> list[list[dict[str, Any]]]:
+    """The records of each finished episode in ``folder`` whose seed is in ``seeds``."""
+    out = []
+    for path in sorted(folder.glob("*.jsonl")):
+        recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        if not recs or recs[0].get("type") != "header" or recs[-1].get("type") != "end":
+            continue
+        if recs[0]["config"]["seed"] in seeds:
+            out.append(recs)
+    return out
+
+
+def summarize(episodes: list[list[dict[str, Any]]]) -> dict[str, Any]:
+    n = len(episodes)
+    steps = [r for ep in episodes for r in ep if r.get("type") == "step"]
+    ends = [ep[-1] for ep in episodes]
+    rets = [e["discounted_return"] for e in ends]
+    mean = sum(rets) / n if n else math.nan
+    var = sum((x - mean) ** 2 for x in rets) / (n - 1) if n > 1 else math.nan
+    fallbacks = sum(
+        1
+        for ep in episodes
+        for r in ep
+        if r.get("type") == "event" and r.get("event") == "risk_fallback"
+    )
+    bounded = [s for s in steps if not s["planning"].get("risk_fallback", False)]
+    risks = [s["planning"].get("invalid_risk") for s in bounded]
+    known = [p for p in risks if p is not None]
+    have_risk = bool(steps) and len(known) == len(risks)
+    return {
+        "episodes": n,
+        "invalid": sum(s["observation"] == "invalid" for s in steps),
+        "success": sum(bool(e["reached_goal"]) for e in ends),
+        "mean": mean,
+        "stderr": math.sqrt(var / n) if n > 1 else math.nan,
+        "eps": ep0_eps(episodes),
+        "max_bounded_risk": max(known) if have_risk else None,
+        "fallbacks": fallbacks if have_risk else None,
+        "expected_invalid": sum(known) if have_risk else None,
+        "observed_invalid": sum(s["observation"] == "invalid" for s in bounded)
+        if have_risk
+        else None,
+        "steps": len(steps),
+    }
+
+
+def ep0_eps(episodes: list[list[dict[str, Any]]]) -> float | None:
+    """The run's bound, from the first episode's header (None: unbounded)."""
+    return episodes[0][0]["solver"].get("max_invalid_risk") if episodes else None
+
+
+def table(rows: list[tuple[str, dict[str, Any]]]) -> str:
+    head = (
+        "| run | EPS | episodes | invalid / 200 ep. | success | mean discounted return | "
+        "max believed risk (not fallback) | fallbacks | bounded: expected / observed invalid |"
+    )
+    lines = [head, "|" + "---|" * 9]
+    for label, s in rows:
+        n = s["episodes"]
+        per200 = 200 * s["invalid"] / n if n else math.nan
+        risk = "-" if s["max_bounded_risk"] is None else f"{s['max_bounded_risk']:.3f}"
+        fb = "-" if s["fallbacks"] is None else str(s["fallbacks"])
+        exp = (
+            "-"
+            if s["expected_invalid"] is None
+            else f"{s['expected_invalid']:.2f} / {s['observed_invalid']}"
+        )
+        eps = "none" if s["eps"] is None else f"{s['eps']:g}"
+        lines.append(
+            f"| {label} | {eps} | {n} | {per200:.1f} ({s['invalid']} in {n}) | "
+            f"{s['success']}/{n} | {s['mean']:+.1f} ± {s['stderr']:.1f} | {risk} | {fb} | {exp} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", metavar="LABEL=DIR", help="a run's label and log folder")
+    p.add_argument("--seeds", default="500-599", help="seed range FIRST-LAST (default 500-599)")
+    args = p.parse_args(argv)
+    first, last = (int(x) for x in args.seeds.split("-"))
+    rows = []
+    for run in args.runs:
+        label, _, folder = run.partition("=")
+        eps = read_episodes(Path(folder), range(first, last + 1))
+        if not eps:
+            sys.stderr.write(f"{folder}: no finished episode with a seed in {args.seeds}\n")
+            return 1
+        rows.append((label, summarize(eps)))
+    sys.stdout.write(table(rows) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
