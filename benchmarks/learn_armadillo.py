@@ -29,7 +29,7 @@ from rospomdp.execution.session import evaluate
 from rospomdp.execution.world import WorldSpec
 from rospomdp.learn.api import learn, write_learned
 from rospomdp.learn.online import learn_while_acting
-from rospomdp.solvers.base import SolverConfig
+from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "examples" / "armadillo"
@@ -46,7 +46,9 @@ TRUTH = {
 
 def run(model: Path, n: int, seed: int, args: argparse.Namespace, log_dir: Path | None) -> dict:
     scfg = SolverConfig(
-        sims_per_move=args.sims, time_per_move=None, root_particles=args.root_particles
+        sims_per_move=args.sims,
+        time_per_move=None,
+        pomcp=PomcpConfig(root_particles=args.root_particles),
     )
     res = evaluate(
         model,
@@ -144,7 +146,9 @@ def main() -> None:
                 args.learn_every,
                 "pomcp",
                 SolverConfig(
-                    sims_per_move=args.sims, time_per_move=None, root_particles=args.root_particles
+                    sims_per_move=args.sims,
+                    time_per_move=None,
+                    pomcp=PomcpConfig(root_particles=args.root_particles),
                 ),
                 EpisodeConfig(seed=args.seed + 200_000),
                 work / "online",

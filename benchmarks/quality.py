@@ -83,7 +83,7 @@ PUBLISHED = {
 }
 
 #: SolverConfig fields the runner sets itself (per episode or from its own flags).
-_OWN_FIELDS = {"seed", "extra", "time_per_move", "sims_per_move", "particles", "despot"}
+_OWN_FIELDS = {"seed", "extra", "time_per_move", "sims_per_move", "particles", "pomcp", "despot"}
 
 log = logging.getLogger("quality")
 
@@ -364,12 +364,14 @@ def run_pomdp_py(
 
 
 def _solver_fields() -> list[tuple[dataclasses.Field[Any], Any]]:
-    from rospomdp.solvers.base import SolverConfig
+    """The shared SolverConfig fields and PomcpConfig's, each a flat ``--solver-`` flag."""
+    from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
-    hints = typing.get_type_hints(SolverConfig)
-    return [
-        (f, hints[f.name]) for f in dataclasses.fields(SolverConfig) if f.name not in _OWN_FIELDS
-    ]
+    out = []
+    for cls in (SolverConfig, PomcpConfig):
+        hints = typing.get_type_hints(cls)
+        out += [(f, hints[f.name]) for f in dataclasses.fields(cls) if f.name not in _OWN_FIELDS]
+    return out
 
 
 def _converter(tp: Any) -> Any:
@@ -474,14 +476,16 @@ def build_parser() -> argparse.ArgumentParser:
     from rospomdp.solvers.base import SolverConfig
 
     defaults = SolverConfig()
+    pomcp_names = {f.name for f in dataclasses.fields(defaults.pomcp)}
     for f, tp in _solver_fields():
+        default = getattr(defaults.pomcp if f.name in pomcp_names else defaults, f.name)
         g.add_argument(
             f"--solver-{f.name.replace('_', '-')}",
             dest=f"solver__{f.name}",
             type=_converter(tp),
             default=None,
             metavar=tp.__name__ if isinstance(tp, type) else str(tp).replace("typing.", ""),
-            help=f"{f.name} (default {getattr(defaults, f.name)!r})",
+            help=f"{f.name} (default {default!r})",
         )
     g = ap.add_argument_group("DESPOT config (rospomdp.solvers.DespotConfig, one flag a field)")
     from rospomdp.solvers.base import DespotConfig
@@ -519,10 +523,12 @@ def solver_overrides(ns: argparse.Namespace) -> dict[str, Any]:
 
 
 def solver_kwargs(solver: dict[str, Any]) -> dict[str, Any]:
-    """``solver_overrides`` as SolverConfig keyword arguments."""
-    from rospomdp.solvers.base import DespotConfig
+    """``solver_overrides`` as SolverConfig keyword arguments (POMCP's fields in ``pomcp``)."""
+    from rospomdp.solvers.base import DespotConfig, PomcpConfig
 
-    out = dict(solver)
+    pomcp_names = {f.name for f in dataclasses.fields(PomcpConfig)}
+    out = {k: v for k, v in solver.items() if k not in pomcp_names}
+    out["pomcp"] = PomcpConfig(**{k: v for k, v in solver.items() if k in pomcp_names})
     if "despot" in out:
         out["despot"] = DespotConfig(**out["despot"])
     return out

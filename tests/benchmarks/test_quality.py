@@ -117,7 +117,7 @@ def test_table_has_every_row_and_the_ratio() -> None:
 
 
 def test_every_solver_config_field_is_a_flag() -> None:
-    from rospomdp.solvers.base import SolverConfig
+    from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
     ap = quality.build_parser()
     ns = ap.parse_args(
@@ -136,12 +136,12 @@ def test_every_solver_config_field_is_a_flag() -> None:
     )
     over = quality.solver_overrides(ns)
     assert over == {"ucb_c": 7.5, "rollout": "random", "reuse_tree": False, "max_nodes": 4096}
-    cfg = SolverConfig(**over)
-    assert cfg.ucb_c == 7.5 and cfg.reuse_tree is False
+    cfg = SolverConfig(**quality.solver_kwargs(over))
+    assert cfg.pomcp.ucb_c == 7.5 and cfg.pomcp.reuse_tree is False and cfg.max_depth is None
     flags = {a.dest for a in ap._actions}
-    for f in SolverConfig.__dataclass_fields__:
+    for f in [*SolverConfig.__dataclass_fields__, *PomcpConfig.__dataclass_fields__]:
         if f not in quality._OWN_FIELDS:
-            assert f"solver__{f}" in flags, f"SolverConfig.{f} has no --solver- flag"
+            assert f"solver__{f}" in flags, f"{f} has no --solver- flag"
     with pytest.raises(SystemExit):
         ap.parse_args(["--solver-reuse-tree", "maybe"])
 

@@ -25,7 +25,7 @@ from rospomdp.execution.backends import LOCAL_RAY_ENV, BackendError, make_backen
 from rospomdp.execution.loop import EpisodeConfig
 from rospomdp.execution.session import evaluate
 from rospomdp.execution.sweep import TIMING_KEYS
-from rospomdp.solvers.base import SolverConfig
+from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
 ROOT = Path(__file__).resolve().parents[2]
 ARMADILLO = str(ROOT / "examples" / "armadillo")
@@ -61,7 +61,9 @@ def _deterministic(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def test_ray_gives_the_local_backends_episodes(ray_address: str) -> None:
-    scfg = SolverConfig(sims_per_move=500, time_per_move=None, rollout="random-legal")
+    scfg = SolverConfig(
+        sims_per_move=500, time_per_move=None, pomcp=PomcpConfig(rollout="random-legal")
+    )
     ecfg = EpisodeConfig(seed=3, max_steps=15)
     local = evaluate(ARMADILLO, 6, "pomcp", scfg, ecfg, world=2, workers=2)
     on_ray = evaluate(ARMADILLO, 6, "pomcp", scfg, ecfg, world=2, workers=2, backend="ray")

@@ -205,7 +205,7 @@ def test_armadillo_episode_with_navigation_as_an_action(ros_master, tmp_path):
     from rospomdp.execution.loop import EpisodeConfig
     from rospomdp.execution.session import compile_path, run_one
     from rospomdp.ros.launch import start_robot
-    from rospomdp.solvers.base import SolverConfig
+    from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
     mapping = ARMADILLO / "ros" / "mapping_action.yaml"
     trace = tmp_path / "trace.jsonl"
@@ -217,8 +217,7 @@ def test_armadillo_episode_with_navigation_as_an_action(ros_master, tmp_path):
     compiled = compile_path(ARMADILLO)
     try:
         with DispatcherExecutor.for_model(disp.info["url"], compiled.model) as ex:
-            scfg = SolverConfig(sims_per_move=5000, time_per_move=None, seed=1,
-                                candidates="state")  # fmt: skip
+            scfg = SolverConfig(sims_per_move=5000, time_per_move=None, seed=1, pomcp=PomcpConfig(candidates="state"))  # fmt: skip
             r = run_one(compiled, "pomcp", scfg, EpisodeConfig(seed=1, max_steps=25),
                         executor=ex, log_path=tmp_path / "episode.jsonl")  # fmt: skip
         assert r.reached_goal, r.reason

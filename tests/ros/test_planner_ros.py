@@ -35,7 +35,9 @@ def _run(compiled, ex, log, seed, sims, max_steps, on_step=None, **solver):
     from rospomdp.execution.session import run_one
     from rospomdp.solvers.base import SolverConfig
 
-    scfg = SolverConfig(sims_per_move=sims, time_per_move=None, seed=seed, **solver)
+    scfg = SolverConfig.from_settings(
+        {"sims_per_move": sims, "time_per_move": None, "seed": seed, **solver}
+    )
     cfg = EpisodeConfig(seed=seed, max_steps=max_steps)
     return run_one(compiled, "pomcp", scfg, cfg, executor=ex, log_path=log, on_step=on_step)
 

@@ -53,7 +53,7 @@ def record_case(name: str) -> dict[str, Any]:
 
     _, folder, world, over, steps = next(c for c in CASES if c[0] == name)
     compiled = compile_path(ROOT / folder)
-    cfg = SolverConfig(sims_per_move=SIMS, seed=SEED, **over)
+    cfg = SolverConfig.from_settings({"sims_per_move": SIMS, "seed": SEED, **over})
     ecfg = EpisodeConfig(seed=SEED, max_steps=steps, goal_belief=None)
     res = run_one(compiled, "pomcp", cfg, ecfg, world=world)
     return {

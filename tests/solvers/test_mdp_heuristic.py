@@ -10,7 +10,7 @@ import pytest
 
 from rospomdp.belief import ParticleBelief
 from rospomdp.compile.rng import seed_stream
-from rospomdp.solvers import SolverConfig, make_planner
+from rospomdp.solvers import PomcpConfig, SolverConfig, make_planner
 from rospomdp.solvers import pomcp_kernel as K
 from rospomdp.solvers.mdp_heuristic import MDPHeuristic
 from rospomdp.solvers.pomcp import Tree
@@ -63,7 +63,9 @@ def test_overflow_switches_the_table_off(caplog):
     h, _, n = _heuristic(m, [[1, 1, 0], [1, 2, 0]], max_states=3)
     assert n == -1 and not h.ok
     b = ParticleBelief.from_initial(m, 100, seed_stream(1))
-    cfg = SolverConfig(sims_per_move=3000, rollout="mdp", mdp_max_states=3, seed=1)
+    cfg = SolverConfig(
+        sims_per_move=3000, mdp_max_states=3, seed=1, pomcp=PomcpConfig(rollout="mdp")
+    )
     p = make_planner("pomcp", m, cfg)
     with caplog.at_level(logging.WARNING, logger="rospomdp.solvers.pomcp"):
         a, info = p.plan(b)
@@ -74,7 +76,9 @@ def test_overflow_switches_the_table_off(caplog):
 def test_planner_with_mdp_leaves_senses_then_picks():
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 300, seed_stream(2))
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=20_000, rollout="mdp", seed=4))
+    p = make_planner(
+        "pomcp", m, SolverConfig(sims_per_move=20_000, seed=4, pomcp=PomcpConfig(rollout="mdp"))
+    )
     a, info = p.plan(b)
     assert a == T.FC_SENSE and p.mdp is not None and p.mdp.n_states == 6
     certain = ParticleBelief(m, np.array([[1, 1, 0]] * 50))
@@ -88,7 +92,9 @@ def test_mdp_planner_is_deterministic():
     out = []
     for _ in range(2):
         b = ParticleBelief.from_initial(m, 100, seed_stream(3))
-        p = make_planner("pomcp", m, SolverConfig(sims_per_move=4000, rollout="mdp", seed=9))
+        p = make_planner(
+            "pomcp", m, SolverConfig(sims_per_move=4000, seed=9, pomcp=PomcpConfig(rollout="mdp"))
+        )
         a, info = p.plan(b)
         out.append((a, repr(info.q.tolist()), info.n.tolist(), info.tree_nodes))
     assert out[0] == out[1]

@@ -13,6 +13,7 @@ from rospomdp.solvers import (
     POMCP,
     Budget,
     PlanningError,
+    PomcpConfig,
     SolverConfig,
     SolverConfigError,
     available_planners,
@@ -43,7 +44,7 @@ def test_tiger_listens_and_root_value_is_close_to_exact(rollout):
     m = T.tiger(horizon=4)
     exact = T.tiger_exact_q(0.5, 4, m.discount)
     assert exact.argmax() == LISTEN
-    cfg = SolverConfig(sims_per_move=200_000, seed=1, rollout=rollout, **T.PLAIN)
+    cfg = SolverConfig(sims_per_move=200_000, seed=1, pomcp=PomcpConfig(rollout=rollout, **T.PLAIN))
     p = make_planner("pomcp", m, cfg)
     a, info = p.plan(tiger_belief())
     assert a == LISTEN and info.action_name == "listen"
@@ -56,7 +57,9 @@ def test_tiger_listens_and_root_value_is_close_to_exact(rollout):
 def test_backups_are_exact_on_one_step():
     """Horizon 1, three sims: each root action once (untried first) with its exact reward."""
     m = T.tiger(horizon=1)
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=3, seed=0, **T.PLAIN))
+    p = make_planner(
+        "pomcp", m, SolverConfig(sims_per_move=3, seed=0, pomcp=PomcpConfig(**T.PLAIN))
+    )
     a, info = p.plan(tiger_belief(1.0, 10))  # tiger surely right
     assert list(info.n) == [1, 1, 1]
     assert info.q.tolist() == [-1.0, 10.0, -100.0]
@@ -67,7 +70,9 @@ def test_backups_discount_a_two_step_path():
     """Horizon 2 with c = 0: after the three untried actions, every sim listens then the
     leaf below the listen node is worth the best immediate reward; check the running mean."""
     m = T.tiger(horizon=2, discount=0.5)
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=2000, seed=0, ucb_c=0.0))
+    p = make_planner(
+        "pomcp", m, SolverConfig(sims_per_move=2000, seed=0, pomcp=PomcpConfig(ucb_c=0.0))
+    )
     a, info = p.plan(tiger_belief(1.0, 10))
     assert a == OPEN_LEFT and info.q[OPEN_LEFT] == 10.0 and info.q[OPEN_RIGHT] == -100.0
     # listen: -1 + 0.5 * (reward of the next step, one of 10, -100, -1) averaged over its visits
@@ -84,10 +89,12 @@ def test_findcan_senses_before_picking_with_legal_union():
     a, info = make_planner("pomcp", m, cfg).plan(b)
     assert a == SENSE
     assert info.n[PICK] > 0 and info.q[PICK] < info.q[SENSE]
-    naive = SolverConfig(sims_per_move=30_000, seed=2, candidates="state")
+    naive = SolverConfig(sims_per_move=30_000, seed=2, pomcp=PomcpConfig(candidates="state"))
     a2, info2 = make_planner("pomcp", m, naive).plan(b)
     assert a2 == PICK  # the documented failure the union fixes
-    a3, _ = make_planner("pomcp", m, SolverConfig(sims_per_move=30_000, candidates="all")).plan(b)
+    a3, _ = make_planner(
+        "pomcp", m, SolverConfig(sims_per_move=30_000, pomcp=PomcpConfig(candidates="all"))
+    ).plan(b)
     assert a3 == SENSE
 
 
@@ -149,7 +156,7 @@ def test_batching_does_not_change_the_search():
     """The kernel keeps all state in arrays: 3000 sims in one call or in batches agree."""
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 100, seed_stream(1))
-    cfg = SolverConfig(sims_per_move=3000, seed=5, rollout="random-legal")
+    cfg = SolverConfig(sims_per_move=3000, seed=5, pomcp=PomcpConfig(rollout="random-legal"))
     a = make_planner("pomcp", m, cfg)
     b_ = make_planner("pomcp", m, cfg)
     info_a = a.plan(b, 3000)[1]  # batches 64, 256, 1024, rest
@@ -184,7 +191,9 @@ def _dump(p: POMCP, node: int) -> dict:
 def test_tree_reuse_keeps_the_subtree_stats():
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 100, seed_stream(4))
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=4000, seed=3, max_nodes=8192))
+    p = make_planner(
+        "pomcp", m, SolverConfig(sims_per_move=4000, seed=3, pomcp=PomcpConfig(max_nodes=8192))
+    )
     a, info = p.plan(b)
     assert a == SENSE and not info.reused
     child = int(K.find_child(p.tree.nd, p.tree.ed, p.tree.ht, p.tree.root, SENSE, 1))
@@ -204,7 +213,9 @@ def test_tree_reuse_keeps_the_subtree_stats():
 def test_no_reuse_when_disabled():
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 100, seed_stream(4))
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=2000, reuse_tree=False))
+    p = make_planner(
+        "pomcp", m, SolverConfig(sims_per_move=2000, pomcp=PomcpConfig(reuse_tree=False))
+    )
     a, _ = p.plan(b)
     assert p.update(a, 1) is False and p.tree.root == -1
 
@@ -212,7 +223,9 @@ def test_no_reuse_when_disabled():
 def test_full_tree_keeps_searching():
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 100, seed_stream(4))
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=5000, max_nodes=16, max_edges=16))
+    p = make_planner(
+        "pomcp", m, SolverConfig(sims_per_move=5000, pomcp=PomcpConfig(max_nodes=16, max_edges=16))
+    )
     a, info = p.plan(b)
     assert info.simulations == 5000 and info.tree_nodes <= 16 and info.tree_edges <= 16
     assert a in (SENSE, 0, 2)  # a legal, sensible action; never a blind pick
@@ -231,7 +244,9 @@ def test_time_budget():
 def test_depth_override_and_random_rollout():
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 100, seed_stream(4))
-    p = make_planner("pomcp", m, SolverConfig(sims_per_move=3000, rollout="random"))
+    p = make_planner(
+        "pomcp", m, SolverConfig(sims_per_move=3000, pomcp=PomcpConfig(rollout="random"))
+    )
     _, info = p.plan(b, depth=2)
     assert info.max_depth <= 2
 
@@ -249,11 +264,11 @@ def test_fallback():
 
 def test_config_errors():
     with pytest.raises(SolverConfigError, match="did you mean 'random-legal'"):
-        SolverConfig(rollout="random_legal")
+        SolverConfig(pomcp=PomcpConfig(rollout="random_legal"))
     with pytest.raises(SolverConfigError, match="candidates"):
-        SolverConfig(candidates="unoin")
+        SolverConfig(pomcp=PomcpConfig(candidates="unoin"))
     with pytest.raises(SolverConfigError, match="ucb_c"):
-        SolverConfig(ucb_c=-1.0)
+        SolverConfig(pomcp=PomcpConfig(ucb_c=-1.0))
     with pytest.raises(SolverConfigError, match="power of two"):
         SolverConfig(legal_cache=1000)
     with pytest.raises(SolverConfigError, match="budget"):
@@ -268,7 +283,9 @@ def test_config_errors():
 def test_random_legal_rollout_policy_is_uniform_over_legal_actions(tries, state):
     """chi-square of the real rollout code's first action against uniform on the legal set,
     whether the draw comes from rejection or from the cached enumeration."""
-    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree  # a fresh legal-action cache
+    t = POMCP(
+        T.tiger(), SolverConfig(pomcp=PomcpConfig(max_nodes=16))
+    ).tree  # a fresh legal-action cache
     n_act = 8
     s0 = np.array([state, -1], np.int64)
     legal = [a for a in range(n_act) if T.sparse_legal(s0, a)]
@@ -291,7 +308,7 @@ def test_random_legal_rollout_policy_is_uniform_over_legal_actions(tries, state)
 
 
 def test_random_rollout_policy_is_uniform_over_all_actions():
-    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree
+    t = POMCP(T.tiger(), SolverConfig(pomcp=PomcpConfig(max_nodes=16))).tree
     out = np.empty((40_000, 2), np.int64)
     K.rollout_successors(
         T.sparse_step,

@@ -11,7 +11,7 @@ from scipy import stats
 from rospomdp.belief import ParticleBelief
 from rospomdp.compile.api import INIT_SIG, LEGAL_SIG, STEP_SIG
 from rospomdp.compile.rng import rand01, seed_stream
-from rospomdp.solvers import SolverConfig, make_planner
+from rospomdp.solvers import PomcpConfig, SolverConfig, make_planner
 from rospomdp.solvers import pomcp_kernel as K
 from rospomdp.solvers.mdp_heuristic import MDPHeuristic
 from rospomdp.solvers.pomcp import POMCP, Tree
@@ -92,7 +92,7 @@ def test_root_priors_are_the_particles_mean_q():
     mean table Q, except the simulated one, which has one more."""
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 50, seed_stream(3))
-    cfg = SolverConfig(sims_per_move=1, prior_visits=7, seed=2)
+    cfg = SolverConfig(sims_per_move=1, seed=2, pomcp=PomcpConfig(prior_visits=7))
     p = make_planner("pomcp", m, cfg)
     p.plan(b)
     kids = p.root_children()
@@ -138,11 +138,13 @@ def test_priors_keep_the_search_off_a_priced_trap():
     seeded search quit early)."""
     m = _corridor()
     b = ParticleBelief(m, np.zeros((10, 1), np.int64))
-    base = dict(sims_per_move=3000, ucb_c_mode="value", seed=1)
-    with_p = make_planner("pomcp", m, SolverConfig(prior_visits=10, **base))
+    base = dict(sims_per_move=3000, seed=1)
+    with_p = make_planner(
+        "pomcp", m, SolverConfig(**base, pomcp=PomcpConfig(prior_visits=10, ucb_c_mode="value"))
+    )
     a, _ = with_p.plan(b)
     assert a == 0 and with_p.root_children()[1][0] == 10
-    without = make_planner("pomcp", m, SolverConfig(**base))
+    without = make_planner("pomcp", m, SolverConfig(**base, pomcp=PomcpConfig(ucb_c_mode="value")))
     without.plan(b)
     assert without.root_children()[1][0] >= 1
 
@@ -151,7 +153,7 @@ def test_noop_redraws_make_the_rollout_uniform_over_state_changing_actions():
     """From findcan's (robot 1, can 1), sensing keeps the state at a cost: with redraws the
     first rollout step is uniform over the other three legal actions (chi-square), and
     sensing is never taken; without redraws it is taken a quarter of the time."""
-    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree
+    t = POMCP(T.tiger(), SolverConfig(pomcp=PomcpConfig(max_nodes=16))).tree
     m = T.findcan()
     s0 = np.array([1, 1, 0], np.int64)
     args = (t.lc,)
@@ -174,7 +176,7 @@ def test_out_of_redraws_the_best_draw_of_the_step_stands():
     """Boxed in (every action keeps the one state: check 0, bump -100, sense -1), a step
     that spends its 4 redraws takes the best of its 5 draws, not the last: the step is a
     check unless no draw was one (p (2/3)^5), then sense unless all five were bumps."""
-    t = POMCP(T.tiger(), SolverConfig(max_nodes=16)).tree
+    t = POMCP(T.tiger(), SolverConfig(pomcp=PomcpConfig(max_nodes=16))).tree
     m = T.boxed()
     s0 = np.zeros(1, np.int64)
     args = (t.lc,)
@@ -198,7 +200,7 @@ def test_blind_leaves_act_on_another_particle_and_senses_first():
     a policy blind to it would pick at random, so the planner senses first."""
     m = T.findcan()
     sure = ParticleBelief(m, np.array([[1, 1, 0]] * 40, np.int64))
-    cfg = SolverConfig(sims_per_move=3000, mdp_leaf="blind", seed=3, **T.PLAIN)
+    cfg = SolverConfig(sims_per_move=3000, seed=3, pomcp=PomcpConfig(mdp_leaf="blind", **T.PLAIN))
     p = make_planner("pomcp", m, cfg)
     a, info = p.plan(sure)
     assert a == T.FC_PICK and info.q[a] == pytest.approx(T.FC_GOAL - T.FC_COST)
@@ -206,7 +208,7 @@ def test_blind_leaves_act_on_another_particle_and_senses_first():
     p = make_planner("pomcp", m, cfg)
     assert p.plan(unsure)[0] == T.FC_SENSE
     with pytest.raises(Exception, match="mdp_leaf"):
-        SolverConfig(mdp_leaf="blnd")
+        SolverConfig(pomcp=PomcpConfig(mdp_leaf="blnd"))
 
 
 def test_cpu_budget_clock_charges_the_planning_thread():
@@ -229,23 +231,29 @@ def test_auto_priors_are_on_exactly_when_the_model_has_no_mdp_table():
     """prior_visits / ucb_c_scale None resolve to 0 / 1 with the MDP table and to 10 / 0.2
     without one (here: random-legal rollouts; RockSample(15,15): too many states); the
     searches are the explicit settings' searches, simulation for simulation."""
-    assert SolverConfig().priors_and_scale(True) == (0, 1.0)
-    assert SolverConfig().priors_and_scale(False) == (10, 0.2)
-    assert SolverConfig(prior_visits=3).priors_and_scale(True) == (3, 0.2)
-    assert SolverConfig(prior_visits=0, ucb_c_scale=2.0).priors_and_scale(False) == (0, 2.0)
+    assert PomcpConfig().priors_and_scale(True) == (0, 1.0)
+    assert PomcpConfig().priors_and_scale(False) == (10, 0.2)
+    assert PomcpConfig(prior_visits=3).priors_and_scale(True) == (3, 0.2)
+    assert PomcpConfig(prior_visits=0, ucb_c_scale=2.0).priors_and_scale(False) == (0, 2.0)
     m = T.findcan()
     b = ParticleBelief.from_initial(m, 200, seed_stream(4))
     for rollout, explicit in (("mdp", (0, 1.0)), ("random-legal", (10, 0.2))):
-        base = dict(sims_per_move=4000, seed=5, rollout=rollout)
-        auto = make_planner("pomcp", m, SolverConfig(**base))
+        base = dict(sims_per_move=4000, seed=5)
+        auto = make_planner("pomcp", m, SolverConfig(**base, pomcp=PomcpConfig(rollout=rollout)))
         n0, scale = explicit
-        same = make_planner("pomcp", m, SolverConfig(prior_visits=n0, ucb_c_scale=scale, **base))
+        same = make_planner(
+            "pomcp",
+            m,
+            SolverConfig(
+                **base, pomcp=PomcpConfig(rollout=rollout, prior_visits=n0, ucb_c_scale=scale)
+            ),
+        )
         a1, i1 = auto.plan(b)
         a2, i2 = same.plan(b)
         assert a1 == a2 and np.array_equal(i1.n, i2.n)
         assert np.array_equal(i1.q, i2.q, equal_nan=True) and i1.ucb_c == i2.ucb_c
     with pytest.raises(Exception, match="prior_visits"):
-        SolverConfig(prior_visits=-1)
+        SolverConfig(pomcp=PomcpConfig(prior_visits=-1))
 
 
 # ---- prior_states: a node's priors average the states that reach it --------------------------
@@ -272,9 +280,15 @@ def test_prior_states_average_the_q_of_the_states_that_reach_a_node():
     that reached the node, and j is binomial(k, 1/2)."""
     m = T.findcan()
     b = _half_and_half(m)
-    base = dict(sims_per_move=4000, prior_visits=5, ucb_c=1000.0, seed=4)
+    base = dict(sims_per_move=4000, seed=4)
     for m_states in (1, 10**6):
-        p = make_planner("pomcp", m, SolverConfig(prior_states=m_states, **base))
+        p = make_planner(
+            "pomcp",
+            m,
+            SolverConfig(
+                **base, pomcp=PomcpConfig(prior_visits=5, ucb_c=1000.0, prior_states=m_states)
+            ),
+        )
         p.plan(b)
         t = p.tree
         child = int(K.find_child(t.nd, t.ed, t.ht, t.root, 2, 0))
@@ -299,7 +313,9 @@ def test_a_reused_root_re_averages_its_priors_over_the_new_particles():
     prior_visits x (new prior - old prior) / visits."""
     m = T.findcan()
     b = _half_and_half(m)
-    cfg = SolverConfig(sims_per_move=4000, prior_visits=5, ucb_c=1000.0, prior_states=8, seed=4)
+    cfg = SolverConfig(
+        sims_per_move=4000, seed=4, pomcp=PomcpConfig(prior_visits=5, ucb_c=1000.0, prior_states=8)
+    )
     p = make_planner("pomcp", m, cfg)
     p.plan(b)
     assert p.update(2, 0)

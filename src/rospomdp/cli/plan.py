@@ -2,7 +2,9 @@
 
 Split from ``app`` only to keep each file short; like it, this module parses arguments and
 shows results, and leaves the work to ``rospomdp.execution.session``. Solver flags are made
-from ``SolverConfig``'s fields, one flag per field, so the CLI and the config cannot drift.
+from the fields of ``SolverConfig`` and its planner parts (``PomcpConfig``, flags without a
+prefix; ``DespotConfig``, ``--despot-``), one flag per field in one help group per planner, so
+the CLI and the config cannot drift.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from rospomdp.cli.report import (
 )
 
 
-# ---- solver flags, one per SolverConfig field ----------------------------------------------
+# ---- solver flags, one per field of SolverConfig, PomcpConfig and DespotConfig ----------
 def _field_help(f: dataclasses.Field[Any]) -> str:
     """A config field's flag help: its ``help`` metadata and its default (argparse lists
     the choices)."""
@@ -57,6 +59,7 @@ _SPECIAL = {
     "sims_per_move": "--sims",
     "particles": "--particles",
     "seed": "--seed",
+    "pomcp": None,
     "despot": None,
     "extra": None,
 }
@@ -94,9 +97,9 @@ def _add_fields(g: Any, cls: type, prefix: str, dest_prefix: str, skip: Any) -> 
 
 def add_solver_args(p: argparse.ArgumentParser) -> None:
     from rospomdp.solvers import available_planners
-    from rospomdp.solvers.base import DespotConfig, SolverConfig
+    from rospomdp.solvers.base import DespotConfig, PomcpConfig, SolverConfig
 
-    g = p.add_argument_group("planner (SolverConfig fields)")
+    g = p.add_argument_group("planner, both planners (rospomdp.solvers.SolverConfig)")
     g.add_argument(
         "--solver",
         default="pomcp",
@@ -121,6 +124,8 @@ def add_solver_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument("--particles", type=int, default=80, help="belief particles (default: 80)")
     _add_fields(g, SolverConfig, "", "", _SPECIAL)
+    pg = p.add_argument_group("POMCP (rospomdp.solvers.PomcpConfig, with --solver pomcp)")
+    _add_fields(pg, PomcpConfig, "", "pomcp__", ())
     d = p.add_argument_group("DESPOT (rospomdp.solvers.DespotConfig, with --solver despot)")
     _add_fields(d, DespotConfig, "despot-", "despot__", ())
 
@@ -144,19 +149,20 @@ def _optional(kind: Any) -> Any:
 
 
 def solver_config(args: argparse.Namespace) -> Any:
-    from rospomdp.solvers.base import DespotConfig, SolverConfig
+    from rospomdp.solvers.base import DespotConfig, PomcpConfig, SolverConfig
 
     kw: dict[str, Any] = {}
     for f in dataclasses.fields(SolverConfig):
         if f.name not in _SPECIAL and getattr(args, f.name, None) is not None:
             kw[f.name] = getattr(args, f.name)
-    dkw = {
-        f.name: getattr(args, "despot__" + f.name)
-        for f in dataclasses.fields(DespotConfig)
-        if getattr(args, "despot__" + f.name, None) is not None
-    }
-    if dkw:
-        kw["despot"] = DespotConfig(**dkw)
+    for name, cls in (("pomcp", PomcpConfig), ("despot", DespotConfig)):
+        own = {
+            f.name: getattr(args, f"{name}__{f.name}")
+            for f in dataclasses.fields(cls)
+            if getattr(args, f"{name}__{f.name}", None) is not None
+        }
+        if own:
+            kw[name] = cls(**own)
     if args.sims is not None:
         kw["sims_per_move"], kw["time_per_move"] = args.sims, None
     elif args.time is not None:

@@ -14,7 +14,7 @@ A sweep file (YAML)::
     backend: local                 # or ray (address: ...); workers: 2
     output: armadillo-sweep        # folder, relative to the sweep file
 
-A setting is a ``SolverConfig`` field (``sims`` and ``time`` stand for ``sims_per_move`` and
+A setting is a ``SolverConfig`` or ``PomcpConfig`` field (``sims`` and ``time`` stand for ``sims_per_move`` and
 ``time_per_move``), an ``EpisodeConfig`` field (``max_steps``, ``goal_belief``, ...;
 ``particles`` sets both), ``world`` or ``invalid_penalty``.
 
@@ -91,13 +91,13 @@ class SweepConfig:
     def job(self, seed: int, log_path: str | None, cache_dir: str | None) -> EpisodeJob:
         from rospomdp.solvers.base import SolverConfig
 
-        solver_fields = {f.name for f in dataclasses.fields(SolverConfig)}
+        solver_fields = SolverConfig.setting_names()
         episode_fields = {f.name for f in dataclasses.fields(EpisodeConfig)}
         skw = {k: v for k, v in self.settings.items() if k in solver_fields}
         ekw = {k: v for k, v in self.settings.items() if k in episode_fields}
         if "sims_per_move" in skw and "time_per_move" not in skw:
             skw["time_per_move"] = None  # a simulation budget alone: deterministic plans
-        scfg = SolverConfig(**{**skw, "seed": seed})
+        scfg = SolverConfig.from_settings({**skw, "seed": seed})
         ecfg = EpisodeConfig(**{**ekw, "seed": seed})
         spec = ModelSpec(self.model.path, self.settings.get("invalid_penalty"), cache_dir)
         return EpisodeJob(
@@ -169,7 +169,7 @@ def _short(key: str) -> str:
 def _setting_names() -> set[str]:
     from rospomdp.solvers.base import SolverConfig
 
-    names = {f.name for f in dataclasses.fields(SolverConfig)} - {"seed", "extra"}
+    names = set(SolverConfig.setting_names()) - {"seed"}
     names |= {f.name for f in dataclasses.fields(EpisodeConfig)} - {"seed"}
     return names | set(_MODEL_KEYS)
 
@@ -188,7 +188,7 @@ def _settings(raw: Any, where: str) -> dict[str, Any]:
             raise SweepSpecError(
                 f"{where}: unknown setting {k!r}"
                 + (f" ({hint})" if hint else "")
-                + "; expected a SolverConfig or EpisodeConfig field, sims, time, world or "
+                + "; expected a SolverConfig, PomcpConfig or EpisodeConfig field, sims, time, world or "
                 "invalid_penalty"
             )
         out[key] = v

@@ -1,8 +1,10 @@
 """Online planners behind one ``Planner`` interface, built by name with ``make_planner``.
 
 ``make_planner("pomcp", compiled, SolverConfig(...))`` gives POMCP (Silver & Veness 2010) over
-the cached numba kernel in ``pomcp_kernel``; ``"despot"`` gives AR-DESPOT (Ye et al. 2017,
-``despot_kernel``; its settings are ``SolverConfig.despot``). Both take their model-derived
+the cached numba kernel in ``pomcp_kernel`` (its own settings are ``SolverConfig.pomcp``, a
+``PomcpConfig``); ``"despot"`` gives AR-DESPOT (Ye et al. 2017, ``despot_kernel``; its settings
+are ``SolverConfig.despot``, a ``DespotConfig``). The fields of ``SolverConfig`` itself are
+shared by both, among them the risk bound ``max_invalid_risk`` (``risk``). Both take their model-derived
 bounds from ``bounds``; other solvers register with ``register_planner``.
 """
 
@@ -16,6 +18,7 @@ from rospomdp.solvers.base import (
     PlanInfo,
     Planner,
     PlanningError,
+    PomcpConfig,
     SolverConfig,
     SolverConfigError,
     SolverError,
@@ -55,6 +58,7 @@ __all__ = [
     "PlanInfo",
     "Planner",
     "PlanningError",
+    "PomcpConfig",
     "SolverConfig",
     "SolverConfigError",
     "SolverError",

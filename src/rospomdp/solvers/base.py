@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -28,7 +28,7 @@ CANDIDATES: dict[str, int] = {"union": 0, "state": 1, "all": 2}
 #: how a new leaf is valued when the MDP table is on -> kernel ``I_LEAF`` code
 MDP_LEAVES: dict[str, int] = {"value": 1, "rollout": 2, "blind": 3}
 
-#: how the automatic UCB constant is scaled -> kernel code (see ``SolverConfig.ucb_c_mode``)
+#: how the automatic UCB constant is scaled -> kernel code (see ``PomcpConfig.ucb_c_mode``)
 UCB_MODES: dict[str, int] = {"reward": 0, "return": 1, "value": 2}
 
 #: search time per move when the config sets no budget
@@ -151,117 +151,73 @@ def _opt(default: Any, help: str, choices: Any = None) -> Any:
 
 
 @dataclass(frozen=True)
-class SolverConfig:
-    """Planner settings; every field maps one for one onto a CLI flag, whose text is the
-    field's ``help`` metadata. Fields whose help starts with "POMCP" are POMCP's (its tree,
-    rollouts and priors), ``despot`` holds AR-DESPOT's own (``DespotConfig``), and the rest
-    (budget, depth, belief size, MDP table size, legal-action cache, threads, seed) are
-    shared. ``benchmarks/results/README.md`` has the measurements behind the defaults."""
+class PomcpConfig:
+    """POMCP's own settings (Silver & Veness 2010, with this package's model priors, MDP
+    leaf values and rollout redraws); the shared ones (budget, depth, belief size, MDP table
+    size, legal-action cache, threads, seed, risk bound) are ``SolverConfig``'s.
+    ``benchmarks/results/README.md`` has the measurements behind the defaults."""
 
     ucb_c: float | None = _opt(
         None,
-        "POMCP: UCB1 exploration constant on the return scale (none: automatic, ucb-c-scale "
-        "times the spread chosen by ucb-c-mode)",
+        "UCB1 exploration constant on the return scale (none: automatic, ucb-c-scale times "
+        "the spread chosen by ucb-c-mode)",
     )
     ucb_c_scale: float | None = _opt(
         None,
-        "POMCP: factor of the automatic exploration constant (none: 0.2 with prior visits "
-        "on, else 1)",
+        "factor of the automatic exploration constant (none: 0.2 with prior visits on, else 1)",
     )
     ucb_c_mode: str = _opt(
         "reward",
-        "POMCP: what the automatic constant scales: reward (largest minus smallest one-step "
-        "reward seen), return (standard deviation of the root returns), value (spread of the "
-        "MDP table's values)",
+        "what the automatic constant scales: reward (largest minus smallest one-step reward "
+        "seen), return (standard deviation of the root returns), value (spread of the MDP "
+        "table's values)",
         UCB_MODES,
     )
-    max_depth: int | None = _opt(None, "search depth in steps (none: the model's horizon)")
     rollout: str = _opt(
         "mdp",
-        "POMCP leaf value: random (uniform over all actions), random-legal (uniform over the "
+        "leaf value: random (uniform over all actions), random-legal (uniform over the "
         "state's legal actions), mdp (the fully observable MDP value from the model; "
         "random-legal beyond mdp-max-states)",
         ROLLOUTS,
     )
     candidates: str = _opt(
         "union",
-        "POMCP: actions a node considers: union (legal in some state that reached it, so "
+        "actions a node considers: union (legal in some state that reached it, so "
         "hidden-state illegality is priced), state (legal in the simulated state), all",
         CANDIDATES,
     )
-    max_nodes: int = _opt(1 << 19, "POMCP tree capacity in nodes (a full tree keeps rolling out)")
+    max_nodes: int = _opt(1 << 19, "tree capacity in nodes (a full tree keeps rolling out)")
     max_edges: int | None = _opt(
-        None, "POMCP tree capacity in (node, action) pairs (none: 4 x max-nodes)"
+        None, "tree capacity in (node, action) pairs (none: 4 x max-nodes)"
     )
-    particles: int = _opt(80, "belief particles the execution loop keeps")
     root_particles: int = _opt(
         0,
-        "POMCP: top the search sample up to this many exact posterior samples, found by "
-        "replaying the action/observation history from fresh initial states (0: off)",
+        "top the search sample up to this many exact posterior samples, found by replaying "
+        "the action/observation history from fresh initial states (0: off)",
     )
-    root_replay_tries: int = _opt(
-        20_000, "POMCP: most history replays spent finding root-particles samples"
-    )
-    time_per_move: float | None = _opt(None, "seconds of search per decision")
-    budget_clock: str = _opt(
-        "wall",
-        "what a seconds budget counts: wall (what a robot waits) or cpu (the planning "
-        "thread's CPU time, fair on a shared machine)",
-        ("wall", "cpu"),
-    )
-    sims_per_move: int | None = _opt(
-        None, "simulations (POMCP) or trials (DESPOT) per decision; alone, plans are deterministic"
-    )
-    reuse_tree: bool = _opt(True, "POMCP: keep the subtree under the executed step")
-    fallback: str = _opt(
-        "raise", "when no root action was simulated: raise, or the name of a safe action"
-    )
-    legal_tries: int | None = _opt(
-        None,
-        "rejection draws of a random legal action before the cached enumeration (none: by "
-        "the legal fraction of sampled states)",
-    )
-    legal_cache: int = _opt(1 << 16, "states whose legal-action sets are cached (power of two)")
-    mdp_max_states: int = _opt(
-        1 << 15, "most reachable states enumerated for the MDP table (more: table off)"
-    )
-    mdp_samples: int = _opt(16, "draws per (state, legal action) estimating the MDP table")
+    reuse_tree: bool = _opt(True, "keep the subtree under the executed step")
     prior_visits: int | None = _opt(
         None,
-        "POMCP: virtual visits of a new edge at the model's value for it (MDP Q, or one probe "
+        "virtual visits of a new edge at the model's value for it (MDP Q, or one probe "
         "step's reward); 0: off; none: 0 with the MDP table, 10 without",
     )
     prior_states: int = _opt(
         1,
-        "POMCP: simulated states a node's priors average (1: the state that created it; "
-        "more: the node's belief, QMDP-like)",
+        "simulated states a node's priors average (1: the state that created it; more: the "
+        "node's belief, QMDP-like)",
     )
     mdp_leaf: str = _opt(
         "value",
-        "POMCP with rollout mdp: value (the leaf state's table value), blind (the table "
-        "policy of another particle, acted out in the leaf state), rollout (random-legal "
-        "leaves, table kept for the priors)",
+        "with rollout mdp: value (the leaf state's table value), blind (the table policy of "
+        "another particle, acted out in the leaf state), rollout (random-legal leaves, table "
+        "kept for the priors)",
         MDP_LEAVES,
     )
     rollout_noop_redraws: int = _opt(
         8,
-        "POMCP rollouts: redraws of an action that returns to a visited state at no gain "
-        "(0: plain uniform rollouts)",
+        "rollouts: redraws of an action that returns to a visited state at no gain (0: plain "
+        "uniform rollouts)",
     )
-    max_invalid_risk: float | None = _opt(
-        None,
-        "never execute an action whose probability of being invalid (its preconditions "
-        "unmet) under the belief exceeds this; when none qualifies, the least risky one, "
-        "logged as a fallback (none: no bound)",
-    )
-    threads: int = _opt(
-        1, "root-parallel workers, each with its own tree and random stream (POMCP, DESPOT)"
-    )
-    despot: DespotConfig = field(
-        default_factory=lambda: DespotConfig(), metadata={"help": "AR-DESPOT's own settings"}
-    )
-    seed: int = _opt(0, "the planner's random stream")
-    extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
 
     def priors_and_scale(self, table: bool) -> tuple[int, float]:
         """The prior visits and c scale in force, with the MDP table on (``table``) or off:
@@ -277,7 +233,7 @@ class SolverConfig:
     def __post_init__(self) -> None:
         def bad(name: str, expected: str, hint: str | None = None) -> SolverConfigError:
             value = getattr(self, name)
-            msg = f"solver config: {name}={value!r}; expected {expected}"
+            msg = f"pomcp config: {name}={value!r}; expected {expected}"
             return SolverConfigError(msg + (f" ({hint})" if hint else ""))
 
         if self.ucb_c is not None and not (math.isfinite(self.ucb_c) and self.ucb_c >= 0):
@@ -291,10 +247,6 @@ class SolverConfig:
             raise bad("ucb_c_mode", f"one of {sorted(UCB_MODES)}", hint)
         if self.root_particles < 0:
             raise bad("root_particles", "an int >= 0 (0: search the belief's particles only)")
-        if self.root_replay_tries < 0:
-            raise bad("root_replay_tries", "an int >= 0")
-        if self.max_depth is not None and self.max_depth < 1:
-            raise bad("max_depth", "an int >= 1 or None (the model's horizon)")
         if self.rollout not in ROLLOUTS:
             raise bad("rollout", f"one of {sorted(ROLLOUTS)}", did_you_mean(self.rollout, ROLLOUTS))
         if self.mdp_leaf not in MDP_LEAVES:
@@ -307,6 +259,81 @@ class SolverConfig:
             raise bad("max_nodes", "an int >= 16")
         if self.max_edges is not None and self.max_edges < 16:
             raise bad("max_edges", "an int >= 16 or None")
+        if self.prior_visits is not None and self.prior_visits < 0:
+            raise bad("prior_visits", "an int >= 0 (0: off) or None (auto)")
+        if self.prior_states < 1:
+            raise bad("prior_states", "an int >= 1 (1: the state that created the node)")
+        if self.rollout_noop_redraws < 0:
+            raise bad("rollout_noop_redraws", "an int >= 0 (0: off)")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Planner settings; every field maps one for one onto a CLI flag, whose text is the
+    field's ``help`` metadata. The fields here are shared by every planner (budget, depth,
+    belief size, MDP table size, legal-action cache, threads, seed, risk bound); ``pomcp``
+    holds POMCP's own (``PomcpConfig``) and ``despot`` AR-DESPOT's (``DespotConfig``), whose
+    flags keep their names (``--ucb-c``, ``--despot-lam``). A planner reads only its own
+    part, so e.g. ``pomcp`` does not change DESPOT's decisions."""
+
+    max_depth: int | None = _opt(None, "search depth in steps (none: the model's horizon)")
+    particles: int = _opt(80, "belief particles the execution loop keeps")
+    root_replay_tries: int = _opt(
+        20_000,
+        "most history replays spent finding exact posterior samples (POMCP's root-particles, "
+        "DESPOT's exact-scenarios)",
+    )
+    time_per_move: float | None = _opt(None, "seconds of search per decision")
+    budget_clock: str = _opt(
+        "wall",
+        "what a seconds budget counts: wall (what a robot waits) or cpu (the planning "
+        "thread's CPU time, fair on a shared machine)",
+        ("wall", "cpu"),
+    )
+    sims_per_move: int | None = _opt(
+        None, "simulations (POMCP) or trials (DESPOT) per decision; alone, plans are deterministic"
+    )
+    fallback: str = _opt(
+        "raise", "when no root action was simulated: raise, or the name of a safe action"
+    )
+    legal_tries: int | None = _opt(
+        None,
+        "rejection draws of a random legal action before the cached enumeration (none: by "
+        "the legal fraction of sampled states)",
+    )
+    legal_cache: int = _opt(1 << 16, "states whose legal-action sets are cached (power of two)")
+    mdp_max_states: int = _opt(
+        1 << 15, "most reachable states enumerated for the MDP table (more: table off)"
+    )
+    mdp_samples: int = _opt(16, "draws per (state, legal action) estimating the MDP table")
+    max_invalid_risk: float | None = _opt(
+        None,
+        "never execute an action whose probability of being invalid (its preconditions "
+        "unmet) under the belief exceeds this; when none qualifies, the least risky one, "
+        "logged as a fallback (none: no bound)",
+    )
+    threads: int = _opt(
+        1, "root-parallel workers, each with its own tree and random stream (POMCP, DESPOT)"
+    )
+    pomcp: PomcpConfig = field(
+        default_factory=lambda: PomcpConfig(), metadata={"help": "POMCP's own settings"}
+    )
+    despot: DespotConfig = field(
+        default_factory=lambda: DespotConfig(), metadata={"help": "AR-DESPOT's own settings"}
+    )
+    seed: int = _opt(0, "the planner's random stream")
+    extra: dict[str, Any] = field(default_factory=dict, compare=False, hash=False)
+
+    def __post_init__(self) -> None:
+        def bad(name: str, expected: str, hint: str | None = None) -> SolverConfigError:
+            value = getattr(self, name)
+            msg = f"solver config: {name}={value!r}; expected {expected}"
+            return SolverConfigError(msg + (f" ({hint})" if hint else ""))
+
+        if self.root_replay_tries < 0:
+            raise bad("root_replay_tries", "an int >= 0")
+        if self.max_depth is not None and self.max_depth < 1:
+            raise bad("max_depth", "an int >= 1 or None (the model's horizon)")
         if self.particles < 1:
             raise bad("particles", "an int >= 1")
         if self.time_per_move is not None and not self.time_per_move > 0:
@@ -322,18 +349,30 @@ class SolverConfig:
             raise bad("mdp_max_states", "an int >= 1")
         if self.mdp_samples < 1:
             raise bad("mdp_samples", "an int >= 1")
-        if self.prior_visits is not None and self.prior_visits < 0:
-            raise bad("prior_visits", "an int >= 0 (0: off) or None (auto)")
-        if self.prior_states < 1:
-            raise bad("prior_states", "an int >= 1 (1: the state that created the node)")
-        if self.rollout_noop_redraws < 0:
-            raise bad("rollout_noop_redraws", "an int >= 0 (0: off)")
         if self.threads < 1:
             raise bad("threads", "an int >= 1")
-        if self.max_invalid_risk is not None and not 0 <= self.max_invalid_risk <= 1:
-            raise bad("max_invalid_risk", "a probability in [0, 1] or None (no bound)")
         if self.legal_cache < 16 or self.legal_cache & (self.legal_cache - 1):
             raise bad("legal_cache", "a power of two >= 16")
+        if self.max_invalid_risk is not None and not 0 <= self.max_invalid_risk <= 1:
+            raise bad("max_invalid_risk", "a probability in [0, 1] or None (no bound)")
+        for name, kind in (("pomcp", PomcpConfig), ("despot", DespotConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise bad(name, f"a {kind.__name__}")
+
+    @classmethod
+    def setting_names(cls) -> frozenset[str]:
+        """The flat setting names ``from_settings`` takes: the shared fields and POMCP's."""
+        shared = {f.name for f in fields(cls)} - {"pomcp", "despot", "extra"}
+        return frozenset(shared | {f.name for f in fields(PomcpConfig)})
+
+    @classmethod
+    def from_settings(cls, settings: dict[str, Any]) -> SolverConfig:
+        """A config from flat settings (a sweep file's): POMCP's field names go into
+        ``pomcp``, the rest are the shared fields."""
+        own = {f.name for f in fields(PomcpConfig)}
+        pomcp = {k: v for k, v in settings.items() if k in own}
+        rest = {k: v for k, v in settings.items() if k not in own}
+        return cls(**rest, pomcp=PomcpConfig(**pomcp))
 
 
 @dataclass(frozen=True)

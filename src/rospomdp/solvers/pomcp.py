@@ -98,13 +98,13 @@ class _Worker:
 
 
 class POMCP:
-    """POMCP planner (``make_planner("pomcp", compiled, config)``).
+    """POMCP planner (``make_planner("pomcp", compiled, config)``; settings in
+    ``config.pomcp``).
 
     Each simulation draws a start state uniformly from the belief's particles, descends the
-    tree by UCB1 over the node's candidate actions (``config.candidates``; default the union of
+    tree by UCB1 over the node's candidate actions (``candidates``; default the union of
     actions legal in any state that reached the node, so hidden-state illegality is priced),
-    expands one node, values it by a rollout (``config.rollout``) and backs up discounted
-    returns. Depth (tree + rollout) is ``config.max_depth`` or the model's horizon, or the
+    expands one node, values it by a rollout (``rollout``) and backs up discounted returns. Depth (tree + rollout) is ``config.max_depth`` or the model's horizon, or the
     ``depth`` given to ``plan`` (e.g. the steps left in the episode).
     """
 
@@ -125,25 +125,25 @@ class POMCP:
                 )
             self.fallback_action = self.action_names.index(config.fallback)
         self.depth = int(config.max_depth or compiled.horizon)
-        max_edges = config.max_edges or 4 * config.max_nodes
-        self.tree = Tree(self.n_actions, config.max_nodes, max_edges, config.legal_cache)
+        max_edges = config.pomcp.max_edges or 4 * config.pomcp.max_nodes
+        self.tree = Tree(self.n_actions, config.pomcp.max_nodes, max_edges, config.legal_cache)
         self.fp = np.zeros(K.N_FP, np.float64)
         self.ip = np.zeros(K.N_IP, np.int64)
-        self.fp[K.F_C] = -1.0 if config.ucb_c is None else config.ucb_c
+        self.fp[K.F_C] = -1.0 if config.pomcp.ucb_c is None else config.pomcp.ucb_c
         self.fp[K.F_GAMMA] = float(compiled.discount)
-        self.ip[K.I_ROLLOUT] = ROLLOUTS[config.rollout]
+        self.ip[K.I_ROLLOUT] = ROLLOUTS[config.pomcp.rollout]
         self.ip[K.I_NACT] = self.n_actions
         tries = config.legal_tries
         self.ip[K.I_TRIES] = auto_legal_tries(compiled) if tries is None else tries
-        self.ip[K.I_CAND] = CANDIDATES[config.candidates]
-        self.ip[K.I_CMODE] = UCB_MODES[config.ucb_c_mode]
-        self.ip[K.I_NOOP] = config.rollout_noop_redraws
-        self.ip[K.I_PSTATES] = config.prior_states
-        self._set_priors(config.rollout == "mdp")  # again per plan, once the table is known
+        self.ip[K.I_CAND] = CANDIDATES[config.pomcp.candidates]
+        self.ip[K.I_CMODE] = UCB_MODES[config.pomcp.ucb_c_mode]
+        self.ip[K.I_NOOP] = config.pomcp.rollout_noop_redraws
+        self.ip[K.I_PSTATES] = config.pomcp.prior_states
+        self._set_priors(config.pomcp.rollout == "mdp")  # again per plan, once the table is known
         self.rng = seed_stream(config.seed)
         self._reused = False
         self.mdp: MDPHeuristic | None = None
-        if config.rollout == "mdp":
+        if config.pomcp.rollout == "mdp":
             self.mdp = MDPHeuristic(
                 int(compiled.state_size),
                 self.depth,
@@ -151,11 +151,11 @@ class POMCP:
                 config.mdp_samples,
                 config.mdp_max_states * 128,
             )
-            self.ip[K.I_LEAF] = MDP_LEAVES[config.mdp_leaf]
+            self.ip[K.I_LEAF] = MDP_LEAVES[config.pomcp.mdp_leaf]
         # root-parallel workers beyond the first: their own tree, counters and stream
         self._extra = [
             _Worker(
-                Tree(self.n_actions, config.max_nodes, max_edges, config.legal_cache),
+                Tree(self.n_actions, config.pomcp.max_nodes, max_edges, config.legal_cache),
                 self.fp.copy(),
                 self.ip.copy(),
                 seed_stream(config.seed, w),
@@ -166,8 +166,8 @@ class POMCP:
         self.reset()
 
     def _set_priors(self, table: bool) -> None:
-        """Prior visits and c scale for the kernel, auto values resolved (``SolverConfig``)."""
-        n0, scale = self.config.priors_and_scale(table)
+        """Prior visits and c scale for the kernel, auto values resolved (``PomcpConfig``)."""
+        n0, scale = self.config.pomcp.priors_and_scale(table)
         self.ip[K.I_PRIOR] = n0
         self.fp[K.F_CSCALE] = scale
 
@@ -347,7 +347,7 @@ class POMCP:
     def _root_sample(self, belief: Any, particles: np.ndarray) -> np.ndarray:
         """The belief's particles topped up to ``root_particles`` (``posterior_sample``)."""
         return posterior_sample(
-            self.compiled, belief, particles, self.config.root_particles,
+            self.compiled, belief, particles, self.config.pomcp.root_particles,
             self.config.root_replay_tries, self.rng,
         )  # fmt: skip
 
@@ -357,7 +357,7 @@ class POMCP:
         for w in self._workers():
             t = w.tree
             child = -1
-            if self.config.reuse_tree and t.root >= 0:
+            if self.config.pomcp.reuse_tree and t.root >= 0:
                 child = int(K.find_child(t.nd, t.ed, t.ht, t.root, int(action), int(obs)))
             if child < 0:
                 t.reset()
