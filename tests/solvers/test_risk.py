@@ -4,6 +4,8 @@ fallback, and unchanged decisions without a bound or with bound 1."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,8 @@ from rospomdp.solvers.risk import invalid_probability
 from tests.solvers import pomdp_toys as T
 
 MOVE0, MOVE1, MOVE2, SENSE, PICK = range(5)
+ROOT = Path(__file__).resolve().parents[2]
+PLACES = ("near_elevator1", "outside_lab211")
 PLANNERS = ("pomcp", "despot")
 
 
@@ -87,6 +91,32 @@ def test_no_bound_and_bound_one_decide_exactly_as_before(name):
             p.update(a, 0)
         runs.append(out)
     np.testing.assert_equal(runs[0], runs[1])
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_a_fallback_is_an_event_of_the_episode_log(name):
+    """ARMadillo with the robot's place unknown (near_elevator1 or outside_lab211, half the
+    particles each): every action is invalid in at least half of them, so with EPS = 0.1 the
+    first step is a logged fallback to a least risky (0.5) action."""
+    from rospomdp.execution.loop import Episode, EpisodeConfig
+    from rospomdp.execution.session import compile_path
+    from rospomdp.execution.world import SimulatedWorld
+
+    c = compile_path(ROOT / "examples" / "armadillo")
+    planner = make_planner(name, c, SolverConfig(sims_per_move=100, seed=1, max_invalid_risk=0.1))
+    ep = Episode(c, planner, SimulatedWorld(c, seed=1, world=1), EpisodeConfig(seed=1, max_steps=1))
+    rows = ep.belief.particles.copy()
+    here, there = (ep.state_names.index(f"near(armadillo,{p})") for p in PLACES)
+    rows[::2, here], rows[::2, there] = 0, 1
+    ep.belief = ParticleBelief(c, rows)
+    risk = invalid_probability(c, rows)
+    assert risk.min() == 0.5
+    ep.run()
+    events = [r for r in ep.log.records if r.get("type") == "event"]
+    step = next(r for r in ep.log.records if r.get("type") == "step")
+    assert [e["event"] for e in events] == ["risk_fallback"]
+    assert events[0]["action"] == step["action"] and events[0]["invalid_risk"] == 0.5
+    assert step["planning"]["risk_fallback"] and step["planning"]["invalid_risk"] == 0.5
 
 
 def test_bound_must_be_a_probability():
