@@ -217,7 +217,8 @@ def test_armadillo_episode_with_navigation_as_an_action(ros_master, tmp_path):
     compiled = compile_path(ARMADILLO)
     try:
         with DispatcherExecutor.for_model(disp.info["url"], compiled.model) as ex:
-            scfg = SolverConfig(sims_per_move=5000, time_per_move=None, seed=1, pomcp=PomcpConfig(candidates="state"))  # fmt: skip
+            scfg = SolverConfig(sims_per_move=5000, time_per_move=None, seed=1,
+                                pomcp=PomcpConfig(candidates="state"))  # fmt: skip
             r = run_one(compiled, "pomcp", scfg, EpisodeConfig(seed=1, max_steps=25),
                         executor=ex, log_path=tmp_path / "episode.jsonl")  # fmt: skip
         assert r.reached_goal, r.reason
