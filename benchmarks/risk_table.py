@@ -101,17 +101,28 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", metavar="LABEL=DIR", help="a run's label and log folder")
     p.add_argument("--seeds", default="500-599", help="seed range FIRST-LAST (default 500-599)")
+    p.add_argument(
+        "--same-seeds",
+        action="store_true",
+        help="only the seeds every run has finished (a side-by-side of unfinished runs)",
+    )
     args = p.parse_args(argv)
     first, last = (int(x) for x in args.seeds.split("-"))
-    rows = []
+    runs = []
     for run in args.runs:
         label, _, folder = run.partition("=")
         eps = read_episodes(Path(folder), range(first, last + 1))
         if not eps:
             sys.stderr.write(f"{folder}: no finished episode with a seed in {args.seeds}\n")
             return 1
-        rows.append((label, summarize(eps)))
-    sys.stdout.write(table(rows) + "\n")
+        runs.append((label, eps))
+    if args.same_seeds:
+        common = set.intersection(*({ep[0]["config"]["seed"] for ep in eps} for _, eps in runs))
+        runs = [
+            (label, [ep for ep in eps if ep[0]["config"]["seed"] in common]) for label, eps in runs
+        ]
+        sys.stdout.write(f"{len(common)} seeds every run finished: {sorted(common)}\n\n")
+    sys.stdout.write(table([(label, summarize(eps)) for label, eps in runs]) + "\n")
     return 0
 
 
