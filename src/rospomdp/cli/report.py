@@ -6,7 +6,6 @@ the work is in ``rospomdp.report`` and ``rospomdp.execution.sweep``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -95,9 +94,8 @@ def write_eval_report(args: argparse.Namespace, result: dict[str, Any]) -> None:
 
         ev = evaluation_from_eval_json(result, label, args.path)
         ev.settings = {"model": label, "world": args.world, "planner": args.solver}
-        ev.settings.update(dataclasses.asdict(solver_config(args)))
+        ev.settings.update(solver_config(args).settings())
         ev.settings.pop("seed", None)
-        ev.settings.pop("extra", None)
         out = Path(args.report)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(render_html([ev], title=title), encoding="utf-8")

@@ -439,7 +439,7 @@ def _solver_dict(planner: Any) -> dict[str, Any]:
     cfg = getattr(planner, "config", None)
     if cfg is None:
         return {}
-    d = asdict(cfg)
+    d = cfg.settings() if hasattr(cfg, "settings") else asdict(cfg)  # SolverConfig: flat
     d.pop("extra", None)
     d["name"] = type(planner).__name__
     return d

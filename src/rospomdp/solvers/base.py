@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -364,6 +364,14 @@ class SolverConfig:
         """The flat setting names ``from_settings`` takes: the shared fields and POMCP's."""
         shared = {f.name for f in fields(cls)} - {"pomcp", "despot", "extra"}
         return frozenset(shared | {f.name for f in fields(PomcpConfig)})
+
+    def settings(self) -> dict[str, Any]:
+        """The flat settings, as episode-log headers and reports show them: the shared
+        fields and POMCP's by name, ``despot`` as a dict of its fields."""
+        out = asdict(self)
+        out.update(out.pop("pomcp"))
+        out.pop("extra")
+        return out
 
     @classmethod
     def from_settings(cls, settings: dict[str, Any]) -> SolverConfig:
