@@ -6,7 +6,8 @@ For each log folder (``LABEL=DIR``): the episodes whose seeds are in ``--seeds``
 rate, the mean discounted return (± standard error), and for bounded runs the check of the
 bound: the largest believed invalid probability of an executed action that was not a logged
 fallback, the fallbacks, and the sum of the bounded actions' believed invalid probabilities
-(the expected number of invalid ones) beside the number observed. Logs without the believed
+(the expected number of invalid ones) beside the number observed, with the Poisson chance of
+seeing at least that many. Logs without the believed
 probability (runs from before the risk bound) show "-" there.
 
     python benchmarks/risk_table.py none-w1=LOGS/arm1s-w1 eps0.05-w1=LOGS/risk-0.05-w1 ...
@@ -73,10 +74,17 @@ def ep0_eps(episodes: list[list[dict[str, Any]]]) -> float | None:
     return episodes[0][0]["solver"].get("max_invalid_risk") if episodes else None
 
 
+def poisson_tail(mean: float, k: int) -> float:
+    """P(X >= k) for X ~ Poisson(mean): how surprising k invalid bounded actions are when
+    their believed probabilities sum to ``mean`` (independent steps, small probabilities)."""
+    return 1.0 - sum(math.exp(-mean) * mean**i / math.factorial(i) for i in range(k))
+
+
 def table(rows: list[tuple[str, dict[str, Any]]]) -> str:
     head = (
         "| run | EPS | episodes | invalid / 200 ep. | success | mean discounted return | "
-        "max believed risk (not fallback) | fallbacks | bounded: expected / observed invalid |"
+        "max believed risk (not fallback) | fallbacks | bounded: expected / observed invalid "
+        "(P[>= observed]) |"
     )
     lines = [head, "|" + "---|" * 9]
     for label, s in rows:
@@ -87,7 +95,8 @@ def table(rows: list[tuple[str, dict[str, Any]]]) -> str:
         exp = (
             "-"
             if s["expected_invalid"] is None
-            else f"{s['expected_invalid']:.2f} / {s['observed_invalid']}"
+            else f"{s['expected_invalid']:.2f} / {s['observed_invalid']} "
+            f"(p = {poisson_tail(s['expected_invalid'], s['observed_invalid']):.2f})"
         )
         eps = "none" if s["eps"] is None else f"{s['eps']:g}"
         lines.append(
@@ -121,7 +130,12 @@ def main(argv: list[str] | None = None) -> int:
         runs = [
             (label, [ep for ep in eps if ep[0]["config"]["seed"] in common]) for label, eps in runs
         ]
-        sys.stdout.write(f"{len(common)} seeds every run finished: {sorted(common)}\n\n")
+        seeds = sorted(common)
+        if not seeds:
+            sys.stderr.write("no seed was finished by every run\n")
+            return 1
+        span = f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else seeds
+        sys.stdout.write(f"{len(seeds)} seeds every run finished: {span}\n\n")
     sys.stdout.write(table([(label, summarize(eps)) for label, eps in runs]) + "\n")
     return 0
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -38,8 +39,14 @@ def test_the_table_counts_what_the_logs_say(tmp_path, capsys):
     bounded, free = tmp_path / "bounded", tmp_path / "free"
     assert risk_table.main(["--same-seeds", f"b={bounded}", f"f={free}"]) == 0
     out = capsys.readouterr().out
-    assert "2 seeds every run finished: [501, 502]" in out
+    assert "2 seeds every run finished: 501-502" in out
     rows = [line for line in out.splitlines() if line.startswith("| b ") or line.startswith("| f ")]
     assert len(rows) == 2 and "| 0.05 | 2 |" in rows[0] and "| none | 2 |" in rows[1]
     first = json.loads((bounded / "episode-500.jsonl").read_text().splitlines()[0])
     assert first["solver"]["max_invalid_risk"] == 0.05
+
+
+def test_poisson_tail():
+    assert risk_table.poisson_tail(2.0, 0) == 1.0
+    assert abs(risk_table.poisson_tail(2.0, 1) - (1 - math.exp(-2.0))) < 1e-12
+    assert abs(risk_table.poisson_tail(2.0, 2) - (1 - 3 * math.exp(-2.0))) < 1e-12
