@@ -39,7 +39,7 @@ from rospomdp.execution.world import SimulatedWorld, WorldSpec, runtimes_of_mode
 from rospomdp.io.loader import load_model
 from rospomdp.learn.api import LearnResult, learn, write_learned
 from rospomdp.learn.online import learn_while_acting
-from rospomdp.solvers.base import SolverConfig
+from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "examples" / "armadillo"
@@ -72,7 +72,9 @@ CAN_PLACES = ("corridor", "outside_lab211")
 # ---- planning ------------------------------------------------------------------------------
 def solver_config(args: argparse.Namespace) -> SolverConfig:
     return SolverConfig(
-        sims_per_move=args.sims, time_per_move=None, root_particles=args.root_particles
+        sims_per_move=args.sims,
+        time_per_move=None,
+        pomcp=PomcpConfig(root_particles=args.root_particles),
     )
 
 

@@ -53,12 +53,12 @@ WARM_CACHE=$(mktemp -d)
 ROSPOMDP_CACHE="$WARM_CACHE" .venv/bin/python - <<'PY'
 from rospomdp.belief import ParticleBelief
 from rospomdp.gym import POMDPEnv
-from rospomdp.solvers import SolverConfig, available_planners, make_planner
+from rospomdp.solvers import PomcpConfig, SolverConfig, available_planners, make_planner
 
 world = POMDPEnv("examples/armadillo", world=2)
 for name in available_planners():
     belief = ParticleBelief.from_initial(world.compiled, 50, rng=0)
-    config = SolverConfig(sims_per_move=300, root_particles=100, seed=0)
+    config = SolverConfig(sims_per_move=300, seed=0, pomcp=PomcpConfig(root_particles=100))
     planner = make_planner(name, world.compiled, config)
     world.reset(seed=0)
     for _ in range(3):

@@ -349,6 +349,9 @@ class Episode:
                 a, info = self.planner.plan(self.belief, self.budget, depth=depth)
                 self.planning_times.append(time.perf_counter() - t0)
                 self._tree = self._search_tree()  # before update() re-roots the tree
+                if getattr(info, "risk_fallback", False):  # solvers.risk: no action met the bound
+                    self.log.write({"type": "event", "t": self.t, "event": "risk_fallback",
+                                    "action": self.names[a], "invalid_risk": info.invalid_risk})  # fmt: skip
             if self.observer is not None:
                 self.observer.on_action(self.t, self.names[a])
             outcome = self._execute(ActionCall(*_split(self.c, a)), rid)
@@ -494,7 +497,7 @@ def _solver_dict(planner: Any) -> dict[str, Any]:
     cfg = getattr(planner, "config", None)
     if cfg is None:
         return {}
-    d = asdict(cfg)
+    d = cfg.settings() if hasattr(cfg, "settings") else asdict(cfg)  # SolverConfig: flat
     d.pop("extra", None)
     d["name"] = type(planner).__name__
     return d
