@@ -79,7 +79,7 @@ def test_roslaunch_of_the_example_reaches_the_goal(compiled, tmp_path):
 
     from rospomdp.execution.loop import EpisodeConfig
     from rospomdp.execution.session import run_one
-    from rospomdp.solvers.base import SolverConfig
+    from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
     trace = tmp_path / "trace.jsonl"
     stack = launch_armadillo(ARMADILLO, world=2, seed=2, trace=trace,
@@ -98,7 +98,12 @@ def test_roslaunch_of_the_example_reaches_the_goal(compiled, tmp_path):
                 compiled,
                 "pomcp",
                 # as test_planner_ros's world-2 run, which reaches the goal
-                SolverConfig(sims_per_move=5000, time_per_move=None, seed=2, candidates="state"),
+                SolverConfig(
+                    sims_per_move=5000,
+                    time_per_move=None,
+                    seed=2,
+                    pomcp=PomcpConfig(candidates="state"),
+                ),
                 EpisodeConfig(seed=2, max_steps=25),
                 executor=ex,
             )

@@ -166,7 +166,7 @@ def test_overrunning_navigation_is_stopped_at_its_quantile_read_as_failure(
     goal."""
     from rospomdp.execution.loop import EpisodeConfig
     from rospomdp.execution.session import compile_path, run_one
-    from rospomdp.solvers.base import SolverConfig
+    from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
     mapping = scaled_copy(ARMADILLO / "ros" / "mapping_action.yaml", tmp_path / "m.json", 0.1)
     trace = tmp_path / "trace.jsonl"
@@ -181,7 +181,7 @@ def test_overrunning_navigation_is_stopped_at_its_quantile_read_as_failure(
     try:
         with DispatcherExecutor.for_model(disp.info["url"], compiled.model) as ex:
             scfg = SolverConfig(sims_per_move=5000, time_per_move=None, seed=1,
-                                candidates="state")  # fmt: skip
+                                pomcp=PomcpConfig(candidates="state"))  # fmt: skip
             r = run_one(compiled, "pomcp", scfg, EpisodeConfig(seed=1, max_steps=30),
                         executor=ex, log_path=log_path)  # fmt: skip
         assert r.reached_goal, r.reason

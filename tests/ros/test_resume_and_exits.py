@@ -164,7 +164,7 @@ def test_demo_stopped_by_a_signal_leaves_nothing_behind(tmp_path, sig):
     env = dict(os.environ, TMPDIR=str(tmpdir))
     for k in ("ROS_MASTER_URI", "ROS_HOME"):
         env.pop(k, None)
-    demo = subprocess.Popen([*CLI, "demo", "--ros", "--max-steps", "40", "--sims", "200"],
+    demo = subprocess.Popen([*CLI, "demo", "--ros", "--max-steps", "40", "--time", "2"],
                             cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:

@@ -19,6 +19,7 @@ FLAGS = {
     "--mdp-leaf", "--rollout-noop-redraws",
     "--despot-scenarios", "--despot-lam", "--despot-xi", "--despot-depth", "--despot-lower",
     "--despot-gap", "--despot-exact-scenarios", "--despot-max-nodes", "--despot-pool-mb",
+    "--despot-abstraction-states",
 }  # fmt: skip
 
 

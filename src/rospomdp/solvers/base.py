@@ -374,8 +374,9 @@ class SolverConfig:
 
     @classmethod
     def setting_names(cls) -> frozenset[str]:
-        """The flat setting names ``from_settings`` takes: the shared fields and POMCP's."""
-        shared = {f.name for f in fields(cls)} - {"pomcp", "despot", "extra"}
+        """The flat setting names ``from_settings`` takes: the shared fields, POMCP's, and
+        ``despot`` (a mapping of ``DespotConfig`` fields)."""
+        shared = {f.name for f in fields(cls)} - {"pomcp", "extra"}
         return frozenset(shared | {f.name for f in fields(PomcpConfig)})
 
     def settings(self) -> dict[str, Any]:
