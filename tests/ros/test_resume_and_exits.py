@@ -164,7 +164,10 @@ def test_demo_stopped_by_a_signal_leaves_nothing_behind(tmp_path, sig):
     env = dict(os.environ, TMPDIR=str(tmpdir))
     for k in ("ROS_MASTER_URI", "ROS_HOME"):
         env.pop(k, None)
-    demo = subprocess.Popen([*CLI, "demo", "--ros", "--max-steps", "40", "--time", "2"],
+    # POMCP spends all of its 2 s on each decision, so the signal sent 1 s after the dispatcher
+    # is up lands mid-episode (DESPOT stops once its bounds meet and can finish within 1 s)
+    demo = subprocess.Popen([*CLI, "demo", "--ros", "--max-steps", "40", "--solver", "pomcp",
+                             "--time", "2"],
                             cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:

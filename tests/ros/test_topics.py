@@ -57,7 +57,6 @@ def test_episode_on_topics_and_rostopic_echo(ros_node, ros_master):
 
     rospy = ros_node
     got: dict[str, list[dict]] = {t: [] for t in TOPICS}
-    order: list[tuple[str, dict]] = []
     lock = threading.Lock()
 
     def cb(topic):
@@ -65,7 +64,6 @@ def test_episode_on_topics_and_rostopic_echo(ros_node, ros_master):
             with lock:
                 body = json.loads(msg.data)
                 got[topic].append(body)
-                order.append((topic, body))
 
         return f
 
@@ -84,8 +82,8 @@ def test_episode_on_topics_and_rostopic_echo(ros_node, ros_master):
             observer=pub,
         )
         n = result.steps
-        _wait(lambda: len(got["/rospomdp/belief"]) == n + 1 and len(got["/rospomdp/events"]) >= 2,
-              10, "every message")  # fmt: skip
+        _wait(lambda: len(got["/rospomdp/belief"]) == n + 1 and len(got["/rospomdp/events"]) >= 2
+              and len(got["/rospomdp/observation"]) == n, 10, "every message")  # fmt: skip
         echo = subprocess.run(
             ["rostopic", "echo", "-n", "1", "/rospomdp/belief"],
             env=ros_master.env(), capture_output=True, text=True, timeout=30,
@@ -112,11 +110,12 @@ def test_episode_on_topics_and_rostopic_echo(ros_node, ros_master):
     assert beliefs[0]["marginals"]["object_at(can,corridor)"] == pytest.approx(0.6, abs=0.15)
     assert beliefs[-1]["goal_probability"] == 1.0
     assert all(m["episode"] == episode for body in got.values() for m in body)
-    # the action of step t is out before its step (a long skill is visible while it runs)
+    # the action of step t is out before its step (a long skill is visible while it runs);
+    # seq is the publication order across topics (the arrival order across topics is not)
     for t in range(n):
-        i_action = order.index(("/rospomdp/action", actions[t]))
-        i_step = order.index(("/rospomdp/observation", steps[t]))
-        assert i_action < i_step
+        assert beliefs[t]["seq"] < actions[t]["seq"] < steps[t]["seq"] < beliefs[t + 1]["seq"]
+    seqs = sorted(m["seq"] for body in got.values() for m in body)
+    assert seqs == list(range(1, len(seqs) + 1))  # every message numbered once, none lost
     assert echo.returncode == 0, echo.stderr
     shown = json.loads(yaml.safe_load(echo.stdout.split("\n---", 1)[0])["data"])
     assert shown["t"] == n and shown["goal_probability"] == 1.0

@@ -1,7 +1,9 @@
 """The planner's view of an episode on ROS topics, for ``rostopic echo``, ``rosbag record`` and
 rqt: an ``EpisodeObserver`` (``rospomdp.execution.loop``) that publishes what the loop sees.
 
-Topics (all ``std_msgs/String`` holding one JSON object; ``episode`` names the run):
+Topics (all ``std_msgs/String`` holding one JSON object; ``episode`` names the run and ``seq``
+numbers the messages of all four topics in the order they were published, since a subscriber
+gets each topic on its own connection and cannot tell the order across topics otherwise):
 
 * ``/rospomdp/belief`` (latched): before each decision and at the end, ``{"t", "episode",
   "marginals": {ground fluent: P(true)}, "goal_probability"}``;
@@ -58,6 +60,7 @@ class TopicPublisher:
         self._pubs: dict[str, Any] = {}
         self._own_node = False
         self._msg: Any = None
+        self._seq = 0
 
     # ---- lifetime --------------------------------------------------------------------------
     def start(self) -> TopicPublisher:
@@ -151,7 +154,8 @@ class TopicPublisher:
         pub = self._pubs.get(name)
         if pub is None:
             return
-        body = {"episode": self.episode, **payload}
+        self._seq += 1
+        body = {"episode": self.episode, "seq": self._seq, **payload}
         try:
             pub.publish(self._msg(data=json.dumps(body, sort_keys=True, default=str)))
         except Exception as e:  # a lost ROS connection must not stop the robot's episode
