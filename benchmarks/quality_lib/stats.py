@@ -133,15 +133,16 @@ def _pm(mean: float, se: float) -> str:
 
 def format_table(rows: Sequence[Summary], published: Mapping[str, str] | None = None) -> str:
     """A fixed-width text table of summary rows (``published``: a note per domain)."""
+    w = max([len("planner"), *(len(s.planner) for s in rows)])  # "rospomdp-despot" and longer
     head = (
-        f"{'domain':<22} {'planner':<10} {'eps':>5} {'discounted return':>19} "
+        f"{'domain':<22} {'planner':<{w}} {'eps':>5} {'discounted return':>19} "
         f"{'undiscounted':>17} {'steps':>6} {'sims/move':>10} {'sims/s':>10} {'ended':>5} "
         f"{'lost':>4}"
     )
     lines = [head, "-" * len(head)]
     for s in rows:
         lines.append(
-            f"{s.domain:<22} {s.planner:<10} {s.episodes:>5} {_pm(s.mean, s.stderr):>19} "
+            f"{s.domain:<22} {s.planner:<{w}} {s.episodes:>5} {_pm(s.mean, s.stderr):>19} "
             f"{_pm(s.mean_undiscounted, s.stderr_undiscounted):>17} {s.mean_steps:>6.1f} "
             f"{s.sims_per_move:>10.0f} {s.sims_per_second:>10.0f} {s.terminated:>5} {s.lost:>4}"
         )

@@ -116,6 +116,17 @@ def test_table_has_every_row_and_the_ratio() -> None:
     assert "published" in format_table(rows, quality.PUBLISHED)
 
 
+def test_table_columns_stay_aligned_with_long_planner_names() -> None:
+    rows = [
+        summarize_records([fake("tag", name, i, -6.0, [100], [1.0]) for i in range(2)])
+        for name in ("rospomdp-despot", "pomcp")
+    ]
+    head, _rule, *body = format_table(rows).splitlines()
+    end = head.index("eps") + len("eps")
+    assert [line[end - 1] for line in body] == ["2", "2"]  # the episode counts end under "eps"
+    assert all(line[end] == " " for line in body)
+
+
 def test_every_solver_config_field_is_a_flag() -> None:
     from rospomdp.solvers.base import PomcpConfig, SolverConfig
 
