@@ -150,6 +150,13 @@ def _processes_with_env(marker: str) -> list[int]:
     return out
 
 
+def _default_sigint() -> None:
+    """In the child before exec: Ctrl-C's default. A shell starts a background job (a CI
+    runner's, ``cmd &``) with SIGINT ignored, the child would inherit that, and a Python
+    started with SIGINT ignored keeps ignoring it, as a Unix program should."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.slow  # a whole demo stack per signal: 10-15 s each
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_demo_stopped_by_a_signal_leaves_nothing_behind(tmp_path, sig):
@@ -169,7 +176,8 @@ def test_demo_stopped_by_a_signal_leaves_nothing_behind(tmp_path, sig):
     demo = subprocess.Popen([*CLI, "demo", "--ros", "--max-steps", "40", "--solver", "pomcp",
                              "--time", "2"],
                             cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)  # fmt: skip
     try:
         assert demo.stderr is not None
         for line in demo.stderr:
@@ -195,3 +203,18 @@ def test_demo_stopped_by_a_signal_leaves_nothing_behind(tmp_path, sig):
                 os.kill(pid, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def test_terminate_on_signals_restores_every_handler_it_touched():
+    """The SIGTERM handler ignores SIGTERM, SIGHUP and SIGINT while the cleanup runs; leaving
+    the ``with`` block restores all three (a library caller keeps its Ctrl-C)."""
+    from rospomdp.ros.launch import terminate_on_signals
+
+    sigs = (signal.SIGTERM, signal.SIGHUP, signal.SIGINT)
+    before = {s: signal.getsignal(s) for s in sigs}
+    with pytest.raises(SystemExit) as stopped:
+        with terminate_on_signals():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)  # the handler raises in the main thread before this ends
+    assert stopped.value.code == 128 + signal.SIGTERM
+    assert {s: signal.getsignal(s) for s in sigs} == before

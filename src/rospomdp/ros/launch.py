@@ -66,7 +66,7 @@ def terminate_on_signals() -> Iterator[None]:
     ``with`` blocks inside stop their children and remove their folders; later signals are
     ignored while that cleanup runs. The previous handlers are restored on exit."""
     sigs = (signal.SIGTERM, signal.SIGHUP)
-    old = {s: signal.getsignal(s) for s in sigs}
+    old = {s: signal.getsignal(s) for s in (*sigs, signal.SIGINT)}  # the handler ignores SIGINT too
 
     def handler(signum: int, _frame: object) -> None:
         for s in (*sigs, signal.SIGINT):
