@@ -490,7 +490,9 @@ def main() -> None:
         "online": cmd_online,
     }[args.cmd](args)
     if args.json:
-        Path(args.json).write_text(json.dumps({"args": vars(args), **out}, indent=2) + "\n")
+        Path(args.json).write_text(
+            json.dumps({"args": vars(args), **out}, indent=2, default=str) + "\n"
+        )
 
 
 if __name__ == "__main__":
