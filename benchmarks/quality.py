@@ -164,8 +164,8 @@ def sweep_spec(ns: argparse.Namespace, domains: Sequence[str], workdir: str) -> 
         raise SystemExit("quality.py: give --time > 0 or --sims")
     solver = solver_overrides(ns)
     try:  # refuse bad flags now, not in a worker after the models compiled
-        SolverConfig(
-            **solver_kwargs(solver), time_per_move=t, sims_per_move=ns.sims, particles=ns.particles
+        SolverConfig.from_settings(
+            {**solver, "time_per_move": t, "sims_per_move": ns.sims, "particles": ns.particles}
         )
     except SolverConfigError as exc:
         raise SystemExit(f"quality.py: {exc}") from None
@@ -547,18 +547,6 @@ def solver_overrides(ns: argparse.Namespace) -> dict[str, Any]:
             despot[f.name] = v
     if despot:
         out["despot"] = despot
-    return out
-
-
-def solver_kwargs(solver: dict[str, Any]) -> dict[str, Any]:
-    """``solver_overrides`` as SolverConfig keyword arguments (POMCP's fields in ``pomcp``)."""
-    from rospomdp.solvers.base import DespotConfig, PomcpConfig
-
-    pomcp_names = {f.name for f in dataclasses.fields(PomcpConfig)}
-    out = {k: v for k, v in solver.items() if k not in pomcp_names}
-    out["pomcp"] = PomcpConfig(**{k: v for k, v in solver.items() if k in pomcp_names})
-    if "despot" in out:
-        out["despot"] = DespotConfig(**out["despot"])
     return out
 
 

@@ -30,7 +30,7 @@ def test_quality_despot_flags_reach_the_config():
     )
     over = quality.solver_overrides(ns)
     assert over == {"despot": {"scenarios": 64, "lower": "best"}}
-    cfg = SolverConfig(**quality.solver_kwargs(over))
+    cfg = SolverConfig.from_settings(over)
     assert cfg.despot == DespotConfig(scenarios=64, lower="best")
     spec = quality.sweep_spec(ns, ["rocksample_7_8"], "/nonexistent")
     job = spec.configs()[0].job(0, None, None)

@@ -147,7 +147,7 @@ def test_every_solver_config_field_is_a_flag() -> None:
     )
     over = quality.solver_overrides(ns)
     assert over == {"ucb_c": 7.5, "rollout": "random", "reuse_tree": False, "max_nodes": 4096}
-    cfg = SolverConfig(**quality.solver_kwargs(over))
+    cfg = SolverConfig.from_settings(over)
     assert cfg.pomcp.ucb_c == 7.5 and cfg.pomcp.reuse_tree is False and cfg.max_depth is None
     flags = {a.dest for a in ap._actions}
     for f in [*SolverConfig.__dataclass_fields__, *PomcpConfig.__dataclass_fields__]:
