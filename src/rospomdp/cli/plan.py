@@ -247,8 +247,9 @@ def add_run(sub: argparse._SubParsersAction) -> None:
         "run",
         usage="%(prog)s MODEL [options]",
         help="plan and act until the goal, printing each step",
-        description="Plan online with POMCP over a particle belief and act in a "
-        "simulated world (default) or on a robot through a dispatcher.",
+        description="Plan online over a particle belief (AR-DESPOT by default, POMCP with "
+        "--solver pomcp) and act in a simulated world (default) or on a robot through a "
+        "dispatcher.",
     )
     _add_common(p)
     p.add_argument("--log", default=None, metavar="FILE", help="write the episode log (JSONL)")
