@@ -13,6 +13,7 @@ from rospomdp.io.rddl.corpus import ippc_pomdp, problem
 from rospomdp.model import interpreter as it
 from rospomdp.model.check import check_model
 from rospomdp.model.expr import TRUE, Fluent, Var, to_text
+from tests.io.plp.conftest import needs_reference
 from tests.io.rddl.helpers import DOMAIN, INSTANCE, TOY_CONVERTER, TOY_PROB, write
 
 
@@ -104,6 +105,7 @@ def test_action_precondition_is_the_invalid_action_rule(tmp_path: Path) -> None:
     assert obs == "invalid" and r == -7.0 and nxt == s and not done
 
 
+@needs_reference  # the original ROS-POMDP files
 def test_ros_pomdp_probabilistic_initial_state_folder() -> None:
     m = read_rddl(TOY_PROB)
     check_model(m)
@@ -121,6 +123,7 @@ def test_ros_pomdp_probabilistic_initial_state_folder() -> None:
     assert "near" in to_text(m.actions["pick"].precondition)
 
 
+@needs_reference  # the original ROS-POMDP files
 def test_ros_pomdp_converter_output_reads() -> None:
     m = read_rddl(TOY_CONVERTER)
     check_model(m)
@@ -128,6 +131,7 @@ def test_ros_pomdp_converter_output_reads() -> None:
     assert sorted(o.weight for o in choice.options) == pytest.approx([0.02, 0.03, 0.95])
 
 
+@needs_reference  # the original ROS-POMDP files
 def test_initial_state_sampling_matches_choice() -> None:
     from scipy.stats import chisquare
 
@@ -189,6 +193,7 @@ def test_domain_text_is_untouched_by_io() -> None:
     assert "Bernoulli(P)" in DOMAIN
 
 
+@needs_reference  # the original ROS-POMDP files
 def test_initial_state_folder_found_from_the_instance_file_too() -> None:
     m = read_rddl(TOY_PROB / "instance.rddl2")
     assert [o.weight for o in m.initial.choices[0].options] == pytest.approx([0.37, 0.4, 0.23])

@@ -14,6 +14,7 @@ from rospomdp.io.rddl.pyrddl import PyRDDLSim
 from rospomdp.model import interpreter as it
 from rospomdp.model.check import check_model
 from rospomdp.model.pomdp import Model
+from tests.io.plp.conftest import needs_reference
 from tests.io.rddl.helpers import TOY_PROB, compare_steps, write
 from tests.model.toy import toy_model
 
@@ -55,6 +56,7 @@ def test_toy_model_round_trip_is_exact(tmp_path: Path) -> None:
     assert "termination" in text and "holding'" in text
 
 
+@needs_reference  # the original ROS-POMDP files
 def test_ros_pomdp_toy_round_trip_keeps_initial_choice(tmp_path: Path) -> None:
     m = read_rddl(TOY_PROB)
     write_rddl(m, tmp_path)
