@@ -11,7 +11,9 @@ can run side by side in separate processes:
   logs and the learned model.
 * ``arm MODEL``: N episodes planned with MODEL in the true world (one side of a comparison).
 * ``pair A.json B.json``: two arms on the same seeds: each one's success and mean discounted
-  return, and the paired difference B - A with its standard error.
+  return, what each did per episode (sensings, invalid picks, ...), and the paired difference
+  B - A with its standard error. Given the arms' log folders instead, it also prints the
+  planner's belief before its first pick and the discounted return split by skill.
 * ``coverage``: S independent sets of N episodes (a cheap belief-driven policy of the paper's
   model, ``ScriptedPolicy``: the criterion is about estimation), each learned on its own; how
   often each exercised parameter's 95 % interval covers the truth.
@@ -196,6 +198,8 @@ def arm_rows(path: Path) -> dict[int, dict]:
                     **recs[-1],
                     "actions": [r["action"] for r in steps],
                     "observations": [r["observation"] for r in steps],
+                    "rewards": [r["reward"] for r in steps],
+                    "beliefs": [r.get("belief", {}) for r in steps],
                 }
         return out
     return {e["seed"]: e for e in json.loads(path.read_text())["per_episode"]}
@@ -223,6 +227,30 @@ def behaviour(row: dict) -> dict[str, int]:
     return out
 
 
+def reward_parts(row: dict, discount: float) -> dict[str, float]:
+    """One episode's discounted return split by what earned it: each skill (picks and
+    placements also by outcome; the goal reward comes with the last navigation)."""
+    out: dict[str, float] = {}
+    for t, (a, o, r) in enumerate(
+        zip(row["actions"], row["observations"], row["rewards"], strict=True)
+    ):
+        kind = a[: a.index("(")]
+        if kind in ("pick_unknown", "place_unknown"):
+            kind = f"{kind} {o}"
+        out[kind] = out.get(kind, 0.0) + discount**t * r
+    return out
+
+
+def first_pick(row: dict) -> tuple[float, bool] | None:
+    """The planner's belief that the can is at the table of its first pick, just before
+    that pick (the belief logged after the previous step), and whether the pick was invalid."""
+    for t, (a, o) in enumerate(zip(row["actions"], row["observations"], strict=True)):
+        if a.startswith("pick_unknown(") and t > 0:
+            table = a[a.index("(") + 1 : -1].split(",")[2]
+            return float(row["beliefs"][t - 1][f"object_at(can,{table})"]), o == "invalid"
+    return None
+
+
 def cmd_pair(args: argparse.Namespace) -> dict:
     a, b = arm_rows(Path(args.a)), arm_rows(Path(args.b))
     seeds = sorted(set(a) & set(b))
@@ -239,6 +267,27 @@ def cmd_pair(args: argparse.Namespace) -> dict:
         rows = [behaviour(d[s]) for s in seeds]
         means = [np.mean([r[k] for r in rows]) for k in BEHAVIOUR]
         print(f"    {tag:<10}" + "".join(f"{m:>16.2f}" for m in means))
+    if all("rewards" in d[s] for d in (a, b) for s in seeds):  # log folders: split the return
+        gamma = compile_path(TRUE).model.discount
+        pa = [reward_parts(a[s], gamma) for s in seeds]
+        pb = [reward_parts(b[s], gamma) for s in seeds]
+        for tag, d in (("A", a), ("B", b)):
+            picks = [p for p in (first_pick(d[s]) for s in seeds) if p is not None]
+            held = np.mean([p[0] for p in picks])
+            wrong = np.mean([p[1] for p in picks])
+            print(
+                f"  {tag}: belief in the table before the first pick {held:.3f} (mean of "
+                f"{len(picks)}); that pick invalid in {wrong:.3f}"
+            )
+        print(f"  discounted return by source, mean per episode (discount {gamma}):")
+        for kind in sorted({k for p in pa + pb for k in p}):
+            ra = np.array([p.get(kind, 0.0) for p in pa])
+            rb = np.array([p.get(kind, 0.0) for p in pb])
+            dd = rb - ra
+            print(
+                f"    {kind:<24} A {ra.mean():>8.1f}  B {rb.mean():>8.1f}  B - A "
+                f"{dd.mean():>+7.1f} ± {dd.std(ddof=1) / math.sqrt(len(dd)):.1f}"
+            )
     diff = np.array([b[s]["discounted_return"] - a[s]["discounted_return"] for s in seeds])
     se = float(diff.std(ddof=1) / math.sqrt(len(diff)))
     print(
