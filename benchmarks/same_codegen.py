@@ -6,7 +6,10 @@ and last instance of each IPPC POMDP domain of ``rddlrepository``) it records, i
 per source tree: the generated simulator source for each compile option set (default,
 ``fast=False``, ``fast=False, sparse=False``), the RDDL writer's domain and instance text, and
 a seeded walk of the reference interpreter (state, observation, reward, done for every step).
-A model that a tree refuses records the error text instead. Then it compares the two records
+A model that a tree refuses records the error text instead. Each generated simulator also
+takes a seeded walk of its own (``init``, then legal actions drawn uniformly through ``step``),
+run as plain Python (``NUMBA_DISABLE_JIT=1`` in the recording process): two texts that differ
+must still compute the same states, observations, rewards and draws. Then it compares the two records
 and prints one line per output, ``same`` or ``DIFFERENT`` with the first differing lines; it
 exits 1 if anything differs. The generator's source hash (which changes with any edit of the
 generator) is masked in the generated source.
@@ -89,6 +92,46 @@ def walk(model: Any) -> list[str]:
     return lines
 
 
+def sim_walk(src: str, tmp: Path) -> list[str]:
+    """A seeded walk of a generated simulator ``src``: init, then uniformly drawn legal
+    actions through ``step`` (restarting at ``done``)."""
+    import hashlib
+    import importlib.util
+
+    import numpy as np
+
+    from rospomdp.compile.rng import seed_stream
+
+    name = "walk_" + hashlib.sha256(src.encode()).hexdigest()[:16]
+    path = tmp / f"{name}.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    if hasattr(mod, "popcount"):  # numba's intrinsic has no pure-Python form
+        mod.popcount = lambda x: bin(int(x) & 0xFFFFFFFFFFFFFFFF).count("1")
+    pick = np.random.default_rng(0)
+    stream = seed_stream(0)
+    s, out = np.zeros(mod.N_STATE, dtype=np.int64), np.zeros(mod.N_STATE, dtype=np.int64)
+    np.seterr(over="ignore")  # the stream's uint64 arithmetic wraps, as compiled
+    mod.init(s, stream)
+    lines = [repr(s.tolist())]
+    for _ in range(WALK_STEPS):
+        legal = [a for a in range(mod.N_ACTIONS) if mod.legal(s, a)]
+        if not legal:
+            lines.append("no legal action")
+            break
+        a = legal[int(pick.integers(len(legal)))]
+        obs, r, done = mod.step(s, a, out, stream)
+        s, out = out, s
+        lines.append(repr((a, s.tolist(), int(obs), float(r), bool(done), int(stream[0]))))
+        if done:
+            mod.init(s, stream)
+    return lines
+
+
 def dump(out: Path) -> None:
     """Record every output of every model with the rospomdp on ``sys.path``."""
     from rospomdp.compile.codegen.module import generate
@@ -118,6 +161,13 @@ def dump(out: Path) -> None:
             for o in OPTIONS:
                 name = ",".join(f"{k}={v}" for k, v in o.items()) or "default"
                 put(f"{label} simulator {name}", simulator, model, o)
+                text = rec[f"{label} simulator {name}"]
+                if not text.startswith("error: "):
+                    put(
+                        f"{label} simulator {name} walk",
+                        lambda t: "\n".join(sim_walk(t, Path(tmp))),
+                        text,
+                    )
             put(f"{label} rddl", lambda m: "\n".join(render(m)), model)
             put(f"{label} interpreter", lambda m: "\n".join(walk(m)), model)
             print(label, file=sys.stderr, flush=True)
@@ -125,7 +175,8 @@ def dump(out: Path) -> None:
 
 
 def record(src: Path, out: Path) -> dict[str, str]:
-    env = {**os.environ, "PYTHONPATH": str(src)}
+    # the simulators' walks run as plain Python: the generated text's meaning, not numba's
+    env = {**os.environ, "PYTHONPATH": str(src), "NUMBA_DISABLE_JIT": "1"}
     cmd = [sys.executable, __file__, "--dump", str(out), "--src", str(src)]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True)
     if done.returncode != 0:

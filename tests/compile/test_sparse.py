@@ -141,19 +141,19 @@ def test_hand_model_is_generated_sparse(hand: Path) -> None:
     # the plain sampling form: the fast one adds a draw pass per Bernoulli CPF loop
     sparse, dense = generate(m, fast=False), generate(m, sparse=False, fast=False)
     step, dstep = sparse[sparse.index("def step") :], dense[dense.index("def step") :]
-    # 2 schemas (flip, noop): the first CPF (flip writes it) is in both branches, every other
-    # piece is shared (emitted once, after the branches)
+    # 2 schemas (flip, noop): every piece but the first CPF (flip writes it) is shared; of
+    # that CPF's statements only flip's argument and its write of out[p0] are flip's own
+    # (guarded ``if sch == 0``), its loop is emitted once for both
     assert step.count("sch == ") == 2
-    # 8 aggregates with the outer ?x: CSR loops (the first CPF's in both branches), 2 over
-    # NEXT: one index per row
-    assert step.count("range(SPO_") == 2 * 1 + 7
+    # 8 aggregates with the outer ?x: CSR loops, 2 over NEXT: one index per row
+    assert step.count("range(SPO_") == 1 + 7
     assert step.count("= SP1_") == 2
     assert "SPO_" not in dense and "SP1_" not in dense
     # left over all 5 nodes: the 9 CPF loops, the observation's and the reward's sum over ?x;
     # the 10 sparse aggregates and the 5 of the reward without outer variables (unrolled) are
     # gone
-    assert step.count("in range(5)") == 2 * 1 + 10
-    assert dstep.count("in range(5)") == 2 * 2 + (10 + 9 + 5)
+    assert step.count("in range(5)") == 1 + 10
+    assert dstep.count("in range(5)") == 1 * 2 + (10 + 9 + 5)
 
 
 @pytest.mark.slow

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from rospomdp.compile.codegen.emit import Block, Ctx, cast, ident, int_array, lit
 from rospomdp.compile.codegen.exprtypes import fluent_type
+from rospomdp.compile.codegen.merge import merge_branches
 from rospomdp.compile.codegen.obscoding import FNV_OFFSET, ObsCoding, obs_coding
 from rospomdp.compile.lower import (
     TypeEnv,
@@ -132,9 +133,13 @@ def step_body(em: ExprEmitter, schemas: list[ActionDef], act_schema: list[int]) 
         st.emit(f"{bm} |= np.int64(s[{f'{base} + jm' if base else 'jm'}] != 0) << jm", 1)
     st.splice(before, 0)
     if any(blk.lines != ["pass"] for _, blk in branches):
-        for j, (si, blk) in enumerate(branches):
-            st.emit(f"{'if' if j == 0 else 'elif'} sch == {si}:")
-            st.splice(blk, 1)
+        merged = merge_branches(branches)
+        if merged is not None and len(branches) > 1:
+            st.splice(merged, 0)
+        else:
+            for j, (si, blk) in enumerate(branches):
+                st.emit(f"{'if' if j == 0 else 'elif'} sch == {si}:")
+                st.splice(blk, 1)
     st.splice(after, 0)
     st.emit("done = False")
     goal_ctx = Ctx({}, {}, cur="out", primed="out", where="goal")
