@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import json
 import os
 import re
 import subprocess
@@ -248,3 +249,42 @@ def test_version(capsys):
 
     code, out, _ = run(capsys, "--version")
     assert code == 0 and out == f"rospomdp {__version__}\n"
+
+
+# ---- the fast exit ----------------------------------------------------------------------
+def test_fast_exit_keeps_output_files_and_exit_handlers(tmp_path):
+    """``exit_process`` skips the interpreter's teardown, nothing else: buffered output to a
+    file, an open log handler and ``atexit`` handlers all land; the code is the one given."""
+    out, log, mark = tmp_path / "out.txt", tmp_path / "log.txt", tmp_path / "atexit.txt"
+    script = f"""
+import atexit, logging, sys
+from rospomdp.cli.app import exit_process
+logging.basicConfig(filename={str(log)!r}, level=logging.INFO)
+atexit.register(lambda: open({str(mark)!r}, "w").write("ran"))
+logging.getLogger("x").info("last words")
+sys.stdout.write("y" * 100_000)
+exit_process(3)
+"""
+    with out.open("w") as fh:
+        r = subprocess.run([sys.executable, "-c", script], stdout=fh, timeout=120)
+    assert r.returncode == 3
+    assert out.read_text() == "y" * 100_000
+    assert log.read_text().strip().endswith("last words")
+    assert mark.read_text() == "ran"
+
+
+def test_a_run_ends_with_its_output_and_episode_log(tmp_path):
+    """The ``rospomdp`` executable's fast exit, end to end: stdout sent to a file and the
+    episode log are complete."""
+    log, out = tmp_path / "episode.jsonl", tmp_path / "stdout.txt"
+    argv = ["run", ARM, "--sims", "200", "--max-steps", "2", "--world", "2", "--log", str(log)]
+    with out.open("w") as fh:
+        r = subprocess.run(
+            [sys.executable, "-m", "rospomdp.cli", *argv],
+            stdout=fh, stderr=subprocess.PIPE, text=True, timeout=300,
+        )  # fmt: skip
+    code = main(argv[:-2] + ["--log", str(tmp_path / "in-process.jsonl")])
+    assert r.returncode == code
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    assert len(records) == len((tmp_path / "in-process.jsonl").read_text().splitlines())
+    assert out.read_text().endswith("\n") and out.read_text().strip()

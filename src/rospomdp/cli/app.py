@@ -16,10 +16,12 @@ stderr (a model check lists its faults under it), never a traceback. Exit codes 
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import logging
 import os
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
@@ -236,11 +238,27 @@ def _main(argv: Sequence[str] | None) -> int:
 
 
 def console() -> NoReturn:
-    """The ``rospomdp`` executable: ``main``, then a fast exit. Tearing down numba's loaded
-    machine code costs about 0.3 s of CPU at interpreter exit (measured: ``import
-    rospomdp.solvers`` then exit, against ``os._exit``); every file, log, process and socket is
-    closed by then, so only the standard streams and logging are flushed first."""
-    code = main()
+    """The ``rospomdp`` executable: ``main``, then ``exit_process``."""
+    exit_process(main())
+
+
+def exit_process(code: int) -> NoReturn:
+    """End the process with ``code`` without the interpreter's teardown (the command line's one
+    ``os._exit``). Tearing down numba's loaded machine code costs 0.3-0.6 s at exit (measured:
+    the warm first decision of ``benchmarks/pomcp.py`` with and without it), longer than a
+    warm ``rospomdp run`` takes to plan. What the teardown would do that matters is done first: the
+    ``atexit`` handlers run (``logging.shutdown`` flushes and closes every log handler; Ray's and
+    multiprocessing's clean up), then both standard streams are flushed. Episode logs are
+    flushed and synced record by record, and every other file is written under ``with``. While
+    a thread that is not a daemon still runs, the interpreter's normal exit waits for it
+    instead."""
+    if any(
+        t.is_alive() and not t.daemon
+        for t in threading.enumerate()
+        if t is not threading.main_thread()
+    ):
+        sys.exit(code)
+    atexit._run_exitfuncs()
     try:
         sys.stdout.flush()
     except BrokenPipeError:
@@ -251,5 +269,4 @@ def console() -> NoReturn:
         sys.stderr.flush()
     except (OSError, ValueError):
         pass
-    logging.shutdown()
     os._exit(code)
