@@ -18,9 +18,41 @@ observation id) is re-exported here for compiled-code users.
 
 from __future__ import annotations
 
+import os
+import sys
+
 from numba import types
 
 from rospomdp.model.ground import INVALID_OBS
+
+
+def _numba_np_without_blas_check() -> None:
+    """Import numba's NumPy implementations (``numba.np.arraymath``) with ``scipy.linalg``
+    hidden. That module checks at import whether ``scipy.linalg.cython_blas`` loads, only to
+    choose how compiled ``np.correlate``/``np.convolve`` take inner products of floats (BLAS or
+    a loop); importing ``scipy.linalg`` costs 0.3 s of CPU, a fifth of a warm first decision,
+    in every process that loads a numba function. Nothing of rospomdp's calls those two, and
+    ``np.dot``, ``np.linalg`` and the rest still find BLAS: they import ``scipy.linalg`` when
+    they are compiled. Done once, here, because every module of rospomdp that compiles or loads
+    numba code imports this one first; nothing is hidden when ``scipy.linalg`` or numba's
+    module is already loaded (or ``ROSPOMDP_NUMBA_BLAS_CHECK=1``)."""
+    if (
+        "numba.np.arraymath" in sys.modules
+        or "scipy.linalg" in sys.modules
+        or os.environ.get("ROSPOMDP_NUMBA_BLAS_CHECK") == "1"
+    ):
+        return
+    sys.modules["scipy.linalg"] = None  # type: ignore[assignment]  # import fails at once
+    try:
+        import numba.np.arraymath  # noqa: F401
+    except ImportError:  # a numba that insists: its CPU target imports it again, unhidden
+        pass
+    finally:
+        if "scipy.linalg" in sys.modules and sys.modules["scipy.linalg"] is None:
+            del sys.modules["scipy.linalg"]
+
+
+_numba_np_without_blas_check()
 
 STATE = types.Array(types.int64, 1, "C")
 #: states as rows (particle sets, batches of states)
