@@ -21,8 +21,10 @@ CPU-second rates side by side with their ratio.
 from __future__ import annotations
 
 import argparse
+import compileall
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -69,6 +71,7 @@ def first_decision(model_path: str, sims: int) -> dict[str, float]:
 
 def child_run(model_path: str, env: dict[str, str], sims: int) -> dict[str, float]:
     t0 = time.perf_counter()
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     out = subprocess.run(
         [sys.executable, __file__, "--child", "--model", model_path, "--child-sims", str(sims)],
         env=env,
@@ -78,10 +81,13 @@ def child_run(model_path: str, env: dict[str, str], sims: int) -> dict[str, floa
         check=False,
     )
     wall = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if out.returncode != 0:
         raise SystemExit(f"child process failed:\n{out.stderr[-3000:]}")
     res = json.loads(out.stdout.strip().splitlines()[-1])
     res["process_wall"] = wall
+    # user + sys of the whole child, its start and exit included
+    res["process_cpu"] = ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime
     return res
 
 
@@ -189,7 +195,9 @@ def main() -> None:
         compare(args.model, args.baseline, args.sims, args.rounds)
     if args.child:
         print(json.dumps(first_decision(args.model, args.child_sims)))
-        return
+        from rospomdp.cli.app import exit_process
+
+        exit_process(0)  # the end of every `rospomdp` command: no interpreter teardown
 
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     load = os.getloadavg()[0]
@@ -230,6 +238,11 @@ def simulations_per_second(args: argparse.Namespace) -> None:
 
 
 def first_decisions(model_path: str) -> None:
+    # rospomdp's bytecode as set-up left it (its warm-up imported every module), whatever
+    # PYTHONDONTWRITEBYTECODE says here: without it each child compiles ~50 modules (0.3 s)
+    import rospomdp
+
+    compileall.compile_dir(str(Path(rospomdp.__file__).parent), quiet=1)
     with tempfile.TemporaryDirectory(prefix="rospomdp-bench-") as tmp:
         env = dict(os.environ)
         env.pop("NUMBA_CACHE_DIR", None)  # the kernels' caches beside their sources
@@ -238,18 +251,23 @@ def first_decisions(model_path: str) -> None:
         warm = child_run(model_path, env, 1000)
     print("first decision in a new process (1000 simulations; phases in seconds):")
     print(
-        f"  {'':8} {'process':>8} {'CPU':>8} {'imports':>8} {'load':>8} {'compile':>8} {'plan':>8}"
+        f"  {'':8} {'process':>8} {'CPU':>8} {'decided':>8} {'imports':>8} {'load':>8} "
+        f"{'compile':>8} {'plan':>8}"
     )
     for name, r in (("cold", cold), ("warm", warm)):
         print(
-            f"  {name:8} {r['process_wall']:8.2f} {r['cpu']:8.2f} {r['imports']:8.2f} "
-            f"{r['load_model']:8.2f} {r['compile_model']:8.2f} {r['belief_and_plan']:8.2f}"
+            f"  {name:8} {r['process_wall']:8.2f} {r['process_cpu']:8.2f} {r['total']:8.2f} "
+            f"{r['imports']:8.2f} {r['load_model']:8.2f} {r['compile_model']:8.2f} "
+            f"{r['belief_and_plan']:8.2f}"
         )
+    print(
+        "  (process: the whole child, wall and user+sys CPU; decided: wall at its first decision)"
+    )
     for name, r, target in (("cold", cold, TARGET_COLD), ("warm", warm, TARGET_WARM)):
         print(
-            f"  {name} {r['process_wall']:.2f} s wall, {r['cpu']:.2f} s CPU; target "
+            f"  {name} {r['process_wall']:.2f} s wall, {r['process_cpu']:.2f} s CPU; target "
             f"{target:.1f} s: {r['process_wall'] / target:.2f}x wall, "
-            f"{r['cpu'] / target:.2f}x CPU"
+            f"{r['process_cpu'] / target:.2f}x CPU"
         )
 
 
