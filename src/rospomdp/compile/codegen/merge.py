@@ -3,11 +3,13 @@
 Schemas mostly run the same statements: the CPF cases that do not mention the action. Instead
 of one ``if sch == k:`` branch per schema holding all of its statements, each branch's
 top-level statements are aligned with the others' (a longest common subsequence of their
-texts, local names renamed), and the merged sequence is emitted once: a statement every live
-schema runs has no guard, the others sit under ``if sch == i or sch == j:``. Every schema still
-runs exactly its own statements in its own order, so it draws the same numbers and computes the
-same values; numba compiles the shared statements once (its compile time grows with the number
-of statements and faster than linearly with the number of loops).
+texts, local names renamed), and the merged sequence is emitted with each statement once where
+that pays: one every live schema runs has no guard, a loop several run sits under
+``if sch == i or sch == j:``, and what lies between those is an ``if``/``elif`` chain of each
+schema's own statements. Every schema still runs exactly its own statements in its own order,
+so it draws the same numbers and computes the same values; numba compiles a shared statement
+once (its compile time grows with the number of statements and faster than linearly with the
+number of loops).
 """
 
 from __future__ import annotations
@@ -127,7 +129,7 @@ def merge_branches(branches: list[tuple[int, Block]]) -> Block | None:
     # emit each merged statement once for the schemas whose names agree (the locals it reads
     # were themselves merged), under the guard of the schemas that run it
     rename: dict[int, dict[str, str]] = {si: {} for si, _ in branches}
-    groups: list[tuple[tuple[int, ...], list[str]]] = []
+    items: list[tuple[tuple[int, ...], list[str]]] = []  # (schemas that run it, its text)
     every = tuple(sorted(si for si, _ in branches))
     for _, by in merged:
         copies: list[tuple[list[int], _Stmt]] = []
@@ -143,19 +145,41 @@ def merge_branches(branches: list[tuple[int, Block]]) -> Block | None:
             else:
                 copies.append(([si], st))
         for members, rep in copies:
-            text = [_rename(ln, rename[members[0]]) for ln in rep.lines]
-            guard = tuple(members)
-            if groups and groups[-1][0] == guard:
-                groups[-1][1].extend(text)
-            else:
-                groups.append((guard, text))
+            items.append((tuple(members), [_rename(ln, rename[members[0]]) for ln in rep.lines]))
+    return _emit(items, every)
+
+
+def _emit(items: list[tuple[tuple[int, ...], list[str]]], every: tuple[int, ...]) -> Block:
+    """The merged statements as code: one every schema runs as it is; one with a loop that
+    several (not all) run under ``if sch == i or sch == j:``; the others, runs of them between
+    those, as one ``if``/``elif`` chain with each schema's own statements in order (a short
+    statement shared by some schemas is repeated in each of their arms rather than splitting
+    the chain)."""
     blk = Block()
-    for guard, text in groups:
+    run: list[tuple[tuple[int, ...], list[str]]] = []
+
+    def flush() -> None:
+        arms: dict[int, list[str]] = {}
+        for guard, text in run:
+            for si in guard:
+                arms.setdefault(si, []).extend(text)
+        for j, si in enumerate(sorted(arms)):
+            blk.emit(f"{'if' if j == 0 else 'elif'} sch == {si}:")
+            for ln in arms[si]:
+                blk.emit(ln, 1)
+        run.clear()
+
+    for guard, text in items:
         if guard == every:
+            flush()
             for ln in text:
                 blk.emit(ln)
-        else:
+        elif len(guard) > 1 and any(ln.lstrip().startswith("for ") for ln in text):
+            flush()
             blk.emit("if " + " or ".join(f"sch == {si}" for si in guard) + ":")
             for ln in text:
                 blk.emit(ln, 1)
+        else:
+            run.append((guard, text))
+    flush()
     return blk
