@@ -12,7 +12,9 @@ whole process.
 ``--baseline SRC`` also measures another revision's POMCP in the same run: ``SRC`` is the
 ``src`` folder of a checkout of it (e.g. ``git archive main src | tar -x -C /tmp/base``, then
 ``--baseline /tmp/base/src``); both run in alternating child processes, and the table prints
-CPU-second rates side by side with their ratio.
+CPU-second rates side by side with their ratio. Another revision's first decisions are this
+file run with ``PYTHONPATH`` set to its ``src`` (measured the same way; a tree without the
+command line's ``exit_process`` ends its children with the interpreter's normal exit).
 
     .venv/bin/python benchmarks/pomcp.py [--model examples/armadillo] [--sims 200000]
         [--baseline SRC] [--no-first-decision | --first-decision-only]
@@ -195,8 +197,10 @@ def main() -> None:
         compare(args.model, args.baseline, args.sims, args.rounds)
     if args.child:
         print(json.dumps(first_decision(args.model, args.child_sims)))
-        from rospomdp.cli.app import exit_process
-
+        try:
+            from rospomdp.cli.app import exit_process
+        except ImportError:  # an older tree (PYTHONPATH of a checkout compared): a normal exit
+            return
         exit_process(0)  # the end of every `rospomdp` command: no interpreter teardown
 
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
