@@ -1,6 +1,7 @@
 """Specialise expressions per action schema and simplify them for code generation.
 
-The compiler emits one branch per action *schema*; inside it the ground action's arguments are
+The compiler emits one branch per action *schema* (merged where schemas run the same
+statements, ``codegen/merge``); inside it the ground action's arguments are
 run-time values ``$p0, $p1, ...`` (read from ``ACT_ARGS``). ``specialise`` turns
 ``Action(S', ...)`` into false for every other schema and ``Action(S, args)`` into equalities
 with those parameters; ``simplify`` then folds constants and non-fluents and applies the

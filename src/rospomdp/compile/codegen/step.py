@@ -1,9 +1,10 @@
 """The body of the generated ``step``: copy ``s`` to ``out``, refuse an illegal action, then
 one branch per action *schema* (never per ground action: numba's compile time grows faster
-than linearly with the number of branches) that reads the ground arguments from ``ACT_ARGS``, computes the live
-intermediate fluents, writes only the state instances the schema can change (indexed writes;
-loops only for CPF cases that bind no instance), the observation id and the reward; then goal
-and terminal on ``s'``."""
+than linearly with the number of branches) that reads the ground arguments from ``ACT_ARGS``,
+computes the live intermediate fluents, writes only the state instances the schema can change
+(indexed writes; loops only for CPF cases that bind no instance), the observation id and the
+reward; then goal and terminal on ``s'``. The branches are emitted merged (``merge``): what
+several schemas run alike is compiled once."""
 
 from __future__ import annotations
 
