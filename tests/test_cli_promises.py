@@ -274,8 +274,8 @@ exit_process(3)
 
 
 def test_a_run_ends_with_its_output_and_episode_log(tmp_path):
-    """The ``rospomdp`` executable's fast exit, end to end: stdout sent to a file and the
-    episode log are complete."""
+    """The ``rospomdp`` executable's fast exit, end to end: stdout sent to a file (block
+    buffered) ends with the run's summary and the episode log with its end record."""
     log, out = tmp_path / "episode.jsonl", tmp_path / "stdout.txt"
     argv = ["run", ARM, "--sims", "200", "--max-steps", "2", "--world", "2", "--log", str(log)]
     with out.open("w") as fh:
@@ -283,8 +283,7 @@ def test_a_run_ends_with_its_output_and_episode_log(tmp_path):
             [sys.executable, "-m", "rospomdp.cli", *argv],
             stdout=fh, stderr=subprocess.PIPE, text=True, timeout=300,
         )  # fmt: skip
-    code = main(argv[:-2] + ["--log", str(tmp_path / "in-process.jsonl")])
-    assert r.returncode == code
+    assert r.returncode == cli_common.EXIT_NOT_REACHED, r.stderr
     records = [json.loads(line) for line in log.read_text().splitlines()]
-    assert len(records) == len((tmp_path / "in-process.jsonl").read_text().splitlines())
-    assert out.read_text().endswith("\n") and out.read_text().strip()
+    assert [x["type"] for x in records] == ["header", "step", "step", "end"]
+    assert out.read_text().splitlines()[-1].startswith("step limit: 2 steps, total reward")
