@@ -41,7 +41,7 @@ from rospomdp.execution.world import SimulatedWorld, WorldSpec, runtimes_of_mode
 from rospomdp.io.loader import load_model
 from rospomdp.learn.api import LearnResult, learn, write_learned
 from rospomdp.learn.online import learn_while_acting
-from rospomdp.solvers.base import PomcpConfig, SolverConfig
+from rospomdp.solvers.base import DespotConfig, PomcpConfig, SolverConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "examples" / "armadillo"
@@ -76,7 +76,9 @@ def solver_config(args: argparse.Namespace) -> SolverConfig:
     return SolverConfig(
         sims_per_move=args.sims,
         time_per_move=None,
+        max_depth=args.max_depth,
         pomcp=PomcpConfig(root_particles=args.root_particles),
+        despot=DespotConfig(lam=args.despot_lam),
     )
 
 
@@ -503,6 +505,12 @@ def main() -> None:
         sp.add_argument("--solver", default="despot")
         sp.add_argument("--sims", type=int, default=2500)
         sp.add_argument("--root-particles", type=int, default=1000)
+        sp.add_argument(
+            "--max-depth", type=int, default=None, help="search depth (default: the horizon, 15)"
+        )
+        sp.add_argument(
+            "--despot-lam", type=float, default=DespotConfig.lam, help="DESPOT's regularisation"
+        )
         sp.add_argument("--workers", type=int, default=1)
 
     e = sub.add_parser("estimate")
