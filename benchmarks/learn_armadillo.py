@@ -78,7 +78,7 @@ def solver_config(args: argparse.Namespace) -> SolverConfig:
         time_per_move=None,
         max_depth=args.max_depth,
         pomcp=PomcpConfig(root_particles=args.root_particles),
-        despot=DespotConfig(lam=args.despot_lam),
+        despot=DespotConfig(lam=args.despot_lam, scenarios=args.despot_scenarios),
     )
 
 
@@ -510,6 +510,9 @@ def main() -> None:
         )
         sp.add_argument(
             "--despot-lam", type=float, default=DespotConfig.lam, help="DESPOT's regularisation"
+        )
+        sp.add_argument(
+            "--despot-scenarios", type=int, default=DespotConfig.scenarios, help="DESPOT's K"
         )
         sp.add_argument("--workers", type=int, default=1)
 
