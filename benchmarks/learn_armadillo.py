@@ -270,7 +270,7 @@ def cmd_pair(args: argparse.Namespace) -> dict:
         means = [np.mean([r[k] for r in rows]) for k in BEHAVIOUR]
         print(f"    {tag:<10}" + "".join(f"{m:>16.2f}" for m in means))
     if all("rewards" in d[s] for d in (a, b) for s in seeds):  # log folders: split the return
-        gamma = compile_path(TRUE).model.discount
+        gamma = load_model(TRUE).discount
         pa = [reward_parts(a[s], gamma) for s in seeds]
         pb = [reward_parts(b[s], gamma) for s in seeds]
         for tag, d in (("A", a), ("B", b)):

@@ -96,20 +96,15 @@ def sim_walk(src: str, tmp: Path) -> list[str]:
     """A seeded walk of a generated simulator ``src``: init, then uniformly drawn legal
     actions through ``step`` (restarting at ``done``)."""
     import hashlib
-    import importlib.util
 
     import numpy as np
 
+    from rospomdp.compile.cache import import_module
     from rospomdp.compile.rng import seed_stream
 
-    name = "walk_" + hashlib.sha256(src.encode()).hexdigest()[:16]
-    path = tmp / f"{name}.py"
+    path = tmp / f"walk_{hashlib.sha256(src.encode()).hexdigest()[:16]}.py"
     path.write_text(src)
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
+    mod = import_module(path)
     if hasattr(mod, "popcount"):  # numba's intrinsic has no pure-Python form
         mod.popcount = lambda x: bin(int(x) & 0xFFFFFFFFFFFFFFFF).count("1")
     pick = np.random.default_rng(0)

@@ -134,8 +134,8 @@ def step_body(em: ExprEmitter, schemas: list[ActionDef], act_schema: list[int]) 
         st.emit(f"{bm} |= np.int64(s[{f'{base} + jm' if base else 'jm'}] != 0) << jm", 1)
     st.splice(before, 0)
     if any(blk.lines != ["pass"] for _, blk in branches):
-        merged = merge_branches(branches)
-        if merged is not None and len(branches) > 1:
+        merged = merge_branches(branches) if len(branches) > 1 else None
+        if merged is not None:
             st.splice(merged, 0)
         else:
             for j, (si, blk) in enumerate(branches):
